@@ -1,0 +1,42 @@
+# One place for the commands of README.md. Everything is installed from the package registries
+# into .venv on first use, so both targets work on a fresh clone.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.deps-installed
+
+.PHONY: demo test build setup lint rust-test py-test clean
+
+# The main job: build, then simulate a shipped scene and show it.
+demo: build
+	$(PY) examples/rods.py
+
+# Every test: formatting and lints, Rust tests, Python tests.
+test: build lint rust-test py-test
+
+setup: $(STAMP)
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q "maturin>=1.16,<2" -e ".[test]" --no-build-isolation || \
+	  $(PY) -m pip install -q "maturin>=1.16,<2" -e ".[test]"
+	touch $(STAMP)
+
+# Incremental release build of the Rust extension into the virtual environment.
+build: setup
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q
+
+lint: setup
+	cargo fmt --all --check
+	cargo clippy --all-targets --release -- -D warnings
+	$(VENV)/bin/ruff check python tests examples
+	$(VENV)/bin/ruff format --check python tests examples
+
+rust-test:
+	cargo test --release -p previs-core
+
+py-test: build
+	$(VENV)/bin/pytest -q
+
+clean:
+	rm -rf $(VENV) target

@@ -1,0 +1,471 @@
+//! The immutable model: atoms' initial state, bonds with desired distances, collision rules by
+//! component, damping, gravity and held atoms. Built from a [`ModelSpec`] by [`Model::new`], which
+//! validates everything and reports the first problem as a [`ModelError`].
+
+use std::collections::HashMap;
+
+use crate::error::ModelError;
+use crate::forces::{dot, sub, Vec3, CONTACT2};
+use crate::grid::Grid;
+
+/// Everything a user states about a model, as plain arrays. Indices are `i64` so that negative or
+/// out-of-range values can be reported rather than wrapped.
+#[derive(Debug, Clone, Default)]
+pub struct ModelSpec {
+    /// `(n_atoms, 3)`: initial centres, in atom radii.
+    pub positions: Vec<Vec3>,
+    /// `(n_atoms, 3)`: initial velocities, radii per unit time; empty = all at rest.
+    pub velocities: Vec<Vec3>,
+    /// The time step of `c(n+1) = c(n) + tau v(n+1)`.
+    pub tau: f64,
+    /// `(n_bonds, 2)`: bonded atom pairs, each pair once (either order).
+    pub bonds: Vec<[i64; 2]>,
+    /// `(n_bonds,)`: desired distance of each bond; `None` = the initial distance.
+    pub desired: Option<Vec<f64>>,
+    /// `(n_atoms,)`: component index of each atom, `0..n_groups`; empty = all in component 0.
+    pub groups: Vec<i64>,
+    /// Number of components; `0` = one more than the largest index used.
+    pub n_groups: usize,
+    /// Pairs of components whose atoms may collide. `(g, g)` = all atoms of `g` with each other.
+    pub collide: Vec<[i64; 2]>,
+    /// `(component, gap)`: atoms `i`, `k` of one component collide iff `|i - k| >= gap`, with `i`,
+    /// `k` their indices within the component (the paper's `|i - k| >= 8`).
+    pub self_collide: Vec<(i64, i64)>,
+    /// `(n_atoms,)`: damping coefficient `m` in [0, 1]; empty = none.
+    pub damping: Vec<f64>,
+    /// `(n_atoms, 3)`: constant external impulse per round (gravity); empty = none.
+    pub gravity: Vec<Vec3>,
+    /// `(n_atoms,)`: held atoms keep their velocity (the paper's inelastic surface); empty = none.
+    pub held: Vec<bool>,
+}
+
+/// A validated model. Immutable once built; [`crate::World`] holds the changing state.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub(crate) tau: f64,
+    /// `(n_atoms, 3)` each: the state at round 0.
+    pub(crate) initial_pos: Vec<Vec3>,
+    pub(crate) initial_vel: Vec<Vec3>,
+    /// `(n_bonds, 2)` with `i < k`, and `(n_bonds,)`: the bonds as given, for reporting.
+    pub(crate) bonds: Vec<[u32; 2]>,
+    pub(crate) desired: Vec<f64>,
+    /// Bonds per atom in CSR form, both ends: atom `i`'s bonds are `bond_start[i]..bond_start[i+1]`
+    /// into `bond_partner` and `bond_r2` (desired distance squared). `(n_atoms + 1,)`, `(2 n_bonds,)`.
+    pub(crate) bond_start: Vec<u32>,
+    pub(crate) bond_partner: Vec<u32>,
+    pub(crate) bond_r2: Vec<f64>,
+    /// `(n_atoms,)`: component of each atom, and its index within the component.
+    pub(crate) group: Vec<u32>,
+    pub(crate) local: Vec<u32>,
+    pub(crate) n_groups: usize,
+    /// `(n_groups, n_groups)` row-major: may atoms of these two different components collide.
+    pub(crate) allow: Vec<bool>,
+    /// `(n_groups,)`: minimum index gap for collisions within a component; 0 = none.
+    pub(crate) self_gap: Vec<u32>,
+    /// `(n_atoms,)`: does the atom take part in any collision (its component collides with some).
+    pub(crate) collides: Vec<bool>,
+    /// `(n_atoms,)`, `(n_atoms, 3)`, `(n_atoms,)`.
+    pub(crate) damping: Vec<f64>,
+    pub(crate) gravity: Vec<Vec3>,
+    pub(crate) held: Vec<bool>,
+}
+
+fn check_len(what: &'static str, got: usize, expected: usize) -> Result<(), ModelError> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(ModelError::Length { what, expected, got })
+    }
+}
+
+fn check_finite3(what: &'static str, v: &[Vec3]) -> Result<(), ModelError> {
+    for (atom, p) in v.iter().enumerate() {
+        for &x in p {
+            if !x.is_finite() {
+                return Err(ModelError::NonFinite { what, atom, value: x });
+            }
+        }
+    }
+    Ok(())
+}
+
+fn or_default<T: Clone>(v: &[T], n: usize, d: T) -> Vec<T> {
+    if v.is_empty() {
+        vec![d; n]
+    } else {
+        v.to_vec()
+    }
+}
+
+impl Model {
+    /// Validate `spec` and build the model; the first problem found is returned.
+    pub fn new(spec: &ModelSpec) -> Result<Model, ModelError> {
+        let n = spec.positions.len();
+        if !(spec.tau.is_finite() && spec.tau > 0.0) {
+            return Err(ModelError::Tau { value: spec.tau });
+        }
+        check_finite3("position", &spec.positions)?;
+        let vel = or_default(&spec.velocities, n, [0.0; 3]);
+        check_len("velocities", vel.len(), n)?;
+        check_finite3("velocity", &vel)?;
+        let damping = or_default(&spec.damping, n, 0.0);
+        check_len("damping", damping.len(), n)?;
+        for (atom, &m) in damping.iter().enumerate() {
+            if !(0.0..=1.0).contains(&m) {
+                return Err(ModelError::Damping { atom, value: m });
+            }
+        }
+        let gravity = or_default(&spec.gravity, n, [0.0; 3]);
+        check_len("gravity", gravity.len(), n)?;
+        check_finite3("gravity", &gravity)?;
+        let held = or_default(&spec.held, n, false);
+        check_len("held", held.len(), n)?;
+
+        let (bonds, desired) = check_bonds(&spec.bonds, spec.desired.as_deref(), &spec.positions)?;
+        let (bond_start, bond_partner, bond_r2) = csr(n, &bonds, &desired);
+
+        // Components and collision rules.
+        let groups = or_default(&spec.groups, n, 0);
+        check_len("groups", groups.len(), n)?;
+        let used = groups.iter().copied().max().map_or(1, |g| g + 1).max(1);
+        let n_groups = if spec.n_groups == 0 {
+            used as usize
+        } else {
+            spec.n_groups
+        };
+        let mut group = Vec::with_capacity(n);
+        for (atom, &g) in groups.iter().enumerate() {
+            if g < 0 || g as usize >= n_groups {
+                return Err(ModelError::GroupOfAtom {
+                    atom,
+                    group: g,
+                    n_groups,
+                });
+            }
+            group.push(g as u32);
+        }
+        let check_group = |what: &'static str, g: i64| -> Result<usize, ModelError> {
+            if g < 0 || g as usize >= n_groups {
+                Err(ModelError::Group {
+                    what,
+                    group: g,
+                    n_groups,
+                })
+            } else {
+                Ok(g as usize)
+            }
+        };
+        let mut allow = vec![false; n_groups * n_groups];
+        let mut self_gap = vec![0u32; n_groups];
+        let mut gap_given = vec![false; n_groups];
+        for &[a, b] in &spec.collide {
+            let (a, b) = (
+                check_group("a collide rule", a)?,
+                check_group("a collide rule", b)?,
+            );
+            if a == b {
+                if gap_given[a] {
+                    return Err(ModelError::GapTwice { group: a });
+                }
+                gap_given[a] = true;
+                self_gap[a] = 1;
+            } else {
+                allow[a * n_groups + b] = true;
+                allow[b * n_groups + a] = true;
+            }
+        }
+        for &(g, gap) in &spec.self_collide {
+            let g = check_group("a self-collision rule", g)?;
+            if gap < 1 || gap > u32::MAX as i64 {
+                return Err(ModelError::Gap { group: g, gap });
+            }
+            if gap_given[g] {
+                return Err(ModelError::GapTwice { group: g });
+            }
+            gap_given[g] = true;
+            self_gap[g] = gap as u32;
+        }
+        let mut count = vec![0u32; n_groups];
+        let local: Vec<u32> = group
+            .iter()
+            .map(|&g| {
+                let l = count[g as usize];
+                count[g as usize] += 1;
+                l
+            })
+            .collect();
+        let group_collides: Vec<bool> = (0..n_groups)
+            .map(|g| self_gap[g] > 0 || (0..n_groups).any(|h| allow[g * n_groups + h] && count[h] > 0))
+            .collect();
+        let collides = group.iter().map(|&g| group_collides[g as usize]).collect();
+
+        let model = Model {
+            tau: spec.tau,
+            initial_pos: spec.positions.clone(),
+            initial_vel: vel,
+            bonds,
+            desired,
+            bond_start,
+            bond_partner,
+            bond_r2,
+            group,
+            local,
+            n_groups,
+            allow,
+            self_gap,
+            collides,
+            damping,
+            gravity,
+            held,
+        };
+        model.check_coincident()?;
+        Ok(model)
+    }
+
+    /// Two atoms that bond or may collide must not start at the same point.
+    fn check_coincident(&self) -> Result<(), ModelError> {
+        let p = &self.initial_pos;
+        for &[i, k] in &self.bonds {
+            let (i, k) = (i as usize, k as usize);
+            if p[i] == p[k] {
+                return Err(ModelError::Coincident {
+                    i,
+                    k,
+                    why: "bond",
+                    at: p[i],
+                });
+            }
+        }
+        let mut grid = Grid::default();
+        grid.build(p, &self.collides);
+        for i in 0..self.n_atoms() {
+            if !self.collides[i] {
+                continue;
+            }
+            let mut found = None;
+            grid.for_each_near(p[i], |k| {
+                if found.is_none() && k > i && p[k] == p[i] && self.may_collide(i, k) {
+                    found = Some(k);
+                }
+            });
+            if let Some(k) = found {
+                return Err(ModelError::Coincident {
+                    i,
+                    k,
+                    why: "may collide",
+                    at: p[i],
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The same model with its bonds replaced (grip, release, weld, tear while running).
+    /// Desired distances default to the distances at `positions`, which is also where the new
+    /// bonds are checked for coincident atoms.
+    pub fn with_bonds(
+        &self,
+        bonds: &[[i64; 2]],
+        desired: Option<&[f64]>,
+        positions: &[Vec3],
+    ) -> Result<Model, ModelError> {
+        let (bonds, desired) = check_bonds(bonds, desired, positions)?;
+        for &[i, k] in &bonds {
+            let (i, k) = (i as usize, k as usize);
+            if positions[i] == positions[k] {
+                return Err(ModelError::Coincident {
+                    i,
+                    k,
+                    why: "bond",
+                    at: positions[i],
+                });
+            }
+        }
+        let (bond_start, bond_partner, bond_r2) = csr(self.n_atoms(), &bonds, &desired);
+        Ok(Model {
+            bonds,
+            desired,
+            bond_start,
+            bond_partner,
+            bond_r2,
+            ..self.clone()
+        })
+    }
+
+    /// May atoms `i` and `k` (`i != k`) collide under the model's rules?
+    #[inline(always)]
+    pub fn may_collide(&self, i: usize, k: usize) -> bool {
+        let (gi, gk) = (self.group[i] as usize, self.group[k] as usize);
+        if gi == gk {
+            let gap = self.self_gap[gi];
+            gap > 0 && self.local[i].abs_diff(self.local[k]) >= gap
+        } else {
+            self.allow[gi * self.n_groups + gk]
+        }
+    }
+
+    /// Number of atoms.
+    pub fn n_atoms(&self) -> usize {
+        self.initial_pos.len()
+    }
+    /// Number of bonds (each pair counted once).
+    pub fn n_bonds(&self) -> usize {
+        self.bonds.len()
+    }
+    /// Number of components.
+    pub fn n_groups(&self) -> usize {
+        self.n_groups
+    }
+    /// The time step.
+    pub fn tau(&self) -> f64 {
+        self.tau
+    }
+    /// `(n_bonds, 2)`, `i < k`: the bonds.
+    pub fn bonds(&self) -> &[[u32; 2]] {
+        &self.bonds
+    }
+    /// `(n_bonds,)`: the desired distance of each bond.
+    pub fn desired(&self) -> &[f64] {
+        &self.desired
+    }
+    /// `(n_atoms, 3)`: positions at round 0.
+    pub fn initial_positions(&self) -> &[Vec3] {
+        &self.initial_pos
+    }
+    /// `(n_atoms, 3)`: velocities at round 0.
+    pub fn initial_velocities(&self) -> &[Vec3] {
+        &self.initial_vel
+    }
+    /// `(n_atoms,)`: component of each atom.
+    pub fn groups(&self) -> &[u32] {
+        &self.group
+    }
+    /// `(n_atoms,)`: damping coefficients.
+    pub fn damping(&self) -> &[f64] {
+        &self.damping
+    }
+    /// `(n_atoms, 3)`: constant impulse per round.
+    pub fn gravity(&self) -> &[Vec3] {
+        &self.gravity
+    }
+    /// `(n_atoms,)`: held atoms.
+    pub fn held(&self) -> &[bool] {
+        &self.held
+    }
+
+    /// All pairs `(i, k)`, `i < k`, that may collide and are closer than 2 at `pos`.
+    pub fn contacts(&self, pos: &[Vec3]) -> Vec<[u32; 2]> {
+        let mut grid = Grid::default();
+        grid.build(pos, &self.collides);
+        let mut out = vec![];
+        for i in 0..pos.len() {
+            if self.collides[i] {
+                grid.for_each_near(pos[i], |k| {
+                    if k > i && self.may_collide(i, k) {
+                        let d = sub(pos[k], pos[i]);
+                        if dot(d, d) < CONTACT2 {
+                            out.push([i as u32, k as u32]);
+                        }
+                    }
+                });
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+}
+
+/// Validate bonds: indices in range, no self-bonds or duplicates, desired distances `>= 0`
+/// (default: the distance at `positions`).
+fn check_bonds(
+    given: &[[i64; 2]],
+    desired: Option<&[f64]>,
+    positions: &[Vec3],
+) -> Result<(Vec<[u32; 2]>, Vec<f64>), ModelError> {
+    let n = positions.len();
+    let mut bonds = Vec::with_capacity(given.len());
+    let mut seen: HashMap<(u32, u32), usize> = HashMap::with_capacity(given.len());
+    for (row, &[a, b]) in given.iter().enumerate() {
+        for atom in [a, b] {
+            if atom < 0 || atom as usize >= n {
+                return Err(ModelError::AtomIndex {
+                    what: "bond",
+                    row,
+                    atom,
+                    n_atoms: n,
+                });
+            }
+        }
+        if a == b {
+            return Err(ModelError::SelfBond {
+                bond: row,
+                atom: a as usize,
+            });
+        }
+        let key = (a.min(b) as u32, a.max(b) as u32);
+        if let Some(&first) = seen.get(&key) {
+            return Err(ModelError::DuplicateBond {
+                bond: row,
+                first,
+                i: a as usize,
+                k: b as usize,
+            });
+        }
+        seen.insert(key, row);
+        bonds.push([key.0, key.1]);
+    }
+    let desired = match desired {
+        Some(r) => {
+            check_len("desired distances", r.len(), bonds.len())?;
+            for (bond, &x) in r.iter().enumerate() {
+                if !x.is_finite() {
+                    return Err(ModelError::NonFiniteBond {
+                        what: "desired distance",
+                        bond,
+                        value: x,
+                    });
+                }
+                if x < 0.0 {
+                    return Err(ModelError::NegativeDesired { bond, value: x });
+                }
+            }
+            r.to_vec()
+        }
+        None => bonds
+            .iter()
+            .map(|&[i, k]| {
+                let d = sub(positions[k as usize], positions[i as usize]);
+                dot(d, d).sqrt()
+            })
+            .collect(),
+    };
+    Ok((bonds, desired))
+}
+
+/// Bonds per atom, both ends, sorted by partner index: a fixed gather order.
+fn csr(n: usize, bonds: &[[u32; 2]], desired: &[f64]) -> (Vec<u32>, Vec<u32>, Vec<f64>) {
+    let mut start = vec![0u32; n + 1];
+    for &[i, k] in bonds {
+        start[i as usize + 1] += 1;
+        start[k as usize + 1] += 1;
+    }
+    for a in 0..n {
+        start[a + 1] += start[a];
+    }
+    let mut entries: Vec<(u32, f64)> = vec![(0, 0.0); 2 * bonds.len()];
+    let mut fill = start.clone();
+    for (&[i, k], &r) in bonds.iter().zip(desired) {
+        entries[fill[i as usize] as usize] = (k, r * r);
+        fill[i as usize] += 1;
+        entries[fill[k as usize] as usize] = (i, r * r);
+        fill[k as usize] += 1;
+    }
+    for a in 0..n {
+        entries[start[a] as usize..start[a + 1] as usize].sort_unstable_by_key(|e| e.0);
+    }
+    (
+        start,
+        entries.iter().map(|e| e.0).collect(),
+        entries.iter().map(|e| e.1).collect(),
+    )
+}
