@@ -1,0 +1,466 @@
+"""The browser view (viser): atoms drawn as instanced spheres or points, the controls, the plot.
+
+:class:`LiveView` shows a running :class:`~previs.simulation.Simulation` (through a
+:class:`~previs.view.runner.Runner` in its own thread); :class:`TrajectoryView` plays recorded
+frames with a timeline. Both push frames to the page from one thread of their own at up to
+``fps`` (30) frames per second, whatever the round rate.
+
+How atoms are drawn: up to :data:`SPHERE_LIMIT` atoms as instanced unit spheres (shaded, and
+draggable: a held drag pokes an atom), above it as points with a sphere-like gradient (one vertex
+per atom; far cheaper for the page, not draggable). :attr:`AtomsNode.mode` says which.
+
+Not here: the simulation thread (``runner.py``), colours (``colours.py``), HTML export
+(``export.py``).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Mapping
+
+import numpy as np
+import viser
+
+from ..simulation import Simulation
+from . import colours
+from .runner import Runner
+
+__all__ = ["SPHERE_LIMIT", "AtomsNode", "LiveView", "TrajectoryView", "camera_for", "up_for"]
+
+# Above this many atoms the view draws points instead of spheres. Measured in headless Chromium
+# (software WebGL, the slowest page a user could have) with tests/bench_view.py: see README.
+SPHERE_LIMIT = 20_000
+
+COLOUR_MODES = ("component", "speed", "bond strain")
+
+
+def _icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
+    """A unit icosphere: vertices (V, 3) float32, faces (F, 3) uint32."""
+    t = (1 + 5**0.5) / 2
+    v = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t),
+         (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]  # fmt: skip
+    f = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2),
+         (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5),
+         (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]  # fmt: skip
+    verts = [np.array(p, float) / np.linalg.norm(p) for p in v]
+    faces = f
+    for _ in range(subdivisions):
+        cache: dict[tuple[int, int], int] = {}
+
+        def mid(a: int, b: int) -> int:
+            key = (min(a, b), max(a, b))
+            if key not in cache:
+                m = verts[a] + verts[b]
+                verts.append(m / np.linalg.norm(m))
+                cache[key] = len(verts) - 1
+            return cache[key]
+
+        new = []
+        for a, b, c in faces:
+            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+            new += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
+        faces = new
+    return np.array(verts, np.float32), np.array(faces, np.uint32)
+
+
+def up_for(gravity: np.ndarray) -> np.ndarray:
+    """The view's up direction: against the mean gravity, else +z. (3,) unit vector."""
+    g = np.asarray(gravity, float).reshape(-1, 3).sum(axis=0)
+    n = np.linalg.norm(g)
+    return -g / n if n > 0 else np.array([0.0, 0.0, 1.0])
+
+
+def camera_for(positions: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A camera (position, look_at) that frames every atom, looking down at about 30 degrees."""
+    lo, hi = positions.min(axis=0) - 1, positions.max(axis=0) + 1
+    centre = (lo + hi) / 2
+    radius = max(float(np.linalg.norm(hi - lo)) / 2, 2.0)
+    up = up / np.linalg.norm(up)
+    side = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)
+    fwd = np.cross(side, up)
+    d = fwd * np.cos(np.radians(30)) + up * np.sin(np.radians(30)) + side * 0.35
+    return centre + d / np.linalg.norm(d) * radius * 2.4, centre
+
+
+class AtomsNode:
+    """The atoms in the scene: instanced spheres (``mode == "spheres"``) or points (``"points"``)."""
+
+    def __init__(self, server: viser.ViserServer, positions: np.ndarray, colors: np.ndarray,
+                 sphere_limit: int = SPHERE_LIMIT) -> None:  # fmt: skip
+        n = len(positions)
+        self.n = n
+        self.mode = "spheres" if n <= sphere_limit else "points"
+        p = np.asarray(positions, np.float32)
+        if self.mode == "spheres":
+            v, f = _icosphere(2 if n <= 2000 else 1)
+            self.handle = server.scene.add_batched_meshes_simple(
+                "/atoms", v, f, batched_wxyzs=np.tile(np.float32([1, 0, 0, 0]), (n, 1)),
+                batched_positions=p, batched_colors=colors, lod="off", cast_shadow=False,
+                receive_shadow=False,
+            )  # fmt: skip
+        else:
+            self.handle = server.scene.add_point_cloud(
+                "/atoms", p, colors, point_size=2.0, point_shape="circle", precision="float32",
+                point_shading="gradient",
+            )  # fmt: skip
+
+    def update(self, positions: np.ndarray | None = None, colors: np.ndarray | None = None) -> None:
+        h = self.handle
+        if positions is not None:
+            p = np.asarray(positions, np.float32)
+            if self.mode == "spheres":
+                h.batched_positions = p
+            else:
+                h.points = p
+        if colors is not None:
+            if self.mode == "spheres":
+                h.batched_colors = colors
+            else:
+                h.colors = colors
+
+
+class _ViewBase:
+    """What the live view and the trajectory view share: the server, the atoms, bonds, colours, the
+    status line and the frame thread."""
+
+    def __init__(self, *, positions: np.ndarray, groups: np.ndarray, bonds: np.ndarray, desired: np.ndarray,
+                 gravity: np.ndarray | None, host: str, port: int, fps: float, sphere_limit: int,
+                 title: str) -> None:  # fmt: skip
+        self.groups = np.asarray(groups, np.int64)
+        self.bonds = np.asarray(bonds, np.int64).reshape(-1, 2)
+        self.desired = np.asarray(desired, float)
+        self.fps = float(fps)
+        self.server = viser.ViserServer(host=host, port=port, verbose=False, label=title)
+        self.server.gui.configure_theme(control_width="medium", show_share_button=False)
+        up = up_for(np.zeros(3) if gravity is None else gravity)
+        self.server.scene.set_up_direction(tuple(up))
+        cam, look = camera_for(positions, up)
+        self.server.initial_camera.position = tuple(cam)
+        self.server.initial_camera.look_at = tuple(look)
+        self.server.initial_camera.up = tuple(up)
+        self.server.scene.add_grid("/floor", width=200, height=200, visible=False)
+        self.atoms = AtomsNode(self.server, positions, colours.by_component(self.groups), sphere_limit)
+        self._bond_node = None
+        self._stop = threading.Event()
+        self._dirty = threading.Event()
+        self.frames_sent = 0
+        self._last_sent_seq = -1
+        self._colour_mode = "component"
+        self._colour_seq = 0
+        with self.server.gui.add_folder("View"):
+            self.gui_colour = self.server.gui.add_dropdown("Colour by", COLOUR_MODES, initial_value="component")
+            self.gui_bonds = self.server.gui.add_checkbox("Show bonds", initial_value=False)
+            self.server.gui.add_markdown(
+                f"{self.atoms.n} atoms drawn as **{self.atoms.mode}**"
+                + (" (drag an atom to pull it)" if self.atoms.mode == "spheres" and self._can_poke() else "")
+            )
+
+        @self.gui_colour.on_update
+        def _(_e) -> None:
+            self._colour_mode = self.gui_colour.value
+            self._colour_seq += 1
+            self._dirty.set()
+
+        @self.gui_bonds.on_update
+        def _(_e) -> None:
+            self._colour_seq += 1
+            self._dirty.set()
+
+        self._thread = threading.Thread(target=self._frames, name="previs-view", daemon=True)
+
+    # -- subclasses --------------------------------------------------------------------------
+    def _can_poke(self) -> bool:
+        return False
+
+    def _current(self) -> tuple[int, np.ndarray, np.ndarray | None]:
+        """(sequence number, positions (N, 3), velocities (N, 3) or None) of the frame to show."""
+        raise NotImplementedError
+
+    def _status(self) -> str:
+        raise NotImplementedError
+
+    def _tick(self) -> None:
+        """Called once per frame after the atoms are pushed (plots, timeline)."""
+
+    # -- the frame thread --------------------------------------------------------------------
+    @property
+    def url(self) -> str:
+        host = self.server.get_host()
+        return f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{self.server.get_port()}/"
+
+    def _colors(self, pos: np.ndarray, vel: np.ndarray | None) -> np.ndarray | None:
+        m = self._colour_mode
+        if m == "speed" and vel is not None:
+            return colours.by_speed(vel)
+        if m == "bond strain":
+            return colours.by_strain(pos, self.bonds, self.desired)
+        return colours.by_component(self.groups)
+
+    def _push(self) -> None:
+        seq, pos, vel = self._current()
+        key = (seq, self._colour_seq)
+        if key == self._last_sent_seq:
+            return
+        recolour = self._colour_mode != "component" or key[1] != getattr(self, "_last_colour_seq", -1)
+        with self.server.atomic():
+            self.atoms.update(pos, self._colors(pos, vel) if recolour else None)
+            self._last_colour_seq = key[1]
+            if self.gui_bonds.value and len(self.bonds):
+                seg = np.stack([pos[self.bonds[:, 0]], pos[self.bonds[:, 1]]], axis=1).astype(np.float32)
+                if self._bond_node is None:
+                    self._bond_node = self.server.scene.add_line_segments(
+                        "/bonds", seg, colors=(90, 90, 90), line_width=1.5
+                    )
+                else:
+                    self._bond_node.points = seg
+            elif self._bond_node is not None:
+                self._bond_node.remove()
+                self._bond_node = None
+            self.frames_sent += 1
+            self._tick()
+            self.gui_status.content = self._status()
+        self._last_sent_seq = key
+
+    def _frames(self) -> None:
+        period = 1.0 / self.fps
+        nxt = time.perf_counter()
+        while not self._stop.is_set():
+            try:
+                self._push()
+            except Exception:  # a page that went away mid-update: keep serving the others
+                if self._stop.is_set():
+                    break
+            nxt += period
+            delay = nxt - time.perf_counter()
+            if delay <= 0:
+                nxt = time.perf_counter()
+                delay = 0.0
+            self._dirty.wait(delay)
+            self._dirty.clear()
+
+    def start(self):
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        """Stop the frame thread and the server (the port is free when this returns)."""
+        self._stop.set()
+        self._dirty.set()
+        if self._thread.is_alive():
+            self._thread.join(5)
+        self.server.stop()
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def serve_forever(self) -> None:
+        """Block until Ctrl-C, then close."""
+        try:
+            while not self._stop.is_set():
+                time.sleep(0.5)
+        finally:
+            self.close()
+
+
+def _status_html(**fields) -> str:
+    """The status line, with data attributes a test can read."""
+    text = fields.pop("text")
+    attrs = " ".join(f'data-{k.replace("_", "-")}="{v}"' for k, v in fields.items())
+    return f'<div id="previs-status" {attrs} style="font-family:monospace;font-size:0.85em">{text}</div>'
+
+
+class LiveView(_ViewBase):
+    """A live view of ``sim``: the simulation in its own thread, the page at up to ``fps`` Hz.
+
+    ``names``: component name -> atom indices, for the legend (default: ``sim.names``).
+    """
+
+    def __init__(self, sim: Simulation, *, names: Mapping[str, np.ndarray] | None = None,
+                 host: str = "127.0.0.1", port: int = 8080, speed: int = 10, fps: float = 30.0,
+                 playing: bool = True, sphere_limit: int = SPHERE_LIMIT, title: str = "previs") -> None:  # fmt: skip
+        w = sim.world
+        m = w.model
+        self.runner = Runner(sim, speed=speed, frame_hz=fps, playing=playing)
+        super().__init__(positions=w.positions, groups=m.groups, bonds=w.bonds, desired=w.desired,
+                         gravity=m.gravity, host=host, port=port, fps=fps, sphere_limit=sphere_limit,
+                         title=title)  # fmt: skip
+        self.names = dict(names if names is not None else sim.names)
+        self._hist: dict[str, list[float]] = {"round": [], "total": [], "kinetic": [], "momentum": []}
+        self._hist_seq = -1
+        self._last_plot = 0.0
+        gui = self.server.gui
+        with gui.add_folder("Run"):
+            self.gui_play = gui.add_button_group("", ("Play", "Pause", "Round", "Reset"))
+            self.gui_speed = gui.add_slider("Rounds/frame", min=1, max=500, step=1, initial_value=speed)
+            self.gui_max = gui.add_checkbox("As fast as possible", initial_value=False)
+            self.gui_status = gui.add_html(self._status())
+        with gui.add_folder("Energy and momentum"):
+            self.gui_plot = gui.add_uplot(
+                data=(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1)),
+                series=({"label": "round"}, {"label": "H", "stroke": "#1f77b4", "scale": "E"},
+                        {"label": "kinetic", "stroke": "#2ca02c", "scale": "E"},
+                        {"label": "|p|", "stroke": "#d62728", "scale": "p"}),
+                scales={"x": {"time": False}, "E": {"auto": True}, "p": {"auto": True}},
+                axes=({}, {"scale": "E", "label": "energy"}, {"scale": "p", "side": 1, "label": "|momentum|"}),
+                aspect=1.4,
+            )  # fmt: skip
+        if self.names:
+            legend = " ".join(
+                f'<span style="color:rgb{tuple(int(c) for c in colours.PALETTE[g % len(colours.PALETTE)])}">'
+                f"&#9679;</span> {name}"
+                for name, idx in self.names.items()
+                for g in [int(self.groups[idx[0]]) if len(idx) else 0]
+            )
+            gui.add_html(f'<div style="font-size:0.85em">{legend}</div>')
+
+        @self.gui_play.on_click
+        def _(_e) -> None:
+            v = self.gui_play.value
+            if v == "Play":
+                self.runner.play()
+            elif v == "Pause":
+                self.runner.pause()
+            elif v == "Round":
+                self.runner.pause()
+                self.runner.step(1)
+            elif v == "Reset":
+                self.runner.reset()
+                for h in self._hist.values():
+                    h.clear()
+            self._dirty.set()
+
+        @self.gui_speed.on_update
+        def _(_e) -> None:
+            self.runner.speed = int(self.gui_speed.value)
+
+        @self.gui_max.on_update
+        def _(_e) -> None:
+            self.runner.max_speed = bool(self.gui_max.value)
+
+        if self.atoms.mode == "spheres":
+
+            @self.atoms.handle.on_drag("left")
+            def _(e) -> None:
+                if e.instance_index is None or e.phase == "end":
+                    self.runner.poke(None)
+                else:
+                    self.runner.poke(int(e.instance_index), np.asarray(e.end_position, float))
+
+    def _can_poke(self) -> bool:
+        return True
+
+    def _current(self):
+        s = self.runner.snapshot()
+        return s.seq, s.positions, s.velocities
+
+    def _status(self) -> str:
+        s = self.runner.snapshot()
+        state = "error" if self.runner.error else ("playing" if self.runner.playing else "paused")
+        text = f"round <b>{s.round}</b> &middot; {s.rounds_per_s:,.0f} rounds/s &middot; {state}"
+        if self.runner.error:
+            text += f"<br>{self.runner.error}"
+        return _status_html(round=s.round, rounds_per_s=f"{s.rounds_per_s:.1f}", state=state,
+                            frame=self.frames_sent, mode=self.atoms.mode, text=text)  # fmt: skip
+
+    def _tick(self) -> None:
+        s = self.runner.snapshot()
+        if s.seq != self._hist_seq:
+            self._hist_seq = s.seq
+            h = self._hist
+            if h["round"] and s.round <= h["round"][-1]:
+                for v in h.values():
+                    v.clear()
+            h["round"].append(s.round)
+            h["total"].append(s.energy["total"])
+            h["kinetic"].append(s.energy["kinetic"])
+            h["momentum"].append(float(np.linalg.norm(s.momentum)))
+            if len(h["round"]) > 2000:  # keep the plot light: every other sample of the past
+                for k in h:
+                    h[k] = h[k][::2]
+        now = time.perf_counter()
+        if now - self._last_plot > 0.25 and len(self._hist["round"]) > 1:
+            self._last_plot = now
+            h = self._hist
+            self.gui_plot.data = tuple(np.asarray(h[k], float) for k in ("round", "total", "kinetic", "momentum"))
+
+    def start(self):
+        self.runner.start()
+        return super().start()
+
+    def close(self) -> None:
+        self.runner.stop()
+        super().close()
+
+
+class TrajectoryView(_ViewBase):
+    """Plays recorded frames with a timeline: ``rounds`` (F,) int and ``frames(i) -> (N, 3)``.
+
+    ``traj`` is anything with ``groups`` (N,), ``bonds`` (B, 2), ``rounds`` (F,),
+    ``positions(i) -> (N, 3)`` and optionally ``desired`` (B,), ``velocities(i)`` and ``gravity``.
+    """
+
+    def __init__(self, traj, *, host: str = "127.0.0.1", port: int = 8080, fps: float = 30.0,
+                 sphere_limit: int = SPHERE_LIMIT, title: str = "previs") -> None:  # fmt: skip
+        self.traj = traj
+        self.rounds = np.asarray(traj.rounds, np.int64)
+        p0 = np.asarray(traj.positions(0), float)
+        bonds = np.asarray(getattr(traj, "bonds", np.zeros((0, 2))), np.int64).reshape(-1, 2)
+        desired = getattr(traj, "desired", None)
+        if desired is None:
+            desired = np.linalg.norm(p0[bonds[:, 1]] - p0[bonds[:, 0]], axis=1) if len(bonds) else np.zeros(0)
+        super().__init__(positions=p0, groups=traj.groups, bonds=bonds, desired=desired,
+                         gravity=getattr(traj, "gravity", None), host=host, port=port, fps=fps,
+                         sphere_limit=sphere_limit, title=title)  # fmt: skip
+        self._frame = 0
+        self._cache: tuple[int, np.ndarray] = (0, p0)
+        self._playing = True
+        self._t_last = time.perf_counter()
+        gui = self.server.gui
+        with gui.add_folder("Playback"):
+            self.gui_play = gui.add_button_group("", ("Play", "Pause"))
+            self.gui_time = gui.add_slider("Frame", min=0, max=max(len(self.rounds) - 1, 1), step=1,
+                                           initial_value=0)  # fmt: skip
+            self.gui_rate = gui.add_slider("Frames/s", min=1, max=60, step=1, initial_value=int(min(fps, 30)))
+            self.gui_status = gui.add_html(self._status())
+
+        @self.gui_play.on_click
+        def _(_e) -> None:
+            self._playing = self.gui_play.value == "Play"
+
+        @self.gui_time.on_update
+        def _(_e) -> None:
+            self._frame = int(self.gui_time.value)
+            self._dirty.set()
+
+    def _current(self):
+        i = self._frame
+        if self._cache[0] != i:
+            self._cache = (i, np.asarray(self.traj.positions(i), float))
+        vel = None
+        if self._colour_mode == "speed":
+            if hasattr(self.traj, "velocities"):
+                vel = np.asarray(self.traj.velocities(i), float)
+            elif i > 0:  # speed from the previous frame's positions, per round
+                dr = max(int(self.rounds[i] - self.rounds[i - 1]), 1)
+                vel = (self._cache[1] - np.asarray(self.traj.positions(i - 1), float)) / dr
+        return i, self._cache[1], vel
+
+    def _status(self) -> str:
+        i = self._frame
+        state = "playing" if self._playing else "paused"
+        text = f"round <b>{int(self.rounds[i])}</b> &middot; frame {i + 1}/{len(self.rounds)} &middot; {state}"
+        return _status_html(round=int(self.rounds[i]), frame=self.frames_sent, state=state,
+                            mode=self.atoms.mode, text=text)  # fmt: skip
+
+    def _push(self) -> None:
+        now = time.perf_counter()
+        if self._playing and now - self._t_last >= 1.0 / self.gui_rate.value:
+            self._t_last = now
+            self._frame = (self._frame + 1) % len(self.rounds)
+            self.gui_time.value = self._frame
+        super()._push()

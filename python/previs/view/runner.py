@@ -1,0 +1,216 @@
+"""The simulation thread behind the live view: play, pause, single round, reset, speed, poke.
+
+A :class:`Runner` owns a :class:`~previs.simulation.Simulation` and computes rounds in its own
+thread, so drawing never slows the rounds and a slow model never blocks the page. Everything that
+touches the world goes through one lock (the engine's world is not to be used from two threads at
+once); readers take a :class:`Snapshot`, a copy of the state made between engine calls.
+
+What does not live here: drawing (``app.py``) and colours (``colours.py``).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..simulation import Simulation
+
+__all__ = ["Runner", "Snapshot", "Poke"]
+
+
+@dataclass
+class Snapshot:
+    """The state at one round, copied out of the world.
+
+    ``positions``, ``velocities``: (N, 3) float64; ``round``: int; ``energy``: the world's
+    :meth:`~previs.World.energy` dict; ``momentum``: (3,) float64; ``rounds_per_s``: the recent
+    round rate; ``seq``: increases by one with every new snapshot."""
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    round: int
+    energy: dict
+    momentum: np.ndarray
+    rounds_per_s: float = 0.0
+    seq: int = 0
+
+
+@dataclass
+class Poke:
+    """A held drag: pull ``atom`` toward ``target`` (a (3,) point) every round while it lasts.
+
+    The impulse per round is ``stiffness * (target - c) - damping * v``, its length capped at
+    ``max_impulse`` (velocity per round), so a far pointer pulls hard but never explodes the model.
+    """
+
+    atom: int
+    target: np.ndarray
+    stiffness: float = 0.02
+    damping: float = 0.2
+    max_impulse: float = 0.5
+
+    def impulse(self, c: np.ndarray, v: np.ndarray) -> np.ndarray:
+        j = self.stiffness * (self.target - c) - self.damping * v
+        n = float(np.linalg.norm(j))
+        return j * (self.max_impulse / n) if n > self.max_impulse else j
+
+
+@dataclass
+class _Rate:
+    """Rounds per second over a sliding window of about one second."""
+
+    samples: list = field(default_factory=list)
+
+    def add(self, t: float, r: int) -> float:
+        self.samples.append((t, r))
+        while len(self.samples) > 2 and t - self.samples[0][0] > 1.0:
+            self.samples.pop(0)
+        (t0, r0), (t1, r1) = self.samples[0], self.samples[-1]
+        return (r1 - r0) / (t1 - t0) if t1 > t0 else 0.0
+
+
+class Runner:
+    """Computes rounds of ``sim`` in a background thread.
+
+    ``speed``: rounds computed per frame of the view (one engine call of ``speed`` rounds);
+    ``frame_hz``: frames per second the runner paces itself to when ``max_speed`` is off, so the
+    round rate is ``speed * frame_hz`` where the machine allows; with ``max_speed`` on it computes
+    flat out. Starts paused unless ``playing``.
+    """
+
+    def __init__(self, sim: Simulation, *, speed: int = 10, frame_hz: float = 30.0, playing: bool = False,
+                 max_speed: bool = False) -> None:  # fmt: skip
+        self.sim = sim
+        self.world = sim.world
+        self.speed = max(1, int(speed))
+        self.frame_hz = float(frame_hz)
+        self.max_speed = bool(max_speed)
+        self.lock = threading.RLock()
+        self._playing = threading.Event()
+        if playing:
+            self._playing.set()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._steps = 0
+        self._poke: Poke | None = None
+        self._rate = _Rate()
+        self._last_pub = 0.0
+        self.error: Exception | None = None
+        self._snap = self._take(0.0)
+        self._thread = threading.Thread(target=self._loop, name="previs-sim", daemon=True)
+
+    # -- control ---------------------------------------------------------------------------
+    @property
+    def playing(self) -> bool:
+        return self._playing.is_set()
+
+    def start(self) -> Runner:
+        self._thread.start()
+        return self
+
+    def play(self) -> None:
+        self._playing.set()
+        self._wake.set()
+
+    def pause(self) -> None:
+        self._playing.clear()
+        with self.lock:
+            self._publish()
+
+    def step(self, rounds: int = 1) -> None:
+        """Compute ``rounds`` more rounds (while paused: exactly that many, then stay paused)."""
+        with self.lock:
+            self._steps += int(rounds)
+        self._wake.set()
+
+    def reset(self) -> None:
+        """Back to round 0 (keeps playing or paused as it was)."""
+        with self.lock:
+            self.world.reset()
+            self._poke = None
+            self._rate = _Rate()
+            self._publish()
+
+    def poke(self, atom: int | None, target=None) -> None:
+        """Start or move a poke of ``atom`` toward ``target``; ``atom=None`` ends it."""
+        with self.lock:
+            if atom is None:
+                self._poke = None
+            elif self._poke is not None and self._poke.atom == atom:
+                self._poke.target = np.asarray(target, float)
+            else:
+                self._poke = Poke(int(atom), np.asarray(target, float))
+
+    def snapshot(self) -> Snapshot:
+        """The latest state (a copy; cheap to call from any thread)."""
+        return self._snap
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Stop the thread (it finishes the engine call under way, at most one frame's rounds)."""
+        self._stop.set()
+        self._wake.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout)
+
+    # -- the thread ------------------------------------------------------------------------
+    def _take(self, rate: float) -> Snapshot:
+        w = self.world
+        seq = getattr(self, "_snap", None)
+        return Snapshot(w.positions, w.velocities, w.round, w.energy(), w.momentum(), rate,
+                        0 if seq is None else seq.seq + 1)  # fmt: skip
+
+    def _publish(self, force: bool = True) -> None:
+        # A snapshot costs copies and an energy sum: made at most twice per frame of the view
+        # while playing, and always after a single round, a reset or a pause.
+        now = time.perf_counter()
+        if not force and now - self._last_pub < 0.5 / self.frame_hz:
+            return
+        self._last_pub = now
+        rate = self._rate.add(now, self.world.round)
+        self._snap = self._take(rate)
+
+    def _advance(self, rounds: int, force: bool = False) -> None:
+        with self.lock:
+            p = self._poke
+            if p is None:
+                self.sim.run(rounds)
+            else:  # one round at a time while an atom is held, the pull recomputed each round
+                for _ in range(rounds):
+                    i = p.atom
+                    c, v = self.world.positions[i], self.world.velocities[i]
+                    self.world.add_impulse(i, p.impulse(c, v))
+                    self.sim.run(1)
+            self._publish(force or not self._playing.is_set())
+
+    def _loop(self) -> None:
+        period = 1.0 / self.frame_hz
+        nxt = time.perf_counter()
+        while not self._stop.is_set():
+            try:
+                with self.lock:
+                    steps, self._steps = self._steps, 0
+                if steps:
+                    self._advance(steps, force=True)
+                    continue
+                if not self._playing.is_set():
+                    self._wake.wait(0.1)
+                    self._wake.clear()
+                    nxt = time.perf_counter()
+                    continue
+                self._advance(self.speed)
+                if not self.max_speed:
+                    nxt += period
+                    delay = nxt - time.perf_counter()
+                    if delay > 0:
+                        self._wake.wait(delay)
+                        self._wake.clear()
+                    else:
+                        nxt = time.perf_counter()
+            except Exception as e:  # a runaway state: stop playing, keep the last good round
+                self.error = e
+                self._playing.clear()
+                with self.lock:
+                    self._publish()
