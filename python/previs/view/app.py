@@ -149,6 +149,7 @@ class _ViewBase:
         self._last_sent_seq = -1
         self._colour_mode = "component"
         self._colour_seq = 0
+        self._last_status = 0.0
         with self.server.gui.add_folder("View"):
             self.gui_colour = self.server.gui.add_dropdown("Colour by", COLOUR_MODES, initial_value="component")
             self.gui_bonds = self.server.gui.add_checkbox("Show bonds", initial_value=False)
@@ -173,6 +174,10 @@ class _ViewBase:
     # -- subclasses --------------------------------------------------------------------------
     def _can_poke(self) -> bool:
         return False
+
+    def _is_moving(self) -> bool:
+        """Whether frames are streaming (then the status line is refreshed at 10 Hz, not per frame)."""
+        return True
 
     def _current(self) -> tuple[int, np.ndarray, np.ndarray | None]:
         """(sequence number, positions (N, 3), velocities (N, 3) or None) of the frame to show."""
@@ -220,7 +225,10 @@ class _ViewBase:
                 self._bond_node = None
             self.frames_sent += 1
             self._tick()
-            self.gui_status.content = self._status()
+            now = time.perf_counter()
+            if now - self._last_status >= 0.1 or not self._is_moving():
+                self._last_status = now
+                self.gui_status.content = self._status()
         self._last_sent_seq = key
 
     def _frames(self) -> None:
@@ -354,6 +362,9 @@ class LiveView(_ViewBase):
     def _can_poke(self) -> bool:
         return True
 
+    def _is_moving(self) -> bool:
+        return self.runner.playing
+
     def _current(self):
         s = self.runner.snapshot()
         return s.seq, s.positions, s.velocities
@@ -449,6 +460,9 @@ class TrajectoryView(_ViewBase):
                 dr = max(int(self.rounds[i] - self.rounds[i - 1]), 1)
                 vel = (self._cache[1] - np.asarray(self.traj.positions(i - 1), float)) / dr
         return i, self._cache[1], vel
+
+    def _is_moving(self) -> bool:
+        return self._playing
 
     def _status(self) -> str:
         i = self._frame

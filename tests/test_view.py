@@ -1,0 +1,159 @@
+"""The live view in a real headless Chromium: it loads cleanly and offline, draws spheres, pauses
+and plays, pokes an atom by dragging, and shuts down."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("viser", reason="needs the view extra: pip install -e .[view]")  # noqa: E402
+from playwright.sync_api import sync_playwright  # noqa: E402
+
+from browser import PageLog, coloured_pixels, launch, screenshot_rgb  # noqa: E402
+from previs import Model, World  # noqa: E402
+from previs.simulation import Simulation  # noqa: E402
+from previs.view import LiveView  # noqa: E402
+from view_models import balls_on_surface  # noqa: E402
+
+VIEWPORT = {"width": 1000, "height": 700}
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def nobody_listens(port: int) -> bool:
+    """No server accepts connections on the port (closed connections may linger in TIME_WAIT)."""
+    with socket.socket() as s:
+        try:
+            s.connect(("127.0.0.1", port))
+        except ConnectionRefusedError:
+            return True
+        return False
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    with sync_playwright() as pw:
+        b = launch(pw, str(tmp_path_factory.mktemp("chromium-profile")), VIEWPORT)
+        yield b
+        b.close()
+
+
+def status(page) -> dict:
+    el = page.locator("#previs-status")
+    return {k: el.get_attribute(f"data-{k}") for k in ("round", "state", "frame", "mode")}
+
+
+def wait_round_above(page, r: int, timeout: float = 20.0) -> int:
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        now = int(status(page)["round"])
+        if now > r:
+            return now
+        time.sleep(0.1)
+    raise AssertionError(f"round counter stuck at {status(page)['round']} (waited for > {r})")
+
+
+def open_view(browser, view):
+    page = browser.new_page()
+    log = PageLog(page)
+    page.goto(view.url)
+    page.wait_for_selector("#previs-status", timeout=30_000)
+    return page, log
+
+
+def test_page_loads_offline_draws_spheres_pauses_and_plays(browser):
+    port = free_port()
+    # A small surface: the page renders in software on a shared CI machine.
+    view = LiveView(balls_on_surface(side=11), port=port, speed=5, fps=15).start()
+    try:
+        assert view.server.get_host() == "127.0.0.1"
+        page, log = open_view(browser, view)
+        wait_round_above(page, 20)
+        page.wait_for_timeout(1500)  # let the first frames draw
+        assert status(page)["mode"] == "spheres"
+        img = screenshot_rgb(page, clip={"x": 0, "y": 0, "width": 640, "height": 700})  # left of the panel
+        assert coloured_pixels(img) > 5000, "no coloured spheres in the screenshot"
+
+        page.get_by_role("button", name="Pause").click()
+        page.wait_for_timeout(500)
+        r1 = int(status(page)["round"])
+        page.wait_for_timeout(1000)
+        assert int(status(page)["round"]) == r1, "round counter moved while paused"
+        assert status(page)["state"] == "paused"
+
+        page.get_by_role("button", name="Round").click()
+        page.wait_for_timeout(700)
+        assert int(status(page)["round"]) == r1 + 1, "single round did not advance by one"
+
+        page.get_by_role("button", name="Play").click()
+        wait_round_above(page, r1 + 20)
+
+        page.get_by_role("button", name="Reset").click()
+        page.wait_for_timeout(300)
+        assert int(status(page)["round"]) < r1
+
+        assert not log.errors, f"console errors: {log.errors}"
+        assert not log.foreign(), f"requests beyond loopback: {log.foreign()}"
+        page.close()
+    finally:
+        view.close()
+
+
+def one_atom_and_two_anchors() -> Simulation:
+    """Atom 0 at the origin (the middle of the screen), two far atoms to frame it; no forces."""
+    m = Model([[0.0, 0.0, 0.0], [-6.0, 0.0, 0.0], [6.0, 0.0, 0.0]], tau=0.05, groups=[0, 1, 1])
+    return Simulation(World(m), {"ball": np.array([0]), "anchors": np.array([1, 2])})
+
+
+def test_dragging_an_atom_pulls_it_toward_the_pointer(browser):
+    port = free_port()
+    view = LiveView(one_atom_and_two_anchors(), port=port, speed=2, fps=15).start()
+    try:
+        page, log = open_view(browser, view)
+        wait_round_above(page, 5)
+        page.wait_for_timeout(1000)
+        cx, cy = 500, 350
+        # the atom is drawn at the middle of the screen
+        img = screenshot_rgb(page, clip={"x": cx - 20, "y": cy - 20, "width": 40, "height": 40})
+        assert coloured_pixels(img) > 400, "atom 0 not at the middle of the screen"
+        before = view.runner.snapshot().positions[0].copy()
+        page.mouse.move(cx, cy)
+        page.mouse.down()
+        for k in range(1, 21):  # drag right and up, then hold
+            page.mouse.move(cx + 8 * k, cy - 3 * k)
+            page.wait_for_timeout(30)
+        page.wait_for_timeout(1500)
+        page.mouse.up()
+        after = view.runner.snapshot().positions
+        moved = np.linalg.norm(after[0] - before)
+        assert moved > 0.5, f"dragged atom moved only {moved:.3f}"
+        assert np.allclose(after[1:], [[-6, 0, 0], [6, 0, 0]]), "atoms that were not dragged moved"
+        # Chromium's note on viser's client calling preventDefault in a passive touch/wheel
+        # listener during a drag is harmless (the drag works, as measured above); anything else fails.
+        passive = "Unable to preventDefault inside passive event listener invocation."
+        assert not [e for e in log.errors if e != passive], f"console errors: {log.errors}"
+        page.close()
+    finally:
+        view.close()
+
+
+def test_server_shuts_down_cleanly(browser):
+    port = free_port()
+    before = {t.name for t in threading.enumerate()}
+    view = LiveView(one_atom_and_two_anchors(), port=port).start()
+    page, _ = open_view(browser, view)
+    view.close()
+    assert not view.runner._thread.is_alive() and not view._thread.is_alive()
+    time.sleep(0.3)
+    assert nobody_listens(port), "the server still accepts connections after close()"
+    left = {t.name for t in threading.enumerate()} - before
+    assert not [n for n in left if n.startswith("previs")], f"threads left running: {left}"
+    page.close()
