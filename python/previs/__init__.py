@@ -4,8 +4,22 @@ A model is made of identical unit-ball atoms joined by bonds; the user says whic
 and interaction dynamics emerge. :class:`Model` describes it, :class:`World` runs it.
 """
 
-from .errors import ModelError, PrevisError, RunawayError, StabilityError
+from .errors import ModelError, PrevisError, RunawayError, SceneError, SceneFileError, StabilityError
 from .model import Model, World
+from .scene import Component, Scene
+from .simulation import Simulation
 
-__all__ = ["Model", "World", "PrevisError", "ModelError", "StabilityError", "RunawayError"]
+__all__ = [
+    "Model",
+    "World",
+    "Simulation",
+    "Scene",
+    "Component",
+    "PrevisError",
+    "ModelError",
+    "StabilityError",
+    "RunawayError",
+    "SceneError",
+    "SceneFileError",
+]
 __version__ = "0.1.0"

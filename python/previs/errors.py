@@ -32,3 +32,25 @@ class RunawayError(PrevisError, RuntimeError):
 
     round: int
     atoms: list[int]
+
+
+class SceneError(ModelError):
+    """A scene cannot be built: a component, rule or scene-file entry is wrong.
+
+    The message names the component or rule (and, from a file, the file, line and key).
+    """
+
+
+class SceneFileError(SceneError):
+    """A scene file has problems; ``problems`` lists every one as ``(file, line, key, message)``."""
+
+    def __init__(self, problems: list[tuple[str, int | None, str, str]]) -> None:
+        self.problems = list(problems)
+        lines = [_problem_line(*p) for p in self.problems]
+        head = lines[0] if len(lines) == 1 else f"{len(lines)} problems in {self.problems[0][0]}:"
+        super().__init__(head if len(lines) == 1 else "\n  ".join([head, *lines]))
+
+
+def _problem_line(file: str, line: int | None, key: str, message: str) -> str:
+    at = f"{file}:{line}" if line else file
+    return f"{at}: {key}: {message}" if key else f"{at}: {message}"

@@ -1,0 +1,913 @@
+"""Components and scenes: how a designer says what a model is made of.
+
+A :class:`Component` is a named set of atoms (a shape) with its own bond rules and forces: initial
+velocity, damping, gravity, held atoms and the minimum index gap at which its own atoms collide.
+The builders make the shapes of the paper and the ones a designer needs next:
+:func:`string` (with :func:`rod` and :func:`thread`), :func:`plane`, :func:`ring`, :func:`ball`,
+:func:`block` and :func:`points` (any point set).
+
+A :class:`Scene` holds components by name, the collision rules between them (by name), glue
+(bonds between two components), ``tau``, the number of rounds and the record settings.
+:meth:`Scene.build` turns it into a :class:`previs.Model` and the name -> atom-index mapping;
+:meth:`Scene.simulation` into a :class:`previs.Simulation`. Replacing a component by another of
+the same name keeps every rule that names it: that is the paper's "swap a component, nothing else
+changes".
+
+Bond rules (:class:`BondRule`; in index order within the component):
+
+- ``"none"``; ``"all"`` (every atom bound to every other: a rod);
+- ``chain(k)``: atoms up to ``k`` apart in index (a thread is ``chain(1)``; ``cyclic=True`` wraps
+  around, as in a ring);
+- ``within(d)``: atoms closer than ``d`` at round 0 (the paper's ``0 < d < 2``);
+- ``pairs([[i, k], ...])``: an explicit list.
+
+Every rule takes ``desired``: the desired distance of its bonds (one number, or one per pair for
+``pairs``); by default each bond's initial distance.
+
+This module knows nothing of files (see :mod:`previs.scenefile`) or of how rounds are computed.
+Every error is a :class:`previs.SceneError` naming the component or rule.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .errors import ModelError, SceneError
+from .model import Model, World
+from .simulation import Simulation
+
+__all__ = [
+    "BondRule",
+    "Component",
+    "Glue",
+    "Scene",
+    "Built",
+    "BOND_RULES",
+    "SHAPES",
+    "none",
+    "all_pairs",
+    "chain",
+    "within",
+    "pairs",
+    "string",
+    "rod",
+    "thread",
+    "plane",
+    "ring",
+    "ball",
+    "block",
+    "points",
+]
+
+BOND_RULES = ("none", "all", "chain", "within", "pairs")
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+
+
+def _vec(what: str, value: Any, length: int = 3) -> tuple[float, ...]:
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise SceneError(f"{what} must be {length} numbers, got {value!r}") from None
+    if a.shape != (length,) or not np.isfinite(a).all():
+        raise SceneError(f"{what} must be {length} finite numbers, got {value!r}")
+    return tuple(float(x) for x in a)
+
+
+def _num(what: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise SceneError(f"{what} must be a number, got {value!r}")
+    if not math.isfinite(float(value)):
+        raise SceneError(f"{what} must be finite, got {value!r}")
+    return float(value)
+
+
+def _int(what: str, value: Any, least: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise SceneError(f"{what} must be an integer, got {value!r}")
+    if int(value) < least:
+        raise SceneError(f"{what} must be >= {least}, got {value}")
+    return int(value)
+
+
+# --------------------------------------------------------------------------------------------
+# Bond rules
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BondRule:
+    """Which atoms of a component are bound, and at what desired distance.
+
+    ``rule``: one of :data:`BOND_RULES`. ``k``: index reach of ``chain``; ``cyclic``: ``chain``
+    wraps around (index distance ``min(|i-k|, n-|i-k|)``). ``distance``: the open bound of
+    ``within`` (``0 < d < distance`` at round 0). ``pairs``: ``(B, 2)`` local indices of ``pairs``.
+    ``desired``: ``None`` (initial distances), one number, or ``(B,)`` numbers for ``pairs``.
+    """
+
+    rule: str = "none"
+    k: int = 1
+    cyclic: bool = False
+    distance: float = 2.0
+    pairs: tuple[tuple[int, int], ...] = ()
+    desired: float | tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.rule not in BOND_RULES:
+            raise SceneError(f"bond rule {self.rule!r} is not one of {', '.join(BOND_RULES)}")
+
+    def local_pairs(self, pos: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(B, 2)`` int64 local pairs ``i < k`` and ``(B,)`` desired distances (``None`` = initial)."""
+        n = len(pos)
+        if self.rule == "none":
+            p = np.zeros((0, 2), np.int64)
+        elif self.rule == "all":
+            i, k = np.triu_indices(n, 1)
+            p = np.stack([i, k], 1)
+        elif self.rule == "chain":
+            if self.k < 1:
+                raise SceneError(f"{where}: chain reach k must be >= 1, got {self.k}")
+            i, k = np.triu_indices(n, 1)
+            gap = k - i
+            if self.cyclic:
+                gap = np.minimum(gap, n - gap)
+            sel = gap <= self.k
+            p = np.stack([i[sel], k[sel]], 1)
+        elif self.rule == "within":
+            if not self.distance > 0:
+                raise SceneError(f"{where}: within distance must be > 0, got {self.distance}")
+            i, k = np.triu_indices(n, 1)
+            d = np.linalg.norm(pos[k] - pos[i], axis=1)
+            sel = (d > 0) & (d < self.distance)
+            p = np.stack([i[sel], k[sel]], 1)
+        else:
+            p = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
+            bad = (p < 0) | (p >= n)
+            if bad.any():
+                row = int(np.argmax(bad.any(axis=1)))
+                raise SceneError(
+                    f"{where}: pair {row} {p[row].tolist()} names atom {int(p[bad][0])}, "
+                    f"but the component has {n} atoms (0..{n - 1})"
+                )
+            same = p[:, 0] == p[:, 1]
+            if same.any():
+                raise SceneError(
+                    f"{where}: pair {int(np.argmax(same))} binds atom {int(p[same][0, 0])} to itself"
+                )
+        p = p.astype(np.int64).reshape(-1, 2)
+        if self.desired is None:
+            return p, None
+        if np.ndim(self.desired) == 0:
+            return p, np.full(len(p), float(self.desired))
+        r = np.asarray(self.desired, dtype=float)
+        if self.rule != "pairs" or r.shape != (len(p),):
+            raise SceneError(
+                f"{where}: desired must be one number, or one per pair of a 'pairs' rule "
+                f"({len(p)}), got {len(r)} numbers"
+            )
+        return p, r
+
+
+def none() -> BondRule:
+    """No bonds."""
+    return BondRule("none")
+
+
+def all_pairs(desired: float | None = None) -> BondRule:
+    """Every atom bound to every other atom of the component (a rod)."""
+    return BondRule("all", desired=desired)
+
+
+def chain(k: int = 1, *, cyclic: bool = False, desired: float | None = None) -> BondRule:
+    """Atoms up to ``k`` apart in index (``cyclic``: around a ring)."""
+    return BondRule("chain", k=int(k), cyclic=bool(cyclic), desired=desired)
+
+
+def within(distance: float = 2.0, *, desired: float | None = None) -> BondRule:
+    """Atoms ``0 < d < distance`` apart at round 0 (the paper's planes: ``distance = 2``)."""
+    return BondRule("within", distance=float(distance), desired=desired)
+
+
+def pairs(pairs: Any, desired: Any = None) -> BondRule:
+    """An explicit list of local index pairs ``(B, 2)``; ``desired``: one number or ``(B,)``."""
+    p = tuple((int(a), int(b)) for a, b in np.asarray(pairs, dtype=np.int64).reshape(-1, 2).tolist())
+    if desired is not None and np.ndim(desired) > 0:
+        desired = tuple(float(x) for x in np.asarray(desired, dtype=float).ravel())
+    elif desired is not None:
+        desired = float(desired)
+    return BondRule("pairs", pairs=p, desired=desired)
+
+
+def _rules(bonds: Any) -> tuple[BondRule, ...]:
+    """``bonds`` as given by a user: a rule, a rule name, or a list of rules."""
+    if bonds is None:
+        return ()
+    if isinstance(bonds, BondRule):
+        return (bonds,)
+    if isinstance(bonds, str):
+        makers = {"none": none, "all": all_pairs, "chain": chain, "within": within}
+        if bonds not in makers:
+            raise SceneError(f"bond rule {bonds!r} is not one of {', '.join(makers)} (or a BondRule)")
+        return (makers[bonds](),)
+    if isinstance(bonds, Iterable):
+        out: list[BondRule] = []
+        for b in bonds:
+            out.extend(_rules(b))
+        return tuple(out)
+    raise SceneError(f"bonds must be a rule name, a BondRule or a list of them, got {bonds!r}")
+
+
+# --------------------------------------------------------------------------------------------
+# Components
+# --------------------------------------------------------------------------------------------
+
+# The parameters each shape takes, with their defaults (None = required). Kept here so that the
+# scene file format and its docs speak the same keys as the builders.
+SHAPES: dict[str, dict[str, Any]] = {
+    "string": {"n": None, "start": (0.0, 0.0, 0.0), "step": (0.0, 0.25, 0.25)},
+    "plane": {
+        "n": None,
+        "spacing": 1.0,
+        "center": (0.0, 0.0, 0.0),
+        "u": (1.0, 0.0, 0.0),
+        "v": (0.0, 1.0, 0.0),
+        "up": None,
+        "tilt": 0.0,
+        "rise": 0.0,
+    },
+    "ring": {
+        "n": None,
+        "radius": None,
+        "center": (0.0, 0.0, 0.0),
+        "u": (1.0, 0.0, 0.0),
+        "v": (0.0, 1.0, 0.0),
+        "phase": 0.0,
+    },
+    "ball": {"at": (0.0, 0.0, 0.0)},
+    "block": {"n": None, "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
+    "points": {"positions": None},
+}
+
+_DEFAULT_BONDS = {
+    "string": "chain",
+    "plane": "within",
+    "ring": "chain",
+    "ball": "none",
+    "block": "within",
+    "points": "none",
+}
+
+
+def _unit(what: str, v: Sequence[float]) -> np.ndarray:
+    a = np.asarray(v, float)
+    n = float(np.linalg.norm(a))
+    if n == 0:
+        raise SceneError(f"{what} must not be the zero vector")
+    return a / n
+
+
+def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray:
+    """``(n, 3)`` float64 positions of a shape from its parameters."""
+    if shape == "string":
+        n = _int(f"{where}: n", p["n"], 1)
+        start = np.array(_vec(f"{where}: start", p["start"]))
+        step = np.array(_vec(f"{where}: step", p["step"]))
+        return start + np.arange(n)[:, None] * step
+    if shape == "plane":
+        nn = p["n"]
+        if isinstance(nn, (int, np.integer)) and not isinstance(nn, bool):
+            nu = nv = _int(f"{where}: n", nn, 1)
+        else:
+            nu, nv = _pair_int(where, nn)
+        su, sv = _pair_num(f"{where}: spacing", p["spacing"])
+        u = _unit(f"{where}: u", _vec(f"{where}: u", p["u"]))
+        v = _unit(f"{where}: v", _vec(f"{where}: v", p["v"]))
+        if abs(float(u @ v)) > 1e-12:
+            raise SceneError(f"{where}: u and v must be perpendicular, got u.v = {float(u @ v):.3g}")
+        up = np.cross(u, v) if p.get("up") is None else _unit(f"{where}: up", _vec(f"{where}: up", p["up"]))
+        tilt, rise = _num(f"{where}: tilt", p["tilt"]), _num(f"{where}: rise", p["rise"])
+        if tilt and rise:
+            raise SceneError(f"{where}: give tilt (degrees) or rise (per step along u), not both")
+        if tilt:
+            rise = su * math.tan(math.radians(tilt))
+        center = np.array(_vec(f"{where}: center", p["center"]))
+        iu = np.arange(nu) - (nu - 1) / 2
+        iv = np.arange(nv) - (nv - 1) / 2
+        a, b = np.meshgrid(iu, iv)  # index = nu * j + i: u fastest, the paper's 25 y + x
+        step_u = su * u + rise * up
+        return center + a.ravel()[:, None] * step_u + b.ravel()[:, None] * (sv * v)
+    if shape == "ring":
+        n = _int(f"{where}: n", p["n"], 1)
+        r = _num(f"{where}: radius", p["radius"])
+        u = _unit(f"{where}: u", _vec(f"{where}: u", p["u"]))
+        v = _unit(f"{where}: v", _vec(f"{where}: v", p["v"]))
+        center = np.array(_vec(f"{where}: center", p["center"]))
+        th = math.radians(_num(f"{where}: phase", p["phase"])) + np.arange(n) * (2 * math.pi / n)
+        return center + r * (np.cos(th)[:, None] * u + np.sin(th)[:, None] * v)
+    if shape == "ball":
+        return np.array([_vec(f"{where}: at", p["at"])])
+    if shape == "block":
+        nn = p["n"]
+        if isinstance(nn, (int, np.integer)) and not isinstance(nn, bool):
+            nn = (nn, nn, nn)
+        try:
+            nx, ny, nz = (_int(f"{where}: n", x, 1) for x in nn)
+        except (TypeError, ValueError):
+            raise SceneError(f"{where}: n must be an integer or 3 integers, got {p['n']!r}") from None
+        sp = p["spacing"]
+        s = np.array(_vec(f"{where}: spacing", sp) if np.ndim(sp) else (_num(f"{where}: spacing", sp),) * 3)
+        center = np.array(_vec(f"{where}: center", p["center"]))
+        z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+        grid = np.stack([x.ravel(), y.ravel(), z.ravel()], 1).astype(float)  # x fastest
+        return center + (grid - (np.array([nx, ny, nz]) - 1) / 2) * s
+    if shape == "points":
+        try:
+            a = np.asarray(p["positions"], dtype=float)
+        except (TypeError, ValueError):
+            raise SceneError(f"{where}: positions must be a list of [x, y, z]") from None
+        if a.ndim != 2 or a.shape[1] != 3 or len(a) == 0:
+            raise SceneError(f"{where}: positions must be a non-empty list of [x, y, z], got shape {a.shape}")
+        if not np.isfinite(a).all():
+            raise SceneError(f"{where}: positions must be finite")
+        return np.ascontiguousarray(a)
+    raise SceneError(f"{where}: unknown shape {shape!r} (shapes: {', '.join(SHAPES)})")
+
+
+def _pair_int(where: str, v: Any) -> tuple[int, int]:
+    try:
+        a, b = v
+    except (TypeError, ValueError):
+        raise SceneError(f"{where}: n must be an integer or 2 integers, got {v!r}") from None
+    return _int(f"{where}: n", a, 1), _int(f"{where}: n", b, 1)
+
+
+def _pair_num(what: str, v: Any) -> tuple[float, float]:
+    if np.ndim(v) == 0:
+        s = _num(what, v)
+        return s, s
+    a = _vec(what, v, 2)
+    return a[0], a[1]
+
+
+def _rotation(axis: Sequence[float], degrees: float) -> np.ndarray:
+    """(3, 3) rotation by ``degrees`` about ``axis`` (right hand)."""
+    k = _unit("rotate axis", axis)
+    t = math.radians(degrees)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(t) * K + (1 - math.cos(t)) * (K @ K)
+
+
+@dataclass
+class Component:
+    """A named set of atoms with its bond rules and forces.
+
+    ``shape`` and ``params`` say where its atoms are (see :data:`SHAPES`); ``rotate`` =
+    ``(axis (3,), degrees)`` turns the shape about its centroid, then ``offset`` (3,) moves it.
+
+    Forces and rules, all per component: ``bonds`` (rules, their union), ``velocity`` ((3,) for
+    every atom or (n, 3)), ``damping`` (m in [0, 1], one or (n,)), ``gravity`` ((3,) impulse per
+    round on every atom), ``held`` (True: every atom; or local indices), ``self_collide`` (atoms of
+    this component collide iff their indices differ by at least this gap; None: never).
+    """
+
+    name: str
+    shape: str
+    params: dict[str, Any]
+    bonds: tuple[BondRule, ...] = ()
+    velocity: Any = (0.0, 0.0, 0.0)
+    damping: Any = 0.0
+    gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    held: bool | tuple[int, ...] = False
+    self_collide: int | None = None
+    rotate: tuple[tuple[float, float, float], float] | None = None
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not _NAME.match(self.name):
+            raise SceneError(
+                f"component name {self.name!r} must start with a letter or _ and hold only letters, "
+                "digits, _ and -"
+            )
+        where = f"component {self.name!r}"
+        if self.shape not in SHAPES:
+            raise SceneError(f"{where}: unknown shape {self.shape!r} (shapes: {', '.join(SHAPES)})")
+        unknown = set(self.params) - set(SHAPES[self.shape])
+        if unknown:
+            raise SceneError(f"{where}: shape {self.shape!r} takes no parameter {sorted(unknown)[0]!r}")
+        full = dict(SHAPES[self.shape])
+        full.update(self.params)
+        missing = [k for k, v in full.items() if v is None and k != "up"]
+        if missing:
+            raise SceneError(f"{where}: shape {self.shape!r} needs {missing[0]!r}")
+        self.params = full
+        self.bonds = _rules(self.bonds)
+        self.gravity = _vec(f"{where}: gravity", self.gravity)
+        self.offset = _vec(f"{where}: offset", self.offset)
+        if self.rotate is not None:
+            try:
+                axis, deg = self.rotate
+            except (TypeError, ValueError):
+                raise SceneError(f"{where}: rotate must be (axis, degrees), got {self.rotate!r}") from None
+            self.rotate = (_vec(f"{where}: rotate axis", axis), _num(f"{where}: rotate degrees", deg))
+            _unit(f"{where}: rotate axis", self.rotate[0])
+        if self.self_collide is not None:
+            self.self_collide = _int(f"{where}: self_collide", self.self_collide, 1)
+        if not isinstance(self.held, bool):
+            self.held = tuple(_int(f"{where}: held atom", i) for i in np.asarray(self.held).ravel().tolist())
+        self._pos: np.ndarray | None = None
+
+    @property
+    def where(self) -> str:
+        return f"component {self.name!r}"
+
+    def positions(self) -> np.ndarray:
+        """``(n, 3)`` float64 positions of its atoms at round 0 (a copy)."""
+        if self._pos is None:
+            p = _shape_positions(self.shape, self.params, self.where)
+            if self.rotate is not None:
+                c = p.mean(axis=0)
+                p = c + (p - c) @ _rotation(*self.rotate).T
+            self._pos = p + np.asarray(self.offset)
+        return self._pos.copy()
+
+    @property
+    def n(self) -> int:
+        """Number of atoms."""
+        return len(self.positions())
+
+    def local_bonds(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """Union of its bond rules: ``(B, 2)`` local pairs ``i < k`` and ``(B,)`` desired distances
+        (NaN where the initial distance applies), or None when every bond uses its initial distance.
+        A pair named by two rules is kept once, with the first rule's desired distance."""
+        pos = self.positions()
+        ps, rs, any_r = [], [], False
+        for j, rule in enumerate(self.bonds):
+            p, r = rule.local_pairs(pos, f"{self.where} bond rule {j} ({rule.rule})")
+            p = np.sort(p, axis=1)
+            ps.append(p)
+            any_r |= r is not None
+            rs.append(np.full(len(p), np.nan) if r is None else r)
+        if not ps:
+            return np.zeros((0, 2), np.int64), None
+        p = np.vstack(ps)
+        r = np.concatenate(rs)
+        _, first = np.unique(p[:, 0] * (len(pos) + 1) + p[:, 1], return_index=True)
+        first.sort()
+        return p[first], (r[first] if any_r else None)
+
+    def copy(self, **changes: Any) -> Component:
+        """A copy with some fields changed (``name=``, ``velocity=``, ...)."""
+        c = copy.copy(self)
+        c.params = dict(self.params)
+        for k, v in changes.items():
+            if not hasattr(c, k) or k.startswith("_"):
+                raise SceneError(f"{self.where}: no field {k!r} to change")
+            setattr(c, k, v)
+        c.__post_init__()
+        return c
+
+
+def _component(
+    name: str,
+    shape: str,
+    params: dict[str, Any],
+    bonds: Any,
+    **kw: Any,
+) -> Component:
+    if bonds is None:
+        bonds = _DEFAULT_BONDS[shape]
+    return Component(name, shape, params, bonds=bonds, **kw)
+
+
+def string(name: str, n: int, start: Any = (0, 0, 0), step: Any = (0, 0.25, 0.25), *, bonds: Any = "chain",
+           **kw: Any) -> Component:  # fmt: skip
+    """A string of ``n`` atoms: atom i at ``start + i * step`` (the paper's strings: 70 atoms,
+    step (0, 0.25, 0.25), so five neighbours overlap). ``bonds``: ``"all"`` makes a rod,
+    ``"chain"`` (``chain(1)``) a thread. Other keywords: see :class:`Component`."""
+    return _component(name, "string", {"n": n, "start": start, "step": step}, bonds, **kw)
+
+
+def rod(name: str, n: int, start: Any = (0, 0, 0), step: Any = (0, 0.25, 0.25), **kw: Any) -> Component:
+    """A rigid string: every atom bound to every other (the paper's rod)."""
+    return string(name, n, start, step, bonds="all", **kw)
+
+
+def thread(name: str, n: int, start: Any = (0, 0, 0), step: Any = (0, 0.25, 0.25), **kw: Any) -> Component:
+    """A limp string: each atom bound to its index neighbours (the paper's thread)."""
+    return string(name, n, start, step, bonds="chain", **kw)
+
+
+def plane(
+    name: str,
+    n: int | tuple[int, int],
+    spacing: float | tuple[float, float] = 1.0,
+    center: Any = (0, 0, 0),
+    *,
+    u: Any = (1, 0, 0),
+    v: Any = (0, 1, 0),
+    up: Any = None,
+    tilt: float = 0.0,
+    rise: float = 0.0,
+    bonds: Any = "within",
+    **kw: Any,
+) -> Component:
+    """A grid of ``nu x nv`` atoms centred on ``center``, atom ``(i, j)`` at index ``nu * j + i``.
+
+    Rows run along the unit vector ``u`` with step ``spacing[0]`` and columns along ``v`` (which
+    must be perpendicular to u) with step ``spacing[1]``. The plane tilts about ``v``: each step along
+    u rises ``rise`` along ``up`` (default ``u x v``), or give ``tilt`` in degrees (rise = spacing
+    x tan(tilt)). Default bonds: ``within(2)``, the paper's elastic surface.
+    """
+    params = {
+        "n": n,
+        "spacing": spacing,
+        "center": center,
+        "u": u,
+        "v": v,
+        "up": up,
+        "tilt": tilt,
+        "rise": rise,
+    }
+    return _component(name, "plane", params, bonds, **kw)
+
+
+def ring(name: str, n: int, radius: float, center: Any = (0, 0, 0), *, u: Any = (1, 0, 0), v: Any = (0, 1, 0),
+         phase: float = 0.0, bonds: Any = None, **kw: Any) -> Component:  # fmt: skip
+    """``n`` atoms on a circle: atom i at ``center + radius (cos t u + sin t v)``,
+    ``t = phase + 2 pi i / n`` (phase in degrees). Default bonds: ``chain(1, cyclic=True)``; the
+    paper's inelastic ring is ``chain(9, cyclic=True)``, its elastic ring ``chain(4, cyclic=True)``."""
+    if bonds is None:
+        bonds = chain(1, cyclic=True)
+    params = {"n": n, "radius": radius, "center": center, "u": u, "v": v, "phase": phase}
+    return _component(name, "ring", params, bonds, **kw)
+
+
+def ball(name: str, at: Any = (0, 0, 0), **kw: Any) -> Component:
+    """A single atom at ``at`` (the paper's balls)."""
+    kw.setdefault("bonds", "none")
+    return _component(name, "ball", {"at": at}, kw.pop("bonds"), **kw)
+
+
+def block(name: str, n: int | tuple[int, int, int], spacing: float | tuple[float, float, float] = 1.0,
+          center: Any = (0, 0, 0), *, bonds: Any = "within", **kw: Any) -> Component:  # fmt: skip
+    """A 3-D lattice of ``nx x ny x nz`` atoms centred on ``center``, index ``(z ny + y) nx + x``.
+    Default bonds: ``within(2)`` (with spacing 1: the 26 nearest neighbours)."""
+    return _component(name, "block", {"n": n, "spacing": spacing, "center": center}, bonds, **kw)
+
+
+def points(name: str, positions: Any, *, bonds: Any = "none", **kw: Any) -> Component:
+    """Any point set: ``positions`` (n, 3), in the order given."""
+    a = np.asarray(positions, dtype=float)
+    return _component(name, "points", {"positions": a.tolist() if a.ndim == 2 else positions}, bonds, **kw)
+
+
+# --------------------------------------------------------------------------------------------
+# Scenes
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Glue:
+    """Bonds between two components ``a`` and ``b``: explicit ``pairs`` ``(B, 2)`` of (atom of a,
+    atom of b), or every pair closer than ``within`` at round 0. ``desired``: None (initial
+    distances), one number, or one per pair."""
+
+    a: str
+    b: str
+    pairs: tuple[tuple[int, int], ...] = ()
+    within: float | None = None
+    desired: float | tuple[float, ...] | None = None
+
+    @property
+    def where(self) -> str:
+        return f"glue {self.a!r}-{self.b!r}"
+
+
+@dataclass
+class Built:
+    """What :meth:`Scene.build` returns: the model and the names of its atoms.
+
+    ``names`` maps each component's name to its atoms' indices ``(k,)`` int64 (contiguous, in the
+    order the components were added). Unpacks as ``model, names = scene.build()``.
+    """
+
+    model: Model
+    names: dict[str, np.ndarray]
+
+    def __iter__(self):
+        return iter((self.model, self.names))
+
+    def component_of(self, atom: int) -> tuple[str, int]:
+        """``(component name, local index)`` of a global atom index."""
+        for name, idx in self.names.items():
+            if len(idx) and idx[0] <= atom <= idx[-1]:
+                return name, int(atom - idx[0])
+        raise SceneError(f"atom {atom} is in no component")
+
+
+@dataclass
+class Scene:
+    """Named components, the rules between them, ``tau`` and how long to run.
+
+    ``record_every``: rounds between trajectory frames (``previs run``). ``extras``: tables of a
+    scene file that other parts of previs own (for example ``controller``), kept as given.
+    """
+
+    tau: float = 0.01
+    rounds: int = 1000
+    name: str = ""
+    description: str = ""
+    record_every: int = 10
+    components: dict[str, Component] = field(default_factory=dict)
+    collisions: list[tuple[str, str]] = field(default_factory=list)
+    glue_rules: list[Glue] = field(default_factory=list)
+    check_stability: bool = True
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    # ---- editing ---------------------------------------------------------------------------
+
+    def add(self, *components: Component) -> Scene:
+        """Add components (names must be new). Returns the scene, for chaining."""
+        for c in components:
+            if not isinstance(c, Component):
+                raise SceneError(f"add takes components, got {type(c).__name__}")
+            if c.name in self.components:
+                raise SceneError(f"component {c.name!r} is already in the scene; use replace() to swap it")
+            self.components[c.name] = c
+        return self
+
+    def replace(self, component: Component) -> Scene:
+        """Put ``component`` in the place of the one of the same name; every rule naming it stays."""
+        if component.name not in self.components:
+            known = ", ".join(self.components) or "none"
+            raise SceneError(f"no component named {component.name!r} to replace (components: {known})")
+        self.components[component.name] = component
+        return self
+
+    def remove(self, name: str) -> Scene:
+        """Remove a component and every rule that names it."""
+        self._need(name, "remove")
+        del self.components[name]
+        self.collisions = [p for p in self.collisions if name not in p]
+        self.glue_rules = [g for g in self.glue_rules if name not in (g.a, g.b)]
+        return self
+
+    def __getitem__(self, name: str) -> Component:
+        self._need(name, "look up")
+        return self.components[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.components
+
+    def collide(self, a: str, b: str | None = None) -> Scene:
+        """Atoms of ``a`` may collide with atoms of ``b``; ``collide(a)`` or ``collide(a, a)``: all
+        atoms of ``a`` with each other (a component's ``self_collide`` gap is the finer rule)."""
+        b = a if b is None else b
+        for x in (a, b):
+            if not isinstance(x, str):
+                raise SceneError(f"collide takes component names, got {x!r}")
+        pair = (a, b)
+        if pair not in self.collisions and pair[::-1] not in self.collisions:
+            self.collisions.append(pair)
+        return self
+
+    def collide_all(self) -> Scene:
+        """Every pair of distinct components may collide."""
+        names = list(self.components)
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                self.collide(a, b)
+        return self
+
+    def glue(
+        self, a: str, b: str, pairs: Any = None, *, within: float | None = None, desired: Any = None
+    ) -> Scene:
+        """Bind atoms of ``a`` to atoms of ``b``: ``pairs`` ``(B, 2)`` of (local atom of a, local
+        atom of b), or every pair closer than ``within`` at round 0."""
+        if (pairs is None) == (within is None):
+            raise SceneError(f"glue {a!r}-{b!r} needs pairs or within, exactly one of them")
+        p: tuple[tuple[int, int], ...] = ()
+        if pairs is not None:
+            try:
+                arr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+            except (TypeError, ValueError):
+                raise SceneError(f"glue {a!r}-{b!r}: pairs must be a list of [i, k]") from None
+            p = tuple((int(x), int(y)) for x, y in arr.tolist())
+        if desired is not None:
+            desired = float(desired) if np.ndim(desired) == 0 else tuple(float(x) for x in np.ravel(desired))
+        self.glue_rules.append(Glue(a, b, p, None if within is None else float(within), desired))
+        return self
+
+    def _need(self, name: str, what: str) -> None:
+        if name not in self.components:
+            known = ", ".join(self.components) or "none"
+            raise SceneError(f"{what}: no component named {name!r} (components: {known})")
+
+    # ---- building --------------------------------------------------------------------------
+
+    def problems(self) -> list[tuple[str, str]]:
+        """Rule-level problems found without building: ``[(where, message)]``."""
+        out = []
+        if not self.components:
+            out.append(("scene", "the scene has no components"))
+        for a, b in self.collisions:
+            for x in (a, b):
+                if x not in self.components:
+                    known = ", ".join(self.components) or "none"
+                    out.append((f"collide {a!r}-{b!r}", f"no component named {x!r} (components: {known})"))
+        for g in self.glue_rules:
+            for x in (g.a, g.b):
+                if x not in self.components:
+                    known = ", ".join(self.components) or "none"
+                    out.append((g.where, f"no component named {x!r} (components: {known})"))
+        return out
+
+    def build(self, *, check_stability: bool | None = None) -> Built:
+        """The :class:`previs.Model` of this scene and the name -> atom-indices mapping.
+
+        Raises :class:`SceneError` naming the component or rule, or the engine's
+        :class:`ModelError` / :class:`StabilityError` with its atoms named by component.
+        """
+        probs = self.problems()
+        if probs:
+            where, msg = probs[0]
+            raise SceneError(f"{where}: {msg}")
+        tau = _num("tau", self.tau)
+        names: dict[str, np.ndarray] = {}
+        pos, vel, damping, gravity, held, groups = [], [], [], [], [], []
+        bonds, desired = [], []
+        gaps: dict[int, int] = {}
+        start = 0
+        for g, c in enumerate(self.components.values()):
+            p = c.positions()
+            n = len(p)
+            names[c.name] = np.arange(start, start + n, dtype=np.int64)
+            pos.append(p)
+            vel.append(_per_atom_vec(f"{c.where}: velocity", c.velocity, n))
+            damping.append(_per_atom_num(f"{c.where}: damping", c.damping, n))
+            gravity.append(np.tile(np.asarray(c.gravity, float), (n, 1)))
+            h = np.zeros(n, bool)
+            if c.held is True:
+                h[:] = True
+            elif c.held:
+                idx = np.asarray(c.held, np.int64)
+                if (idx >= n).any():
+                    raise SceneError(
+                        f"{c.where}: held names atom {int(idx[idx >= n][0])}, "
+                        f"but it has {n} atoms (0..{n - 1})"
+                    )
+                h[idx] = True
+            held.append(h)
+            groups.append(np.full(n, g, np.int64))
+            b, r = c.local_bonds()
+            bonds.append(b + start)
+            desired.append(np.full(len(b), np.nan) if r is None else r)
+            if c.self_collide is not None:
+                gaps[g] = c.self_collide
+            start += n
+        index = {name: g for g, name in enumerate(self.components)}
+        allp = np.vstack(pos)
+        for gl in self.glue_rules:
+            b, r = self._glue_pairs(gl, names, allp)
+            bonds.append(b)
+            desired.append(r)
+        collide = []
+        for a, b in self.collisions:
+            ga, gb = index[a], index[b]
+            if ga == gb:
+                if ga in gaps:
+                    raise SceneError(
+                        f"component {a!r} has self_collide = {gaps[ga]} and a collide rule naming it twice; "
+                        "give one of them"
+                    )
+                gaps[ga] = 1
+            else:
+                collide.append((ga, gb))
+        b = np.vstack(bonds) if bonds else np.zeros((0, 2), np.int64)
+        r = np.concatenate(desired) if desired else np.zeros(0)
+        if len(b):
+            nan = np.isnan(r)
+            if nan.any():
+                d = np.linalg.norm(allp[b[nan, 1]] - allp[b[nan, 0]], axis=1)
+                r = r.copy()
+                r[nan] = d
+        stab = self.check_stability if check_stability is None else check_stability
+        built_names = names
+        try:
+            model = Model(
+                allp,
+                tau=tau,
+                velocities=np.vstack(vel),
+                bonds=b,
+                desired=r,
+                groups=np.concatenate(groups),
+                n_groups=len(self.components),
+                collide=collide,
+                self_collide=gaps,
+                damping=np.concatenate(damping),
+                gravity=np.vstack(gravity),
+                held=np.concatenate(held),
+                check_stability=bool(stab),
+            )
+        except ModelError as e:
+            raise _name_atoms(e, built_names, list(self.components)) from None
+        return Built(model, names)
+
+    def _glue_pairs(
+        self, gl: Glue, names: Mapping[str, np.ndarray], pos: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        ia, ib = names[gl.a], names[gl.b]
+        if gl.within is not None:
+            d = np.linalg.norm(pos[ia][:, None] - pos[ib][None], axis=2)
+            i, k = np.nonzero((d > 0) & (d < gl.within))
+            if gl.a == gl.b:
+                sel = i < k
+                i, k = i[sel], k[sel]
+            p = np.stack([i, k], 1)
+        else:
+            p = np.asarray(gl.pairs, np.int64).reshape(-1, 2)
+            for col, (name, idx) in enumerate(((gl.a, ia), (gl.b, ib))):
+                bad = (p[:, col] < 0) | (p[:, col] >= len(idx))
+                if bad.any():
+                    row = int(np.argmax(bad))
+                    raise SceneError(
+                        f"{gl.where}: pair {row} names atom {int(p[row, col])} of {name!r}, "
+                        f"which has {len(idx)} atoms (0..{len(idx) - 1})"
+                    )
+        g = np.stack([ia[p[:, 0]], ib[p[:, 1]]], 1) if len(p) else np.zeros((0, 2), np.int64)
+        g = np.sort(g, axis=1)
+        if gl.desired is None:
+            r = np.full(len(g), np.nan)
+        elif np.ndim(gl.desired) == 0:
+            r = np.full(len(g), float(gl.desired))
+        else:
+            r = np.asarray(gl.desired, float)
+            if r.shape != (len(g),):
+                raise SceneError(f"{gl.where}: desired has {len(r)} numbers for {len(g)} pairs")
+        return g, r
+
+    def simulation(self, threads: int | None = None) -> Simulation:
+        """A :class:`previs.Simulation` of this scene at round 0, its component names set."""
+        built = self.build()
+        return Simulation(World(built.model, threads=threads), built.names)
+
+    def __repr__(self) -> str:
+        comps = ", ".join(f"{n}:{c.shape}" for n, c in self.components.items())
+        return f"Scene({self.name or 'unnamed'}: {comps}; tau={self.tau}, rounds={self.rounds})"
+
+
+def _per_atom_vec(what: str, value: Any, n: int) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.shape == (3,):
+        return np.tile(a, (n, 1))
+    if a.shape == (n, 3):
+        return a.copy()
+    raise SceneError(f"{what} must be [x, y, z] or one [x, y, z] per atom ({n}), got shape {a.shape}")
+
+
+def _per_atom_num(what: str, value: Any, n: int) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        return np.full(n, float(a))
+    if a.shape == (n,):
+        return a.copy()
+    raise SceneError(f"{what} must be a number or one per atom ({n}), got shape {a.shape}")
+
+
+_ATOM = re.compile(r"\batoms? (\d+)(?: and (\d+))?")
+_COMPONENT = re.compile(r"\bcomponent (\d+)\b")
+
+
+def _name_atoms(e: ModelError, names: Mapping[str, np.ndarray], order: list[str]) -> ModelError:
+    """The engine's error with each global atom index and component index given its name."""
+    starts = [(int(idx[0]), name) for name, idx in names.items() if len(idx)]
+
+    def atom(i: int) -> str:
+        for s, name in reversed(starts):
+            if i >= s:
+                return f"{i} ({name!r} atom {i - s})"
+        return str(i)
+
+    def sub_atoms(m: re.Match) -> str:
+        word = m.group(0).split()[0]
+        out = f"{word} {atom(int(m.group(1)))}"
+        if m.group(2):
+            out += f" and {atom(int(m.group(2)))}"
+        return out
+
+    def sub_comp(m: re.Match) -> str:
+        g = int(m.group(1))
+        return f"component {order[g]!r}" if g < len(order) else m.group(0)
+
+    msg = _ATOM.sub(sub_atoms, str(e))
+    msg = _COMPONENT.sub(sub_comp, msg)
+    new = type(e)(msg)
+    for k, v in vars(e).items():
+        setattr(new, k, v)
+    return new

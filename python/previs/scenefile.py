@@ -1,0 +1,796 @@
+"""Scene files: a TOML format that says everything the builders of :mod:`previs.scene` can.
+
+``load(path) -> Scene``, ``loads(text) -> Scene``, ``save(scene, path)``, ``dumps(scene) -> str``.
+The format is described, key by key with examples, in ``docs/scene-format.md``.
+
+Loading checks the whole file and reports every problem at once, each with the file, line and key:
+unknown keys (with the nearest valid key suggested), wrong types, missing values, rules naming
+components that do not exist, and the engine's own model errors (with atoms named by component).
+They come together in one :class:`previs.SceneFileError` (``.problems``).
+
+Tables owned by other parts of previs (for example ``[[controller]]``) plug in with
+:func:`register_table`; until one is registered, such a table is an unknown key.
+
+A scene saved with :func:`save` loads back to an identical model.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import math
+import re
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+from . import scene as S
+from .errors import ModelError, SceneError, SceneFileError
+
+__all__ = ["load", "loads", "save", "dumps", "register_table", "TOP_KEYS", "COMPONENT_KEYS"]
+
+# ------------------------------------------------------------------------------------------
+# The schema: every key, what it must be, whether it is required.
+# ------------------------------------------------------------------------------------------
+
+
+class _Bad(Exception):
+    """A value of the wrong type or range; the message says what it must be."""
+
+
+def _is_num(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def t_str(x: Any) -> str:
+    if not isinstance(x, str):
+        raise _Bad(f"must be a string, got {_show(x)}")
+    return x
+
+
+def t_bool(x: Any) -> bool:
+    if not isinstance(x, bool):
+        raise _Bad(f"must be true or false, got {_show(x)}")
+    return x
+
+
+def t_num(x: Any) -> float:
+    if not _is_num(x):
+        raise _Bad(f"must be a number, got {_show(x)}")
+    if not math.isfinite(x):
+        raise _Bad(f"must be finite, got {x}")
+    return float(x)
+
+
+def t_pos(x: Any) -> float:
+    v = t_num(x)
+    if v <= 0:
+        raise _Bad(f"must be > 0, got {x}")
+    return v
+
+
+def t_int(least: int) -> Callable[[Any], int]:
+    def check(x: Any) -> int:
+        if isinstance(x, bool) or not isinstance(x, int):
+            raise _Bad(f"must be an integer, got {_show(x)}")
+        if x < least:
+            raise _Bad(f"must be >= {least}, got {x}")
+        return x
+
+    return check
+
+
+def t_vec(n: int) -> Callable[[Any], list[float]]:
+    def check(x: Any) -> list[float]:
+        if not isinstance(x, list) or len(x) != n or not all(_is_num(v) for v in x):
+            raise _Bad(f"must be a list of {n} numbers, got {_show(x)}")
+        return [float(v) for v in x]
+
+    return check
+
+
+def t_vecs(x: Any) -> list[list[float]]:
+    if (
+        not isinstance(x, list)
+        or not x
+        or not all(isinstance(r, list) and len(r) == 3 and all(_is_num(v) for v in r) for r in x)
+    ):
+        raise _Bad(f"must be a non-empty list of [x, y, z], got {_show(x)}")
+    return x
+
+
+def t_num_or_vec(n: int) -> Callable[[Any], Any]:
+    def check(x: Any) -> Any:
+        if _is_num(x):
+            return t_num(x)
+        try:
+            return t_vec(n)(x)
+        except _Bad:
+            raise _Bad(f"must be a number or a list of {n} numbers, got {_show(x)}") from None
+
+    return check
+
+
+def t_int_or_ints(n: int) -> Callable[[Any], Any]:
+    def check(x: Any) -> Any:
+        if isinstance(x, int) and not isinstance(x, bool):
+            return t_int(1)(x)
+        if (
+            isinstance(x, list)
+            and len(x) == n
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in x)
+        ):
+            return [t_int(1)(v) for v in x]
+        raise _Bad(f"must be an integer or a list of {n} integers, got {_show(x)}")
+
+    return check
+
+
+def t_pairs(x: Any) -> list[list[int]]:
+    ok = isinstance(x, list) and all(
+        isinstance(p, list)
+        and len(p) == 2
+        and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in p)
+        for p in x
+    )
+    if not ok:
+        raise _Bad(f"must be a list of [i, k] pairs of atom indices >= 0, got {_show(x)}")
+    return x
+
+
+def t_desired(x: Any) -> Any:
+    if _is_num(x):
+        v = t_num(x)
+        if v < 0:
+            raise _Bad(f"must be >= 0, got {x}")
+        return v
+    if isinstance(x, list) and all(_is_num(v) and v >= 0 for v in x):
+        return [float(v) for v in x]
+    raise _Bad(f"must be a number >= 0 or a list of them (one per pair), got {_show(x)}")
+
+
+def t_velocity(x: Any) -> Any:
+    if isinstance(x, list) and x and isinstance(x[0], list):
+        return t_vecs(x)
+    try:
+        return t_vec(3)(x)
+    except _Bad:
+        raise _Bad(f"must be [vx, vy, vz] or one [vx, vy, vz] per atom, got {_show(x)}") from None
+
+
+def t_damping(x: Any) -> Any:
+    if isinstance(x, list):
+        if not all(_is_num(v) and 0 <= v <= 1 for v in x):
+            raise _Bad("must be a number in [0, 1] or a list of them (one per atom)")
+        return [float(v) for v in x]
+    v = t_num(x)
+    if not 0 <= v <= 1:
+        raise _Bad(f"must be in [0, 1], got {x}")
+    return v
+
+
+def t_held(x: Any) -> Any:
+    if isinstance(x, bool):
+        return x
+    if isinstance(x, list) and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in x):
+        return x
+    raise _Bad(f"must be true, false or a list of atom indices, got {_show(x)}")
+
+
+def t_names(x: Any) -> list[str]:
+    if not isinstance(x, list) or len(x) != 2 or not all(isinstance(v, str) for v in x):
+        raise _Bad(f'must be a pair of component names, like ["a", "b"], got {_show(x)}')
+    return x
+
+
+def _show(x: Any) -> str:
+    kind = {
+        bool: "a boolean",
+        str: "a string",
+        int: "an integer",
+        float: "a number",
+        list: "a list",
+        dict: "a table",
+    }
+    s = repr(x) if not isinstance(x, (list, dict)) else json.dumps(x, default=str)
+    if len(s) > 40:
+        s = s[:37] + "..."
+    return f"{kind.get(type(x), type(x).__name__)} ({s})" if type(x) in kind else s
+
+
+@dataclass(frozen=True)
+class Key:
+    check: Callable[[Any], Any]
+    required: bool = False
+    doc: str = ""
+
+
+TOP_KEYS: dict[str, Key] = {
+    "name": Key(t_str, doc="a short name for the scene"),
+    "description": Key(t_str, doc="what the scene shows"),
+    "tau": Key(t_pos, True, doc="the time step, > 0"),
+    "rounds": Key(t_int(0), doc="rounds that `previs run` computes (default 1000)"),
+    "check_stability": Key(t_bool, doc="refuse a tau too large for the bonds (default true)"),
+    "record": Key(lambda x: x, doc="table: trajectory settings"),
+    "component": Key(lambda x: x, True, doc="array of tables: the components"),
+    "collide": Key(lambda x: x, doc="list of component-name pairs that may collide"),
+    "glue": Key(lambda x: x, doc="array of tables: bonds between components"),
+}
+RECORD_KEYS: dict[str, Key] = {"every": Key(t_int(1), doc="rounds between frames (default 10)")}
+COMMON_KEYS: dict[str, Key] = {
+    "name": Key(t_str, True),
+    "shape": Key(t_str, True),
+    "bonds": Key(lambda x: x),
+    "velocity": Key(t_velocity),
+    "damping": Key(t_damping),
+    "gravity": Key(t_vec(3)),
+    "held": Key(t_held),
+    "self_collide": Key(t_int(1)),
+    "rotate": Key(lambda x: x),
+    "offset": Key(t_vec(3)),
+}
+SHAPE_KEYS: dict[str, dict[str, Key]] = {
+    "string": {"n": Key(t_int(1), True), "start": Key(t_vec(3)), "step": Key(t_vec(3))},
+    "plane": {
+        "n": Key(t_int_or_ints(2), True),
+        "spacing": Key(t_num_or_vec(2)),
+        "center": Key(t_vec(3)),
+        "u": Key(t_vec(3)),
+        "v": Key(t_vec(3)),
+        "up": Key(t_vec(3)),
+        "tilt": Key(t_num),
+        "rise": Key(t_num),
+    },
+    "ring": {
+        "n": Key(t_int(1), True),
+        "radius": Key(t_pos, True),
+        "center": Key(t_vec(3)),
+        "u": Key(t_vec(3)),
+        "v": Key(t_vec(3)),
+        "phase": Key(t_num),
+    },
+    "ball": {"at": Key(t_vec(3), True)},
+    "block": {"n": Key(t_int_or_ints(3), True), "spacing": Key(t_num_or_vec(3)), "center": Key(t_vec(3))},
+    "points": {"positions": Key(t_vecs, True)},
+}
+COMPONENT_KEYS = {**COMMON_KEYS, **{k: v for keys in SHAPE_KEYS.values() for k, v in keys.items()}}
+BOND_KEYS: dict[str, dict[str, Key]] = {
+    "none": {},
+    "all": {},
+    "chain": {"k": Key(t_int(1)), "cyclic": Key(t_bool)},
+    "within": {"distance": Key(t_pos)},
+    "pairs": {"pairs": Key(t_pairs, True)},
+}
+ROTATE_KEYS = {"axis": Key(t_vec(3), True), "degrees": Key(t_num, True)}
+GLUE_KEYS = {
+    "between": Key(t_names, True),
+    "pairs": Key(t_pairs),
+    "within": Key(t_pos),
+    "desired": Key(t_desired),
+}
+
+# Tables that other modules own: name -> (load(value, problem) -> object, dump(object) -> value).
+_TABLES: dict[str, tuple[Callable[..., Any], Callable[[Any], Any]]] = {}
+
+
+def register_table(name: str, load: Callable[..., Any], dump: Callable[[Any], Any]) -> None:
+    """Let a top-level table (``[[controller]]``, ...) be read by another module.
+
+    ``load(value, problem)`` gets the table's parsed value and ``problem(path, message)`` to report
+    a problem at a key path inside it (a tuple such as ``(0, "module")``); what it returns goes to
+    ``scene.extras[name]``. ``dump(obj)`` turns it back into TOML data when the scene is saved.
+    """
+    _TABLES[name] = (load, dump)
+
+
+# ------------------------------------------------------------------------------------------
+# Where keys are: tomllib gives no line numbers, so scan the text.
+# ------------------------------------------------------------------------------------------
+
+_BARE = r"[A-Za-z0-9_\-]+|\"(?:[^\"\\]|\\.)*\"|'[^']*'"
+_KEY = re.compile(rf"^\s*((?:{_BARE})(?:\s*\.\s*(?:{_BARE}))*)\s*=")
+_HEADER = re.compile(rf"^\s*(\[\[?)\s*((?:{_BARE})(?:\s*\.\s*(?:{_BARE}))*)\s*\]\]?")
+
+
+def _parts(dotted: str) -> tuple[str, ...]:
+    out = []
+    for m in re.finditer(_BARE, dotted):
+        s = m.group(0)
+        out.append(json.loads(s) if s.startswith('"') else s.strip("'"))
+    return tuple(out)
+
+
+def locate(text: str) -> dict[tuple, int]:
+    """Line (1-based) of every table header and key: ``("tau",)``, ``("component", 2)``,
+    ``("component", 2, "bonds")``. Keys inside inline tables or on continuation lines are not
+    listed (a lookup falls back to the longest listed prefix)."""
+    lines: dict[tuple, int] = {}
+    count: dict[tuple, int] = {}
+    table: tuple = ()
+    depth = 0
+    ml: str | None = None  # the closing quotes of an open multi-line string
+    for no, line in enumerate(text.splitlines(), 1):
+        rest = line
+        if ml is None and depth == 0:
+            h = _HEADER.match(line)
+            k = _KEY.match(line)
+            if h and not k:
+                path = _parts(h.group(2))
+                if h.group(1) == "[[":
+                    i = count.get(path, 0)
+                    count[path] = i + 1
+                    table = (*path, i)
+                else:
+                    table = path
+                lines.setdefault(table, no)
+                continue
+            if k:
+                lines.setdefault((*table, *_parts(k.group(1))), no)
+                rest = line[k.end() :]
+        depth, ml = _scan(rest, depth, ml)
+    return lines
+
+
+def _scan(s: str, depth: int, ml: str | None) -> tuple[int, str | None]:
+    """Bracket depth and open multi-line string after scanning ``s``."""
+    i = 0
+    while i < len(s):
+        if ml is not None:
+            j = s.find(ml, i)
+            if j < 0:
+                return depth, ml
+            i, ml = j + 3, None
+            continue
+        c = s[i]
+        if c == "#":
+            break
+        if s.startswith('"""', i) or s.startswith("'''", i):
+            ml = s[i : i + 3]
+            i += 3
+        elif c == '"':
+            i += 1
+            while i < len(s) and s[i] != '"':
+                i += 2 if s[i] == "\\" else 1
+            i += 1
+        elif c == "'":
+            j = s.find("'", i + 1)
+            i = len(s) if j < 0 else j + 1
+        else:
+            if c in "[{":
+                depth += 1
+            elif c in "]}":
+                depth = max(0, depth - 1)
+            i += 1
+    return depth, ml
+
+
+# ------------------------------------------------------------------------------------------
+# Loading
+# ------------------------------------------------------------------------------------------
+
+
+class _Reader:
+    def __init__(self, text: str, file: str) -> None:
+        self.file = file
+        self.lines = locate(text)
+        self.problems: list[tuple[str, int | None, str, str]] = []
+
+    def line(self, path: tuple) -> int | None:
+        for n in range(len(path), 0, -1):
+            if path[:n] in self.lines:
+                return self.lines[path[:n]]
+        return None
+
+    def problem(self, path: tuple, message: str) -> None:
+        self.problems.append((self.file, self.line(path), _dotted(path), message))
+
+    def table(self, value: Any, path: tuple, keys: dict[str, Key], what: str) -> dict[str, Any]:
+        """Check a table against ``keys``: unknown keys, missing keys, types. Returns the good ones."""
+        if not isinstance(value, dict):
+            self.problem(path, f"{what} must be a table, got {_show(value)}")
+            return {}
+        out = {}
+        for k, v in value.items():
+            if k not in keys:
+                near = difflib.get_close_matches(k, list(keys), n=1, cutoff=0.6)
+                hint = f"; did you mean {near[0]!r}?" if near else f" (valid keys: {', '.join(keys)})"
+                self.problem((*path, k), f"unknown key {k!r} in {what}{hint}")
+                continue
+            try:
+                out[k] = keys[k].check(v)
+            except _Bad as e:
+                self.problem((*path, k), f"{k} {e}")
+        for k, spec in keys.items():
+            if spec.required and k not in value:
+                self.problem(path, f"{what} is missing the required key {k!r}")
+        return out
+
+
+def _dotted(path: tuple) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
+def loads(text: str, file: str = "<scene>") -> S.Scene:
+    """Read a scene from TOML text. Raises :class:`SceneFileError` listing every problem."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        m = re.search(r"\(at line (\d+), column \d+\)", str(e))
+        raise SceneFileError([(file, int(m.group(1)) if m else None, "", f"not valid TOML: {e}")]) from None
+    r = _Reader(text, file)
+    scene = _read(data, r)
+    if not r.problems and scene is not None:
+        try:
+            scene.build()
+        except ModelError as e:
+            _place_model_error(e, scene, r)
+    if r.problems:
+        raise SceneFileError(r.problems)
+    assert scene is not None
+    return scene
+
+
+def load(path: str | Path) -> S.Scene:
+    """Read a scene file. Raises :class:`SceneFileError` listing every problem, with file and line."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError(f"no scene file {str(p)!r}") from None
+    except UnicodeDecodeError:
+        raise SceneError(f"{p} is not a UTF-8 text file") from None
+    return loads(text, str(p))
+
+
+def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
+    keys = dict(TOP_KEYS)
+    for name in _TABLES:
+        keys[name] = Key(lambda x: x)
+    top = r.table(data, (), keys, "the scene")
+    scene = S.Scene(
+        tau=top.get("tau", 0.01),
+        rounds=top.get("rounds", 1000),
+        name=top.get("name", ""),
+        description=top.get("description", ""),
+        check_stability=top.get("check_stability", True),
+    )
+    if "record" in data:
+        rec = r.table(data["record"], ("record",), RECORD_KEYS, "[record]")
+        scene.record_every = rec.get("every", scene.record_every)
+    comps = data.get("component", [])
+    if not isinstance(comps, list) or not all(isinstance(c, dict) for c in comps):
+        r.problem(("component",), "component must be an array of tables ([[component]])")
+        comps = []
+    for i, c in enumerate(comps):
+        comp = _component(c, ("component", i), r)
+        if comp is None:
+            continue
+        if comp.name in scene.components:
+            r.problem(("component", i, "name"), f"component name {comp.name!r} is used twice")
+            continue
+        scene.components[comp.name] = comp
+    names = [c.get("name") for c in comps if isinstance(c.get("name"), str)]
+    known = ", ".join(names) or "none"
+    col = data.get("collide", [])
+    if not isinstance(col, list):
+        r.problem(("collide",), f'collide must be a list of pairs like [["a", "b"]], got {_show(col)}')
+        col = []
+    for j, pair in enumerate(col):
+        try:
+            a, b = t_names(pair)
+        except _Bad as e:
+            r.problem(("collide",), f"collide entry {j} {e}")
+            continue
+        for x in (a, b):
+            if x not in names:
+                r.problem(
+                    ("collide",),
+                    f"collide entry {j} names component {x!r}, which does not exist (components: {known})",
+                )
+        scene.collide(a, b)
+    glue = data.get("glue", [])
+    if not isinstance(glue, list) or not all(isinstance(g, dict) for g in glue):
+        r.problem(("glue",), "glue must be an array of tables ([[glue]])")
+        glue = []
+    for j, g in enumerate(glue):
+        path = ("glue", j)
+        gv = r.table(g, path, GLUE_KEYS, f"[[glue]] {j}")
+        if "between" not in gv:
+            continue
+        a, b = gv["between"]
+        bad = False
+        for x in (a, b):
+            if x not in names:
+                r.problem(
+                    (*path, "between"),
+                    f"glue names component {x!r}, which does not exist (components: {known})",
+                )
+                bad = True
+        if ("pairs" in gv) == ("within" in gv):
+            r.problem(path, "[[glue]] needs pairs or within, exactly one of them")
+            bad = True
+        if not bad:
+            scene.glue(a, b, gv.get("pairs"), within=gv.get("within"), desired=gv.get("desired"))
+    for name, (load_fn, _) in _TABLES.items():
+        if name in data:
+            try:
+                scene.extras[name] = load_fn(data[name], lambda p, m, name=name: r.problem((name, *p), m))
+            except (SceneError, ValueError, TypeError) as e:
+                r.problem((name,), str(e))
+    return scene
+
+
+def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None:
+    shape = c.get("shape")
+    label = (
+        f"[[component]] {c.get('name', path[1])!r}"
+        if isinstance(c.get("name"), str)
+        else f"[[component]] {path[1]}"
+    )
+    if isinstance(shape, str) and shape not in SHAPE_KEYS:
+        near = difflib.get_close_matches(shape, list(SHAPE_KEYS), n=1, cutoff=0.5)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        r.problem((*path, "shape"), f"unknown shape {shape!r} (shapes: {', '.join(SHAPE_KEYS)}){hint}")
+        keys = COMPONENT_KEYS
+        shape = None
+    else:
+        keys = {**COMMON_KEYS, **SHAPE_KEYS.get(shape, {})} if isinstance(shape, str) else COMPONENT_KEYS
+    before = len(r.problems)
+    v = r.table(c, path, keys, label)
+    # a key that belongs to another shape gets a clearer word than "unknown"
+    for i in range(before, len(r.problems)):
+        f, ln, key, msg = r.problems[i]
+        k = key.rsplit(".", 1)[-1]
+        if isinstance(shape, str) and k in COMPONENT_KEYS and k not in keys:
+            r.problems[i] = (
+                f,
+                ln,
+                key,
+                f"shape {shape!r} takes no key {k!r} (its keys: {', '.join(SHAPE_KEYS[shape])})",
+            )
+    bonds = None
+    if "bonds" in c:
+        bonds = _bonds(c["bonds"], (*path, "bonds"), r)
+    rotate = None
+    if "rotate" in c:
+        rv = r.table(c["rotate"], (*path, "rotate"), ROTATE_KEYS, "rotate")
+        if len(rv) == 2:
+            rotate = (rv["axis"], rv["degrees"])
+    if len(r.problems) > before or shape is None or "name" not in v:
+        return None
+    params = {k: v[k] for k in SHAPE_KEYS[shape] if k in v}
+    kw = {k: v[k] for k in ("velocity", "damping", "gravity", "held", "self_collide", "offset") if k in v}
+    try:
+        if bonds is None:
+            bonds = S.chain(1, cyclic=True) if shape == "ring" else S._DEFAULT_BONDS[shape]
+        comp = S.Component(v["name"], shape, params, bonds=bonds, rotate=rotate, **kw)
+        comp.positions()
+        comp.local_bonds()
+        n = comp.n
+        for k in ("velocity", "damping"):
+            val = kw.get(k)
+            if (
+                isinstance(val, list)
+                and val
+                and (isinstance(val[0], list) or k == "damping")
+                and len(val) != n
+            ):
+                r.problem((*path, k), f"{k} has {len(val)} entries for {n} atoms")
+                return None
+    except SceneError as e:
+        msg = str(e).replace(f"component {v['name']!r}: ", "")
+        key = msg.split(":", 1)[0].split()[0] if ":" in msg else ""
+        r.problem((*path, key) if key in keys else path, msg)
+        return None
+    return comp
+
+
+def _bonds(value: Any, path: tuple, r: _Reader) -> tuple[S.BondRule, ...] | None:
+    if isinstance(value, list):
+        out = []
+        for j, v in enumerate(value):
+            one = _bonds(v, (*path, j), r)
+            if one is None:
+                return None
+            out.extend(one)
+        return tuple(out)
+    if isinstance(value, str):
+        if value not in BOND_KEYS:
+            near = difflib.get_close_matches(value, list(BOND_KEYS), n=1, cutoff=0.5)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            r.problem(path, f"unknown bond rule {value!r} (rules: {', '.join(BOND_KEYS)}){hint}")
+            return None
+        if value == "pairs":
+            r.problem(path, 'a "pairs" rule needs its pairs: bonds = {rule = "pairs", pairs = [[0, 1]]}')
+            return None
+        return S._rules(value)
+    if isinstance(value, dict):
+        rule = value.get("rule")
+        if not isinstance(rule, str) or rule not in BOND_KEYS:
+            near = difflib.get_close_matches(str(rule), list(BOND_KEYS), n=1, cutoff=0.5) if rule else []
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            r.problem(
+                path, f"bonds needs rule = one of {', '.join(map(repr, BOND_KEYS))}, got {_show(rule)}{hint}"
+            )
+            return None
+        keys = {"rule": Key(t_str, True), **BOND_KEYS[rule], "desired": Key(t_desired)}
+        before = len(r.problems)
+        v = r.table(value, path, keys, f"bond rule {rule!r}")
+        if len(r.problems) > before:
+            return None
+        desired = v.get("desired")
+        if isinstance(desired, list):
+            desired = tuple(desired)
+        return (
+            S.BondRule(
+                rule,
+                k=v.get("k", 1),
+                cyclic=v.get("cyclic", False),
+                distance=v.get("distance", 2.0),
+                pairs=tuple(tuple(p) for p in v.get("pairs", ())),
+                desired=desired,
+            ),
+        )
+    r.problem(
+        path,
+        'bonds must be a rule name ("all", "chain", ...), a table {rule = ...} or a list of them, '
+        f"got {_show(value)}",
+    )
+    return None
+
+
+def _place_model_error(e: ModelError, scene: S.Scene, r: _Reader) -> None:
+    """Put the engine's error on the line of the component it names (or of tau)."""
+    msg = str(e)
+    names = list(scene.components)
+    for i, name in enumerate(names):
+        if f"'{name}'" in msg:
+            r.problem(("component", i), msg)
+            return
+    if "tau" in msg:
+        r.problem(("tau",), msg)
+        return
+    r.problem((), msg)
+
+
+# ------------------------------------------------------------------------------------------
+# Saving
+# ------------------------------------------------------------------------------------------
+
+
+def _val(x: Any) -> str:
+    """One TOML value, inline."""
+    if isinstance(x, (bool, np.bool_)):
+        return "true" if x else "false"
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    if isinstance(x, (float, np.floating)):
+        f = float(x)
+        if math.isnan(f):
+            return "nan"
+        if math.isinf(f):
+            return "inf" if f > 0 else "-inf"
+        return repr(f)
+    if isinstance(x, str):
+        return json.dumps(x)
+    if isinstance(x, dict):
+        return "{ " + ", ".join(f"{_key(k)} = {_val(v)}" for k, v in x.items() if v is not None) + " }"
+    if isinstance(x, (list, tuple, np.ndarray)):
+        items = [_val(v) for v in x]
+        one = "[" + ", ".join(items) + "]"
+        if len(one) <= 96:
+            return one
+        out, line = [], ""
+        for it in items:
+            if line and len(line) + len(it) > 92:
+                out.append(line.rstrip())
+                line = ""
+            line += it + ", "
+        out.append(line.rstrip())
+        return "[\n    " + "\n    ".join(out) + "\n]"
+    raise SceneError(f"cannot write {type(x).__name__} {x!r} to a scene file")
+
+
+def _key(k: str) -> str:
+    return k if re.fullmatch(r"[A-Za-z0-9_\-]+", k) else json.dumps(k)
+
+
+def _bond_value(rule: S.BondRule) -> Any:
+    d = rule.desired
+    if rule.rule in ("none", "all") and d is None:
+        return rule.rule
+    out: dict[str, Any] = {"rule": rule.rule}
+    if rule.rule == "chain":
+        out.update(k=rule.k, cyclic=rule.cyclic)
+    elif rule.rule == "within":
+        out["distance"] = rule.distance
+    elif rule.rule == "pairs":
+        out["pairs"] = [list(p) for p in rule.pairs]
+    if d is not None:
+        out["desired"] = list(d) if isinstance(d, tuple) else d
+    return out
+
+
+def _component_table(c: S.Component) -> dict[str, Any]:
+    t: dict[str, Any] = {"name": c.name, "shape": c.shape}
+    for k, v in c.params.items():
+        if v is None:
+            continue
+        t[k] = v.tolist() if isinstance(v, np.ndarray) else v
+    b = [_bond_value(x) for x in c.bonds]
+    t["bonds"] = b[0] if len(b) == 1 else b if b else "none"
+    t["velocity"] = np.asarray(c.velocity, float).tolist()
+    t["damping"] = np.asarray(c.damping, float).tolist()
+    t["gravity"] = list(c.gravity)
+    t["held"] = c.held if isinstance(c.held, bool) else list(c.held)
+    if c.self_collide is not None:
+        t["self_collide"] = c.self_collide
+    if c.rotate is not None:
+        t["rotate"] = {"axis": list(c.rotate[0]), "degrees": c.rotate[1]}
+    if any(c.offset):
+        t["offset"] = list(c.offset)
+    return t
+
+
+def _tables(name: str, rows: list[dict[str, Any]]) -> list[str]:
+    out = []
+    for row in rows:
+        out.append(f"\n[[{name}]]")
+        out.extend(f"{_key(k)} = {_val(v)}" for k, v in row.items() if v is not None)
+    return out
+
+
+def dumps(scene: S.Scene) -> str:
+    """The scene as TOML text (see ``docs/scene-format.md``); :func:`loads` reads it back."""
+    out = ["# A previs scene (docs/scene-format.md).  Run it with: previs run FILE"]
+    for k in ("name", "description"):
+        if getattr(scene, k):
+            out.append(f"{k} = {_val(getattr(scene, k))}")
+    out.append(f"tau = {_val(float(scene.tau))}")
+    out.append(f"rounds = {int(scene.rounds)}")
+    if not scene.check_stability:
+        out.append("check_stability = false")
+    if scene.collisions:
+        out.append(f"collide = {_val([list(p) for p in scene.collisions])}")
+    out.append(f"\n[record]\nevery = {int(scene.record_every)}")
+    out.extend(_tables("component", [_component_table(c) for c in scene.components.values()]))
+    glue = []
+    for g in scene.glue_rules:
+        row: dict[str, Any] = {"between": [g.a, g.b]}
+        if g.within is not None:
+            row["within"] = g.within
+        else:
+            row["pairs"] = [list(p) for p in g.pairs]
+        if g.desired is not None:
+            row["desired"] = list(g.desired) if isinstance(g.desired, tuple) else g.desired
+        glue.append(row)
+    out.extend(_tables("glue", glue))
+    for name, obj in scene.extras.items():
+        if name not in _TABLES:
+            raise SceneError(f"scene.extras[{name!r}] has no registered writer (scenefile.register_table)")
+        value = _TABLES[name][1](obj)
+        if isinstance(value, list) and all(isinstance(v, dict) for v in value):
+            out.extend(_tables(name, value))
+        elif isinstance(value, dict):
+            out.append(f"\n[{name}]")
+            out.extend(f"{_key(k)} = {_val(v)}" for k, v in value.items())
+        else:
+            out.insert(1, f"{_key(name)} = {_val(value)}")
+    return "\n".join(out) + "\n"
+
+
+def save(scene: S.Scene, path: str | Path) -> None:
+    """Write the scene to ``path`` as TOML."""
+    Path(path).write_text(dumps(scene), encoding="utf-8")
