@@ -408,7 +408,7 @@ class _Reader:
             try:
                 out[k] = keys[k].check(v)
             except _Bad as e:
-                self.problem((*path, k), f"{k} {e}")
+                self.problem((*path, k), str(e))
         for k, spec in keys.items():
             if spec.required and k not in value:
                 self.problem(path, f"{what} is missing the required key {k!r}")
@@ -422,8 +422,11 @@ def _dotted(path: tuple) -> str:
     return out
 
 
-def loads(text: str, file: str = "<scene>") -> S.Scene:
-    """Read a scene from TOML text. Raises :class:`SceneFileError` listing every problem."""
+def loads(text: str, file: str = "<scene>", *, check_stability: bool = True) -> S.Scene:
+    """Read a scene from TOML text. Raises :class:`SceneFileError` listing every problem.
+
+    ``check_stability=False`` leaves out the check of ``tau`` against the bonds (``previs check``
+    reports it itself); the scene's own ``check_stability`` still applies when it is built."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -433,16 +436,16 @@ def loads(text: str, file: str = "<scene>") -> S.Scene:
     scene = _read(data, r)
     if not r.problems and scene is not None:
         try:
-            scene.build()
+            scene.build(check_stability=scene.check_stability and check_stability)
         except ModelError as e:
-            _place_model_error(e, scene, r)
+            _model_errors(e, scene, r, scene.check_stability and check_stability)
     if r.problems:
         raise SceneFileError(r.problems)
     assert scene is not None
     return scene
 
 
-def load(path: str | Path) -> S.Scene:
+def load(path: str | Path, *, check_stability: bool = True) -> S.Scene:
     """Read a scene file. Raises :class:`SceneFileError` listing every problem, with file and line."""
     p = Path(path)
     try:
@@ -451,7 +454,7 @@ def load(path: str | Path) -> S.Scene:
         raise SceneError(f"no scene file {str(p)!r}") from None
     except UnicodeDecodeError:
         raise SceneError(f"{p} is not a UTF-8 text file") from None
-    return loads(text, str(p))
+    return loads(text, str(p), check_stability=check_stability)
 
 
 def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
@@ -543,7 +546,8 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
         near = difflib.get_close_matches(shape, list(SHAPE_KEYS), n=1, cutoff=0.5)
         hint = f"; did you mean {near[0]!r}?" if near else ""
         r.problem((*path, "shape"), f"unknown shape {shape!r} (shapes: {', '.join(SHAPE_KEYS)}){hint}")
-        keys = COMPONENT_KEYS
+        keys = {k: Key(spec.check) for k, spec in COMPONENT_KEYS.items() if k not in ("name", "shape")}
+        keys = {"name": COMMON_KEYS["name"], "shape": COMMON_KEYS["shape"], **keys}
         shape = None
     else:
         keys = {**COMMON_KEYS, **SHAPE_KEYS.get(shape, {})} if isinstance(shape, str) else COMPONENT_KEYS
@@ -649,6 +653,20 @@ def _bonds(value: Any, path: tuple, r: _Reader) -> tuple[S.BondRule, ...] | None
         f"got {_show(value)}",
     )
     return None
+
+
+def _model_errors(e: ModelError, scene: S.Scene, r: _Reader, stability: bool) -> None:
+    """The engine stops at its first error: build each component alone to find them all."""
+    found = False
+    for c in scene.components.values():
+        alone = S.Scene(tau=scene.tau, check_stability=stability).add(c)
+        try:
+            alone.build()
+        except ModelError as ce:
+            _place_model_error(ce, scene, r)
+            found = True
+    if not found:
+        _place_model_error(e, scene, r)
 
 
 def _place_model_error(e: ModelError, scene: S.Scene, r: _Reader) -> None:

@@ -1,0 +1,254 @@
+"""The ``previs`` subcommands that run and inspect scenes.
+
+- ``previs run SCENE [--rounds N] [--out DIR] [--every K] [--threads T]``: simulate with a
+  progress bar (rounds/s, ETA), write the GSD trajectory, print a summary;
+- ``previs check SCENE``: validate the scene file and report the stability bound on ``tau``;
+- ``previs info TRAJ``: what a trajectory holds;
+- ``previs export-xyz TRAJ OUT``: a trajectory as extended XYZ.
+
+Errors reach :func:`previs.cli.main`, which prints one sentence (or the list of a scene file's
+problems) and exits non-zero.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import scenefile
+from .errors import PrevisError, RunawayError, SceneError, StabilityError
+from .model import World
+from .simulation import Simulation
+from .trajectory import Trajectory, TrajectoryError, TrajectoryWriter, export_xyz
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="simulate a scene file and write its trajectory")
+    p.add_argument("scene", help="scene file (TOML, docs/scene-format.md)")
+    p.add_argument("--rounds", type=int, help="rounds to compute (default: the scene's rounds)")
+    p.add_argument("--out", default="runs", help="folder for the trajectory (default: runs)")
+    p.add_argument(
+        "--every", type=int, help="rounds between trajectory frames (default: the scene's [record] every)"
+    )
+    p.add_argument(
+        "--threads", type=int, help="worker threads (default: 1 below 5,000 atoms, all cores above)"
+    )
+    p.add_argument("--no-trajectory", action="store_true", help="write no trajectory (timing runs)")
+    p.add_argument(
+        "--resume", action="store_true", help="continue the trajectory in --out from its last frame"
+    )
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("check", help="validate a scene file and report the stability bound on tau")
+    p.add_argument("scene", nargs="+", help="scene file(s)")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("info", help="what a trajectory file holds")
+    p.add_argument("trajectory", help="a .gsd file")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("export-xyz", help="write a trajectory as extended XYZ")
+    p.add_argument("trajectory", help="a .gsd file")
+    p.add_argument("out", help="the .xyz file to write")
+    p.add_argument("--every", type=int, default=1, help="keep every k-th frame (default: all)")
+    p.set_defaults(func=cmd_export_xyz)
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def _fmt_vec(v: np.ndarray) -> str:
+    return "[" + ", ".join(f"{x:+.6g}" for x in v) + "]"
+
+
+class _Progress:
+    """A rich progress bar on stderr when it is a terminal; nothing otherwise."""
+
+    def __init__(self, total: int, label: str, quiet: bool) -> None:
+        self.bar: Any = None
+        if quiet or not sys.stderr.isatty():
+            return
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self.bar = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("rounds  {task.fields[rate]:>8} rounds/s  ETA"),
+            TimeRemainingColumn(),
+            console=Console(stderr=True),
+            transient=True,
+        )
+        self.task = self.bar.add_task(label, total=total, rate="-")
+        self.bar.start()
+
+    def update(self, done: int, rate: float) -> None:
+        if self.bar is not None:
+            self.bar.update(self.task, completed=done, rate=f"{rate:,.0f}")
+
+    def stop(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+def _run_loop(sim: Simulation, rounds: int, progress: _Progress) -> None:
+    """Compute ``rounds`` rounds in slices of about 0.1 s, so the bar moves and Ctrl-C is prompt."""
+    w = sim.world
+    start, end = w.round, w.round + rounds
+    t0 = time.perf_counter()
+    chunk = 16
+    while w.round < end:
+        t = time.perf_counter()
+        sim.run(min(chunk, end - w.round))
+        dt = time.perf_counter() - t
+        chunk = int(max(1, min(chunk * 4, chunk * 0.1 / dt if dt > 0 else chunk * 4)))
+        el = time.perf_counter() - t0
+        progress.update(w.round - start, (w.round - start) / el if el > 0 else 0.0)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    path = Path(args.scene)
+    scene = scenefile.load(path)
+    if args.rounds is not None and args.rounds < 0:
+        raise SceneError(f"--rounds must be >= 0, got {args.rounds}")
+    if args.every is not None and args.every < 1:
+        raise SceneError(f"--every must be >= 1, got {args.every}")
+    if args.threads is not None and args.threads < 1:
+        raise SceneError(f"--threads must be >= 1, got {args.threads}")
+    rounds = scene.rounds if args.rounds is None else args.rounds
+    every = scene.record_every if args.every is None else args.every
+    built = scene.build()
+    world = World(built.model, threads=args.threads)
+    sim = Simulation(world, built.names)
+    text = scenefile.dumps(scene)
+    label = scene.name or path.stem
+    out = Path(args.out) / f"{path.stem}.gsd"
+    writer = None
+    if args.resume:
+        if args.no_trajectory:
+            raise SceneError("--resume continues a trajectory; it cannot go with --no-trajectory")
+        with Trajectory(out) as t:
+            if t.scene_text is not None and t.scene_text != text:
+                raise TrajectoryError(
+                    f"{out} was made by a different version of {path}; run without --resume"
+                )
+            world.set_state(*t.state(-1))
+        rounds = max(0, rounds - world.round)
+    if not args.no_trajectory:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        writer = TrajectoryWriter(out, world, built.names, scene_text=text, append=args.resume)
+        sim.add_hook(writer.hook, every=every, name="trajectory")
+    start = world.round
+    e0, p0 = world.energy()["total"], world.momentum()
+    progress = _Progress(rounds, label, args.quiet)
+    t0 = time.perf_counter()
+    status, code = "done", 0
+    try:
+        _run_loop(sim, rounds, progress)
+    except KeyboardInterrupt:
+        status, code = f"interrupted at round {world.round}", 130
+    except RunawayError:
+        progress.stop()
+        if writer is not None:
+            if writer.last_round != world.round:
+                writer.write()  # the last good round, to see what ran away
+            writer.close()
+        raise
+    finally:
+        progress.stop()
+    dt = time.perf_counter() - t0
+    if writer is not None:
+        if writer.last_round != world.round:
+            writer.write()
+        writer.close()
+    done = world.round - start
+    e1, p1 = world.energy()["total"], world.momentum()
+    m = built.model
+    print(f"scene       {label} ({path})")
+    print(f"atoms       {m.n_atoms} in {m.n_groups} components ({', '.join(built.names)}), {m.n_bonds} bonds")
+    print(
+        f"rounds      {done} ({status}; now at round {world.round}), tau {m.tau:g}, {world.threads} thread(s)"
+    )
+    rate = f"{done / dt:,.0f} rounds/s" if dt > 0 else "-"
+    print(f"time        {dt:.3f} s, {rate}")
+    print(f"energy      {e0:.9g} -> {e1:.9g} (change {e1 - e0:+.3g})")
+    print(f"momentum    {_fmt_vec(p0)} -> {_fmt_vec(p1)}")
+    if writer is not None:
+        print(f"trajectory  {out}: {writer.frames} frames, every {every} rounds")
+    if code:
+        print(f"previs: {status}; the trajectory keeps every frame written so far", file=sys.stderr)
+    return code
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    bad = 0
+    for f in args.scene:
+        path = Path(f)
+        scene = scenefile.load(path, check_stability=False)  # every problem but stability
+        try:
+            scene.build()
+            stable = True
+        except StabilityError:
+            stable = False
+        built = scene.build(check_stability=False)
+        m = built.model
+        st = m.stability()
+        where, local = built.component_of(int(st["atom"])) if m.n_atoms else ("-", 0)
+        print(f"{path}: {scene.name or path.stem}")
+        for name, idx in built.names.items():
+            c = scene.components[name]
+            print(f"  component {name:<12} {c.shape:<7} {len(idx):6d} atoms")
+        print(
+            f"  atoms {m.n_atoms}, bonds {m.n_bonds}, rounds {scene.rounds}, "
+            f"record every {scene.record_every}"
+        )
+        print(
+            f"  tau {m.tau:g}; largest stable tau about {st['max_tau']:.6g} "
+            f"(safe bound {st['gershgorin_tau']:.6g}), "
+            f"stiffest around {where!r} atom {local}"
+        )
+        if stable:
+            print(f"  ok: tau is {m.tau / st['max_tau']:.0%} of the largest stable tau")
+        else:
+            print(f"  too large: use tau <= {st['max_tau']:.6g}", file=sys.stderr)
+            bad += 1
+    return 1 if bad else 0
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    with Trajectory(args.trajectory) as t:
+        r = t.rounds
+        steps = np.unique(np.diff(r)) if len(r) > 1 else np.array([])
+        every = ", ".join(map(str, steps[:4])) if len(steps) else "-"
+        size = Path(args.trajectory).stat().st_size
+        print(f"{t.path}: {size / 1e6:.2f} MB")
+        name = ""
+        if t.scene_text:
+            try:
+                name = scenefile.loads(t.scene_text).name
+            except PrevisError:
+                name = "(its scene no longer loads)"
+        if name:
+            print(f"  scene       {name}")
+        print(f"  frames      {t.frames}, rounds {r[0]}..{r[-1]}, every {every}")
+        print(f"  atoms       {t.n_atoms}, bonds {len(t.bonds)}" + (f", tau {t.tau:g}" if t.tau else ""))
+        for g, n in enumerate(t.names):
+            print(f"  component   {n:<12} {int((t.groups == g).sum()):6d} atoms")
+        print(f"  exact state {'yes (float64 positions and velocities: can resume)' if t.exact else 'no'}")
+    return 0
+
+
+def cmd_export_xyz(args: argparse.Namespace) -> int:
+    if args.every < 1:
+        raise SceneError(f"--every must be >= 1, got {args.every}")
+    with Trajectory(args.trajectory) as t:
+        n = export_xyz(t, args.out, range(0, t.frames, args.every))
+    print(f"{args.out}: {n} frames")
+    return 0

@@ -1,0 +1,274 @@
+"""Trajectories: GSD files (read by OVITO and the HOOMD tools) and an extended-XYZ export.
+
+A frame holds the state of one round, in the HOOMD schema:
+
+- ``particles.position`` ``(N, 3)`` float32 (the schema's type), ``particles.typeid`` ``(N,)`` =
+  component index, ``particles.types`` = component names, ``particles.diameter`` = 2 (unit balls);
+- ``bonds.group`` ``(B, 2)`` (written again only when the bonds change), ``configuration.step`` =
+  the round, ``configuration.box`` = a box around the atoms (previs has no periodic box);
+- and, in the frame's ``log``, the exact state: ``previs/position`` and ``previs/velocity``
+  ``(N, 3)`` float64, so a run continues bit-identically from any frame; frame 0 also logs
+  ``previs/tau`` and ``previs/scene`` (the scene file's text, UTF-8 bytes).
+
+:class:`TrajectoryWriter` appends frames and flushes each one: an interrupted or failed run keeps
+every frame written so far, readable. :class:`Trajectory` reads them (frames, rounds, positions,
+names, groups, bonds). :func:`export_xyz` writes extended XYZ for other tools.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import gsd.fl
+import gsd.hoomd
+import numpy as np
+
+from .errors import PrevisError
+from .model import World
+
+__all__ = ["TrajectoryWriter", "Trajectory", "TrajectoryError", "record", "export_xyz"]
+
+
+class TrajectoryError(PrevisError):
+    """A trajectory file cannot be read or written."""
+
+
+def _types(names: Mapping[str, np.ndarray], n: int) -> tuple[list[str], np.ndarray]:
+    types = list(names) or ["atoms"]
+    typeid = np.zeros(n, np.uint32)
+    for g, idx in enumerate(names.values()):
+        typeid[np.asarray(idx, np.int64)] = g
+    return types, typeid
+
+
+class TrajectoryWriter:
+    """Appends frames of a :class:`~previs.World` to a GSD file, one flush per frame.
+
+    ``names``: component name -> atom indices (the ``types``/``typeid`` of the file).
+    ``scene_text``: the scene file's TOML, kept in frame 0 so a trajectory says what made it.
+    ``append=True`` continues an existing file (``previs run --resume``).
+
+    Use as a context manager, or call :meth:`close`. As a :class:`~previs.Simulation` observer:
+    ``sim.add_hook(writer.hook, every=k)`` (see :func:`record`).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        world: World,
+        names: Mapping[str, np.ndarray] | None = None,
+        *,
+        scene_text: str | None = None,
+        append: bool = False,
+    ) -> None:
+        self.path = Path(path)
+        self.world = world
+        n = world.model.n_atoms
+        self.types, self.typeid = _types(names or {}, n)
+        self.scene_text = scene_text
+        self.frames = 0
+        self.last_round: int | None = None
+        try:
+            self._f = gsd.hoomd.open(str(self.path), mode="a" if append else "w")
+        except (OSError, RuntimeError) as e:
+            raise TrajectoryError(f"cannot write trajectory {str(self.path)!r}: {e}") from None
+        if append:
+            self.frames = len(self._f)
+            if self.frames:
+                self.last_round = int(self._f[self.frames - 1].configuration.step)
+
+    def write(self) -> None:
+        """Append the world's current round as a frame, and flush it to disk."""
+        w = self.world
+        pos, vel, rnd = w.positions, w.velocities, w.round
+        f = gsd.hoomd.Frame()
+        f.configuration.step = int(rnd)
+        span = np.abs(pos).max(axis=0) if len(pos) else np.zeros(3)
+        f.configuration.box = [*(2 * span + 4.0).tolist(), 0.0, 0.0, 0.0]
+        f.particles.N = len(pos)
+        f.particles.types = self.types
+        f.particles.typeid = self.typeid
+        f.particles.position = pos.astype(np.float32)
+        f.particles.velocity = vel.astype(np.float32)
+        f.particles.diameter = np.full(len(pos), 2.0, np.float32)
+        b = w.bonds
+        f.bonds.N = len(b)
+        f.bonds.types = ["bond"]
+        f.bonds.typeid = np.zeros(len(b), np.uint32)
+        f.bonds.group = b.astype(np.int32)
+        f.log["previs/position"] = pos
+        f.log["previs/velocity"] = vel
+        if self.frames == 0:
+            f.log["previs/tau"] = np.array([w.model.tau])
+            if self.scene_text is not None:
+                f.log["previs/scene"] = np.frombuffer(self.scene_text.encode("utf-8"), np.uint8)
+        self._f.append(f)
+        self._f.flush()
+        self.frames += 1
+        self.last_round = int(rnd)
+
+    def hook(self, sim: Any = None) -> None:
+        """A :class:`~previs.Simulation` observer: write the current round (once)."""
+        if self.last_round != self.world.round:
+            self.write()
+
+    def close(self) -> None:
+        """Flush and close the file (safe to call twice)."""
+        if getattr(self, "_f", None) is not None:
+            self._f.close()
+            self._f = None
+
+    def __enter__(self) -> TrajectoryWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def record(sim: Any, path: str | Path, every: int = 10, *, scene_text: str | None = None) -> TrajectoryWriter:
+    """Record ``sim`` (a :class:`~previs.Simulation`) to ``path`` every ``every`` rounds.
+
+    The caller closes the writer when the run ends; write the last round first with
+    ``writer.write()`` if it is not a multiple of ``every``.
+    """
+    w = TrajectoryWriter(path, sim.world, sim.names, scene_text=scene_text)
+    sim.add_hook(w.hook, every=every, name="trajectory")
+    return w
+
+
+class Trajectory:
+    """A GSD trajectory, read frame by frame (previs files, or any HOOMD-schema file).
+
+    ``frames``: number of frames; ``rounds``: ``(F,)`` int64 round of each frame; ``names``:
+    component names; ``groups``: ``(N,)`` component index of each atom; ``bonds``: ``(B, 2)`` of
+    frame 0 (:meth:`bonds_at` for a later frame).
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if not self.path.exists():
+            raise TrajectoryError(f"no trajectory file {str(self.path)!r}")
+        try:
+            self._f = gsd.fl.open(name=str(self.path), mode="r")
+        except (OSError, RuntimeError, ValueError) as e:
+            raise TrajectoryError(f"{self.path} is not a readable GSD trajectory: {e}") from None
+        self.frames = int(self._f.nframes)
+        if self.frames == 0:
+            self._f.close()
+            raise TrajectoryError(f"{self.path} holds no frames")
+        self.rounds = np.array(
+            [int(self._chunk(i, "configuration/step", 0)[0]) for i in range(self.frames)], np.int64
+        )
+        types = self._chunk(0, "particles/types", None)
+        self.names = [bytes(r).split(b"\0", 1)[0].decode() for r in types] if types is not None else ["A"]
+        n = self._chunk(0, "particles/N", None)
+        self.n_atoms = int(n[0]) if n is not None else 0
+        tid = self._chunk(0, "particles/typeid", None)
+        self.groups = np.zeros(self.n_atoms, np.int64) if tid is None else tid.astype(np.int64)
+        self.bonds = self.bonds_at(0)
+        tau = self._chunk(0, "log/previs/tau", None)
+        self.tau = None if tau is None else float(tau[0])
+        scene = self._chunk(0, "log/previs/scene", None)
+        self.scene_text = None if scene is None else bytes(scene).decode("utf-8")
+        self.exact = bool(self._f.chunk_exists(frame=0, name="log/previs/position"))
+
+    def _chunk(self, frame: int, name: str, default: Any) -> Any:
+        """The chunk in ``frame``, else in frame 0 (the GSD rule), else ``default``."""
+        for fr in (frame, 0):
+            if self._f.chunk_exists(frame=fr, name=name):
+                return self._f.read_chunk(frame=fr, name=name)
+        if default is None:
+            return None
+        return np.array([default])
+
+    def _frame(self, frame: int) -> int:
+        f = int(frame)
+        if f < 0:
+            f += self.frames
+        if not 0 <= f < self.frames:
+            raise TrajectoryError(f"{self.path} has frames 0..{self.frames - 1}, not {frame}")
+        return f
+
+    def __len__(self) -> int:
+        return self.frames
+
+    def atoms(self, name: str) -> np.ndarray:
+        """``(k,)`` int64 atom indices of the component ``name``."""
+        if name not in self.names:
+            raise TrajectoryError(
+                f"no component named {name!r} in {self.path} (components: {', '.join(self.names)})"
+            )
+        return np.nonzero(self.groups == self.names.index(name))[0]
+
+    @property
+    def names_map(self) -> dict[str, np.ndarray]:
+        """Component name -> atom indices, as :meth:`previs.Scene.build` gives them."""
+        return {name: self.atoms(name) for name in self.names}
+
+    def positions(self, frame: int) -> np.ndarray:
+        """``(N, 3)`` float64 positions of a frame: exact where the file logs them, else float32's."""
+        f = self._frame(frame)
+        if self.exact and self._f.chunk_exists(frame=f, name="log/previs/position"):
+            return self._f.read_chunk(frame=f, name="log/previs/position").reshape(-1, 3).astype(np.float64)
+        return self._chunk(f, "particles/position", None).reshape(-1, 3).astype(np.float64)
+
+    def velocities(self, frame: int) -> np.ndarray:
+        """``(N, 3)`` float64 velocities of a frame (zeros if the file has none)."""
+        f = self._frame(frame)
+        for name in ("log/previs/velocity", "particles/velocity"):
+            if self._f.chunk_exists(frame=f, name=name):
+                return self._f.read_chunk(frame=f, name=name).reshape(-1, 3).astype(np.float64)
+        return np.zeros((self.n_atoms, 3))
+
+    def state(self, frame: int = -1) -> tuple[np.ndarray, np.ndarray, int]:
+        """``(positions, velocities, round)`` of a frame, for :meth:`previs.World.set_state`."""
+        f = self._frame(frame)
+        if not self.exact:
+            raise TrajectoryError(f"{self.path} holds no exact state (only float32 positions) to resume from")
+        return self.positions(f), self.velocities(f), int(self.rounds[f])
+
+    def bonds_at(self, frame: int) -> np.ndarray:
+        """``(B, 2)`` int64 bonds in force at a frame."""
+        g = self._chunk(self._frame(frame), "bonds/group", None)
+        return np.zeros((0, 2), np.int64) if g is None else g.reshape(-1, 2).astype(np.int64)
+
+    def close(self) -> None:
+        self._f.close()
+
+    def __enter__(self) -> Trajectory:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (
+            f"Trajectory({str(self.path)!r}: {self.frames} frames, "
+            f"rounds {self.rounds[0]}..{self.rounds[-1]}, "
+            f"{self.n_atoms} atoms, components {', '.join(self.names)})"
+        )
+
+
+def export_xyz(traj: Trajectory | str | Path, out: str | Path, frames: Iterable[int] | None = None) -> int:
+    """Write frames of a trajectory as extended XYZ (ASE, OVITO, VMD): per atom its component
+    name, position and velocity; ``Time`` = the round. Returns the number of frames written."""
+    t = traj if isinstance(traj, Trajectory) else Trajectory(traj)
+    idx = range(t.frames) if frames is None else [t._frame(f) for f in frames]
+    species = np.array(t.names, dtype=object)[t.groups]
+    count = 0
+    tmp = Path(str(out) + ".part")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        for f in idx:
+            p, v = t.positions(f), t.velocities(f)
+            fh.write(f"{t.n_atoms}\n")
+            fh.write(f'Properties=species:S:1:pos:R:3:velo:R:3 Time={int(t.rounds[f])} pbc="F F F"\n')
+            rows = np.hstack([p, v])
+            for s, r in zip(species, rows):
+                fh.write(f"{s} " + " ".join(f"{x:.17g}" for x in r) + "\n")
+            count += 1
+    tmp.replace(out)
+    if not isinstance(traj, Trajectory):
+        t.close()
+    return count
