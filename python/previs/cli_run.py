@@ -28,7 +28,10 @@ from .trajectory import Trajectory, TrajectoryError, TrajectoryWriter, export_xy
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("run", help="simulate a scene file and write its trajectory")
+    common = argparse.ArgumentParser(add_help=False)
+    # also after the subcommand; SUPPRESS keeps the value given before it
+    common.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    p = sub.add_parser("run", parents=[common], help="simulate a scene file and write its trajectory")
     p.add_argument("scene", help="scene file (TOML, docs/scene-format.md)")
     p.add_argument("--rounds", type=int, help="rounds to compute (default: the scene's rounds)")
     p.add_argument("--out", default="runs", help="folder for the trajectory (default: runs)")
@@ -45,15 +48,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("check", help="validate a scene file and report the stability bound on tau")
+    p = sub.add_parser(
+        "check", parents=[common], help="validate a scene file and report the stability bound on tau"
+    )
     p.add_argument("scene", nargs="+", help="scene file(s)")
     p.set_defaults(func=cmd_check)
 
-    p = sub.add_parser("info", help="what a trajectory file holds")
+    p = sub.add_parser("info", parents=[common], help="what a trajectory file holds")
     p.add_argument("trajectory", help="a .gsd file")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("export-xyz", help="write a trajectory as extended XYZ")
+    p = sub.add_parser("export-xyz", parents=[common], help="write a trajectory as extended XYZ")
     p.add_argument("trajectory", help="a .gsd file")
     p.add_argument("out", help="the .xyz file to write")
     p.add_argument("--every", type=int, default=1, help="keep every k-th frame (default: all)")

@@ -383,6 +383,7 @@ class _Reader:
         self.file = file
         self.lines = locate(text)
         self.problems: list[tuple[str, int | None, str, str]] = []
+        self.labels: dict[str, Callable[[int], str]] = {}
 
     def line(self, path: tuple) -> int | None:
         for n in range(len(path), 0, -1):
@@ -391,7 +392,12 @@ class _Reader:
         return None
 
     def problem(self, path: tuple, message: str) -> None:
-        self.problems.append((self.file, self.line(path), _dotted(path), message))
+        key = _dotted(path)
+        if len(path) > 1 and isinstance(path[1], int) and path[0] in self.labels:
+            label = self.labels[path[0]](path[1])
+            if label:
+                key = f"{label} {_dotted(path[2:])}" if path[2:] else label
+        self.problems.append((self.file, self.line(path), key, message))
 
     def table(self, value: Any, path: tuple, keys: dict[str, Key], what: str) -> dict[str, Any]:
         """Check a table against ``keys``: unknown keys, missing keys, types. Returns the good ones."""
@@ -440,7 +446,7 @@ def loads(text: str, file: str = "<scene>", *, check_stability: bool = True) -> 
         except ModelError as e:
             _model_errors(e, scene, r, scene.check_stability and check_stability)
     if r.problems:
-        raise SceneFileError(r.problems)
+        raise SceneFileError(sorted(r.problems, key=lambda p: p[1] or 0))
     assert scene is not None
     return scene
 
@@ -476,6 +482,12 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
     if not isinstance(comps, list) or not all(isinstance(c, dict) for c in comps):
         r.problem(("component",), "component must be an array of tables ([[component]])")
         comps = []
+
+    def label(i: int) -> str:
+        name = comps[i].get("name") if i < len(comps) else None
+        return f"component {name!r}" if isinstance(name, str) else ""
+
+    r.labels["component"] = label
     for i, c in enumerate(comps):
         comp = _component(c, ("component", i), r)
         if comp is None:
