@@ -421,6 +421,7 @@ class Component:
         if not isinstance(self.held, bool):
             self.held = tuple(_int(f"{where}: held atom", i) for i in np.asarray(self.held).ravel().tolist())
         self._pos: np.ndarray | None = None
+        self.positions()  # a bad shape fails here, naming the component
 
     @property
     def where(self) -> str:

@@ -568,7 +568,8 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
     # a key that belongs to another shape gets a clearer word than "unknown"
     for i in range(before, len(r.problems)):
         f, ln, key, msg = r.problems[i]
-        k = key.rsplit(".", 1)[-1]
+        m = re.match(r"unknown key '([^']*)'", msg)
+        k = m.group(1) if m else ""
         if isinstance(shape, str) and k in COMPONENT_KEYS and k not in keys:
             r.problems[i] = (
                 f,
