@@ -47,12 +47,18 @@ def test_every_shipped_scene_saves_and_loads_back_to_an_identical_model(path, tm
 def test_a_scene_built_in_python_with_every_feature_round_trips():
     sc = previs.Scene(tau=0.02, rounds=77, name="all", description='quotes " and \\ kept', record_every=3)
     sc.add(
-        S.rod("rod", 6, (0, 0, 10), (0.5, 0, 0), velocity=[[0.1 * i, 0, 0] for i in range(6)], self_collide=3),
+        S.rod(
+            "rod", 6, (0, 0, 10), (0.5, 0, 0), velocity=[[0.1 * i, 0, 0] for i in range(6)], self_collide=3
+        ),
         S.plane("floor", (4, 3), (2.1, 1.9), (0, 0, -4), u=(0, 1, 0), v=(1, 0, 0), tilt=1.5, held=[0, 2]),
         S.ring("ring", 12, 3.0, (0, 8, 0), bonds=S.chain(3, cyclic=True), rotate=((0, 1, 0), 0.2)),
         S.ball("ball", (5, 5, 5), gravity=(0, 0, -0.001), damping=0.25),
-        S.block("box", (2, 3, 2), (1.0, 1.1, 1.2), (9, 9, 9), bonds=[S.within(1.5), S.pairs([[0, 11]], [4.0])]),
-        S.points("pts", [[20, 0, 0], [21, 0, 0], [22.5, 0, 0]], bonds=S.all_pairs(desired=1.0), offset=(0, 1, 0)),
+        S.block(
+            "box", (2, 3, 2), (1.0, 1.1, 1.2), (9, 9, 9), bonds=[S.within(1.5), S.pairs([[0, 11]], [4.0])]
+        ),
+        S.points(
+            "pts", [[20, 0, 0], [21, 0, 0], [22.5, 0, 0]], bonds=S.all_pairs(desired=1.0), offset=(0, 1, 0)
+        ),
         S.string("limp", 5, (30, 0, 0), damping=[0, 0.1, 0.2, 0.3, 0.4]),
     )
     sc.collide("rod", "floor").collide("ball", "floor").collide("ring")
@@ -139,7 +145,9 @@ def test_toml_syntax_errors_give_the_line():
 
 def test_missing_values_and_unknown_bond_keys():
     with pytest.raises(previs.SceneFileError) as e:
-        scenefile.loads('[[component]]\nshape = "ball"\nat = [0, 0, 0]\nbonds = {rule = "chain", reach = 2}\n')
+        scenefile.loads(
+            '[[component]]\nshape = "ball"\nat = [0, 0, 0]\nbonds = {rule = "chain", reach = 2}\n'
+        )
     msgs = " | ".join(m for *_, m in e.value.problems)
     assert "missing the required key 'tau'" in msgs
     assert "missing the required key 'name'" in msgs

@@ -1,0 +1,92 @@
+"""The ``previs`` command as a user runs it: output, files, exit codes and error messages."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from previs import scenefile
+from previs.trajectory import Trajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+RODS = ROOT / "scenes" / "paper" / "rod-thread.toml"
+
+
+def previs(*args, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "previs.cli", *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_run_writes_the_trajectory_and_prints_a_summary(tmp_path):
+    r = previs("run", RODS, "--rounds", 200, "--every", 50, "--out", "out", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
+    assert "atoms       140 in 2 components (a, b), 2484 bonds" in out
+    assert "rounds      200 (done; now at round 200)" in out
+    assert "rounds/s" in out and "energy" in out and "momentum" in out
+    assert "trajectory  out/rod-thread.gsd: 5 frames, every 50 rounds" in out
+    with Trajectory(tmp_path / "out" / "rod-thread.gsd") as t:
+        assert t.rounds.tolist() == [0, 50, 100, 150, 200] and t.names == ["a", "b"]
+    # and continues from its last frame
+    r = previs("run", RODS, "--rounds", 300, "--every", 50, "--out", "out", "--resume", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "rounds      100 (done; now at round 300)" in r.stdout
+    with Trajectory(tmp_path / "out" / "rod-thread.gsd") as t:
+        assert t.rounds.tolist() == [0, 50, 100, 150, 200, 250, 300]
+    r = previs("info", "out/rod-thread.gsd", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "frames      7, rounds 0..300, every 50" in r.stdout and "scene       rod-thread" in r.stdout
+    assert "component   a                70 atoms" in r.stdout and "can resume" in r.stdout
+    r = previs("export-xyz", "out/rod-thread.gsd", "r.xyz", "--every", 3, cwd=tmp_path)
+    assert r.returncode == 0 and "r.xyz: 3 frames" in r.stdout
+    assert (tmp_path / "r.xyz").read_text().count("Properties=") == 3
+
+
+def test_run_without_trajectory(tmp_path):
+    r = previs("run", RODS, "--rounds", 50, "--no-trajectory", "--threads", 2, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "trajectory" not in r.stdout and "2 thread(s)" in r.stdout
+    assert not (tmp_path / "runs").exists()
+
+
+def test_check_reports_the_stability_bound(tmp_path):
+    r = previs("check", RODS, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "largest stable tau about 0.0285714" in r.stdout and "ok: tau is 35%" in r.stdout
+    sc = scenefile.load(RODS)
+    sc.tau = 0.05
+    scenefile.save(sc, tmp_path / "fast.toml")
+    r = previs("check", "fast.toml", cwd=tmp_path)
+    assert r.returncode == 1 and "too large: use tau <= 0.0285714" in r.stderr
+    r = previs("run", "fast.toml", cwd=tmp_path)
+    assert r.returncode == 1 and "largest stable tau is about 0.028571" in r.stderr
+
+
+def test_errors_are_one_sentence_without_traceback(tmp_path):
+    r = previs("run", "missing.toml", cwd=tmp_path)
+    assert r.returncode == 1 and r.stderr == "previs: error: no scene file 'missing.toml'\n"
+    r = previs("info", "missing.gsd", cwd=tmp_path)
+    assert r.returncode == 1 and r.stderr == "previs: error: no trajectory file 'missing.gsd'\n"
+    (tmp_path / "bad.toml").write_text(
+        'tau = 0.01\n[[component]]\nname = "a"\nshape = "bal"\nat = [0, 0, 0]\n'
+    )
+    r = previs("run", "bad.toml", cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert r.stderr.startswith("previs: error: bad.toml:4: component 'a' shape: unknown shape 'bal'")
+    assert "did you mean 'ball'?" in r.stderr
+    r = previs("run", "bad.toml", "--traceback", cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" in r.stderr
+    r = previs("run", RODS, "--rounds", -3, cwd=tmp_path)
+    assert r.returncode == 1 and "--rounds must be >= 0" in r.stderr
+
+
+@pytest.mark.parametrize("name", ["rod-rod", "balls-on-surface", "ring-soft"])
+def test_shipped_scenes_check(name, tmp_path):
+    r = previs("check", ROOT / "scenes" / "paper" / f"{name}.toml", cwd=tmp_path)
+    assert r.returncode == 0 and "ok: tau is" in r.stdout
