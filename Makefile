@@ -7,9 +7,12 @@ STAMP  := $(VENV)/.deps-installed
 
 .PHONY: demo test build setup lint rust-test py-test clean
 
-# The main job: build, then simulate a shipped scene and show it.
+# The main job: build, then simulate a shipped scene (the paper's colliding rods), write its
+# trajectory (runs/rod-rod.gsd: open it in OVITO) and say what it holds.
 demo: build
-	$(PY) examples/rods.py
+	$(VENV)/bin/previs check scenes/paper/rod-rod.toml
+	$(VENV)/bin/previs run scenes/paper/rod-rod.toml --out runs
+	$(VENV)/bin/previs info runs/rod-rod.gsd
 
 # Every test: formatting and lints, Rust tests, Python tests.
 test: build lint rust-test py-test

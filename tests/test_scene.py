@@ -191,3 +191,16 @@ def test_remove_drops_the_rules_naming_it():
     sc.remove("b")
     assert sc.collisions == [("a", "c")] and sc.glue_rules == []
     assert sc.build().model.n_atoms == 2
+
+
+def test_the_readme_scene_example_runs():
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    code = next(
+        b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if "from previs import Scene" in b
+    )
+    ns: dict = {}
+    exec(code.replace("sim.run(4000)", "sim.run(20)"), ns)
+    assert ns["sim"].world.round == 20 and ns["model"].n_bonds == 70 * 69 // 2 + 69
