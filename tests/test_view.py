@@ -9,15 +9,13 @@ import time
 
 import numpy as np
 import pytest
+from browser import PageLog, coloured_pixels, launch, screenshot_rgb
+from playwright.sync_api import sync_playwright
+from view_models import balls_on_surface
 
-pytest.importorskip("viser", reason="needs the view extra: pip install -e .[view]")  # noqa: E402
-from playwright.sync_api import sync_playwright  # noqa: E402
-
-from browser import PageLog, coloured_pixels, launch, screenshot_rgb  # noqa: E402
-from previs import Model, World  # noqa: E402
-from previs.simulation import Simulation  # noqa: E402
-from previs.view import LiveView  # noqa: E402
-from view_models import balls_on_surface  # noqa: E402
+from previs import Model, World
+from previs.simulation import Simulation
+from previs.view import LiveView
 
 VIEWPORT = {"width": 1000, "height": 700}
 

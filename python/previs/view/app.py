@@ -24,9 +24,10 @@ import viser
 
 from ..simulation import Simulation
 from . import colours
+from .camera import camera_for, up_for
 from .runner import Runner
 
-__all__ = ["SPHERE_LIMIT", "AtomsNode", "LiveView", "TrajectoryView", "camera_for", "up_for"]
+__all__ = ["SPHERE_LIMIT", "AtomsNode", "LiveView", "TrajectoryView"]
 
 # Above this many atoms the view draws points instead of spheres. Measured in headless Chromium
 # (software WebGL, the slowest page a user could have) with tests/bench_view.py: see README.
@@ -38,17 +39,48 @@ COLOUR_MODES = ("component", "speed", "bond strain")
 def _icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
     """A unit icosphere: vertices (V, 3) float32, faces (F, 3) uint32."""
     t = (1 + 5**0.5) / 2
-    v = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t),
-         (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]  # fmt: skip
-    f = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2),
-         (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5),
-         (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]  # fmt: skip
+    v = [
+        (-1, t, 0),
+        (1, t, 0),
+        (-1, -t, 0),
+        (1, -t, 0),
+        (0, -1, t),
+        (0, 1, t),
+        (0, -1, -t),
+        (0, 1, -t),
+        (t, 0, -1),
+        (t, 0, 1),
+        (-t, 0, -1),
+        (-t, 0, 1),
+    ]
+    f = [
+        (0, 11, 5),
+        (0, 5, 1),
+        (0, 1, 7),
+        (0, 7, 10),
+        (0, 10, 11),
+        (1, 5, 9),
+        (5, 11, 4),
+        (11, 10, 2),
+        (10, 7, 6),
+        (7, 1, 8),
+        (3, 9, 4),
+        (3, 4, 2),
+        (3, 2, 6),
+        (3, 6, 8),
+        (3, 8, 9),
+        (4, 9, 5),
+        (2, 4, 11),
+        (6, 2, 10),
+        (8, 6, 7),
+        (9, 8, 1),
+    ]
     verts = [np.array(p, float) / np.linalg.norm(p) for p in v]
     faces = f
     for _ in range(subdivisions):
         cache: dict[tuple[int, int], int] = {}
 
-        def mid(a: int, b: int) -> int:
+        def mid(a: int, b: int, cache: dict = cache) -> int:
             key = (min(a, b), max(a, b))
             if key not in cache:
                 m = verts[a] + verts[b]
@@ -64,31 +96,16 @@ def _icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(verts, np.float32), np.array(faces, np.uint32)
 
 
-def up_for(gravity: np.ndarray) -> np.ndarray:
-    """The view's up direction: against the mean gravity, else +z. (3,) unit vector."""
-    g = np.asarray(gravity, float).reshape(-1, 3).sum(axis=0)
-    n = np.linalg.norm(g)
-    return -g / n if n > 0 else np.array([0.0, 0.0, 1.0])
-
-
-def camera_for(positions: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A camera (position, look_at) that frames every atom, looking down at about 30 degrees."""
-    lo, hi = positions.min(axis=0) - 1, positions.max(axis=0) + 1
-    centre = (lo + hi) / 2
-    radius = max(float(np.linalg.norm(hi - lo)) / 2, 2.0)
-    up = up / np.linalg.norm(up)
-    side = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-    side /= np.linalg.norm(side)
-    fwd = np.cross(side, up)
-    d = fwd * np.cos(np.radians(30)) + up * np.sin(np.radians(30)) + side * 0.35
-    return centre + d / np.linalg.norm(d) * radius * 2.4, centre
-
-
 class AtomsNode:
     """The atoms in the scene: instanced spheres (``mode == "spheres"``) or points (``"points"``)."""
 
-    def __init__(self, server: viser.ViserServer, positions: np.ndarray, colors: np.ndarray,
-                 sphere_limit: int = SPHERE_LIMIT) -> None:  # fmt: skip
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        positions: np.ndarray,
+        colors: np.ndarray,
+        sphere_limit: int = SPHERE_LIMIT,
+    ) -> None:
         n = len(positions)
         self.n = n
         self.mode = "spheres" if n <= sphere_limit else "points"
@@ -96,15 +113,26 @@ class AtomsNode:
         if self.mode == "spheres":
             v, f = _icosphere(2 if n <= 2000 else 1)
             self.handle = server.scene.add_batched_meshes_simple(
-                "/atoms", v, f, batched_wxyzs=np.tile(np.float32([1, 0, 0, 0]), (n, 1)),
-                batched_positions=p, batched_colors=colors, lod="off", cast_shadow=False,
+                "/atoms",
+                v,
+                f,
+                batched_wxyzs=np.tile(np.float32([1, 0, 0, 0]), (n, 1)),
+                batched_positions=p,
+                batched_colors=colors,
+                lod="off",
+                cast_shadow=False,
                 receive_shadow=False,
-            )  # fmt: skip
+            )
         else:
             self.handle = server.scene.add_point_cloud(
-                "/atoms", p, colors, point_size=2.0, point_shape="circle", precision="float32",
+                "/atoms",
+                p,
+                colors,
+                point_size=2.0,
+                point_shape="circle",
+                precision="float32",
                 point_shading="gradient",
-            )  # fmt: skip
+            )
 
     def update(self, positions: np.ndarray | None = None, colors: np.ndarray | None = None) -> None:
         h = self.handle
@@ -125,9 +153,20 @@ class _ViewBase:
     """What the live view and the trajectory view share: the server, the atoms, bonds, colours, the
     status line and the frame thread."""
 
-    def __init__(self, *, positions: np.ndarray, groups: np.ndarray, bonds: np.ndarray, desired: np.ndarray,
-                 gravity: np.ndarray | None, host: str, port: int, fps: float, sphere_limit: int,
-                 title: str) -> None:  # fmt: skip
+    def __init__(
+        self,
+        *,
+        positions: np.ndarray,
+        groups: np.ndarray,
+        bonds: np.ndarray,
+        desired: np.ndarray,
+        gravity: np.ndarray | None,
+        host: str,
+        port: int,
+        fps: float,
+        sphere_limit: int,
+        title: str,
+    ) -> None:
         self.groups = np.asarray(groups, np.int64)
         self.bonds = np.asarray(bonds, np.int64).reshape(-1, 2)
         self.desired = np.asarray(desired, float)
@@ -151,7 +190,9 @@ class _ViewBase:
         self._colour_seq = 0
         self._last_status = 0.0
         with self.server.gui.add_folder("View"):
-            self.gui_colour = self.server.gui.add_dropdown("Colour by", COLOUR_MODES, initial_value="component")
+            self.gui_colour = self.server.gui.add_dropdown(
+                "Colour by", COLOUR_MODES, initial_value="component"
+            )
             self.gui_bonds = self.server.gui.add_checkbox("Show bonds", initial_value=False)
             self.server.gui.add_markdown(
                 f"{self.atoms.n} atoms drawn as **{self.atoms.mode}**"
@@ -288,15 +329,34 @@ class LiveView(_ViewBase):
     ``names``: component name -> atom indices, for the legend (default: ``sim.names``).
     """
 
-    def __init__(self, sim: Simulation, *, names: Mapping[str, np.ndarray] | None = None,
-                 host: str = "127.0.0.1", port: int = 8080, speed: int = 10, fps: float = 30.0,
-                 playing: bool = True, sphere_limit: int = SPHERE_LIMIT, title: str = "previs") -> None:  # fmt: skip
+    def __init__(
+        self,
+        sim: Simulation,
+        *,
+        names: Mapping[str, np.ndarray] | None = None,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        speed: int = 10,
+        fps: float = 30.0,
+        playing: bool = True,
+        sphere_limit: int = SPHERE_LIMIT,
+        title: str = "previs",
+    ) -> None:
         w = sim.world
         m = w.model
         self.runner = Runner(sim, speed=speed, frame_hz=fps, playing=playing)
-        super().__init__(positions=w.positions, groups=m.groups, bonds=w.bonds, desired=w.desired,
-                         gravity=m.gravity, host=host, port=port, fps=fps, sphere_limit=sphere_limit,
-                         title=title)  # fmt: skip
+        super().__init__(
+            positions=w.positions,
+            groups=m.groups,
+            bonds=w.bonds,
+            desired=w.desired,
+            gravity=m.gravity,
+            host=host,
+            port=port,
+            fps=fps,
+            sphere_limit=sphere_limit,
+            title=title,
+        )
         self.names = dict(names if names is not None else sim.names)
         self._hist: dict[str, list[float]] = {"round": [], "total": [], "kinetic": [], "momentum": []}
         self._hist_seq = -1
@@ -310,13 +370,20 @@ class LiveView(_ViewBase):
         with gui.add_folder("Energy and momentum"):
             self.gui_plot = gui.add_uplot(
                 data=(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1)),
-                series=({"label": "round"}, {"label": "H", "stroke": "#1f77b4", "scale": "E"},
-                        {"label": "kinetic", "stroke": "#2ca02c", "scale": "E"},
-                        {"label": "|p|", "stroke": "#d62728", "scale": "p"}),
+                series=(
+                    {"label": "round"},
+                    {"label": "H", "stroke": "#1f77b4", "scale": "E"},
+                    {"label": "kinetic", "stroke": "#2ca02c", "scale": "E"},
+                    {"label": "|p|", "stroke": "#d62728", "scale": "p"},
+                ),
                 scales={"x": {"time": False}, "E": {"auto": True}, "p": {"auto": True}},
-                axes=({}, {"scale": "E", "label": "energy"}, {"scale": "p", "side": 1, "label": "|momentum|"}),
+                axes=(
+                    {},
+                    {"scale": "E", "label": "energy"},
+                    {"scale": "p", "side": 1, "label": "|momentum|"},
+                ),
                 aspect=1.4,
-            )  # fmt: skip
+            )
         if self.names:
             legend = " ".join(
                 f'<span style="color:rgb{tuple(int(c) for c in colours.PALETTE[g % len(colours.PALETTE)])}">'
@@ -375,8 +442,14 @@ class LiveView(_ViewBase):
         text = f"round <b>{s.round}</b> &middot; {s.rounds_per_s:,.0f} rounds/s &middot; {state}"
         if self.runner.error:
             text += f"<br>{self.runner.error}"
-        return _status_html(round=s.round, rounds_per_s=f"{s.rounds_per_s:.1f}", state=state,
-                            frame=self.frames_sent, mode=self.atoms.mode, text=text)  # fmt: skip
+        return _status_html(
+            round=s.round,
+            rounds_per_s=f"{s.rounds_per_s:.1f}",
+            state=state,
+            frame=self.frames_sent,
+            mode=self.atoms.mode,
+            text=text,
+        )
 
     def _tick(self) -> None:
         s = self.runner.snapshot()
@@ -397,7 +470,9 @@ class LiveView(_ViewBase):
         if now - self._last_plot > 0.25 and len(self._hist["round"]) > 1:
             self._last_plot = now
             h = self._hist
-            self.gui_plot.data = tuple(np.asarray(h[k], float) for k in ("round", "total", "kinetic", "momentum"))
+            self.gui_plot.data = tuple(
+                np.asarray(h[k], float) for k in ("round", "total", "kinetic", "momentum")
+            )
 
     def start(self):
         self.runner.start()
@@ -415,18 +490,38 @@ class TrajectoryView(_ViewBase):
     ``positions(i) -> (N, 3)`` and optionally ``desired`` (B,), ``velocities(i)`` and ``gravity``.
     """
 
-    def __init__(self, traj, *, host: str = "127.0.0.1", port: int = 8080, fps: float = 30.0,
-                 sphere_limit: int = SPHERE_LIMIT, title: str = "previs") -> None:  # fmt: skip
+    def __init__(
+        self,
+        traj,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        fps: float = 30.0,
+        sphere_limit: int = SPHERE_LIMIT,
+        title: str = "previs",
+        desired: np.ndarray | None = None,
+        gravity: np.ndarray | None = None,
+    ) -> None:
         self.traj = traj
         self.rounds = np.asarray(traj.rounds, np.int64)
         p0 = np.asarray(traj.positions(0), float)
         bonds = np.asarray(getattr(traj, "bonds", np.zeros((0, 2))), np.int64).reshape(-1, 2)
-        desired = getattr(traj, "desired", None)
-        if desired is None:
+        desired = getattr(traj, "desired", None) if desired is None else desired
+        gravity = getattr(traj, "gravity", None) if gravity is None else gravity
+        if desired is None or len(desired) != len(bonds):
             desired = np.linalg.norm(p0[bonds[:, 1]] - p0[bonds[:, 0]], axis=1) if len(bonds) else np.zeros(0)
-        super().__init__(positions=p0, groups=traj.groups, bonds=bonds, desired=desired,
-                         gravity=getattr(traj, "gravity", None), host=host, port=port, fps=fps,
-                         sphere_limit=sphere_limit, title=title)  # fmt: skip
+        super().__init__(
+            positions=p0,
+            groups=traj.groups,
+            bonds=bonds,
+            desired=desired,
+            gravity=gravity,
+            host=host,
+            port=port,
+            fps=fps,
+            sphere_limit=sphere_limit,
+            title=title,
+        )
         self._frame = 0
         self._cache: tuple[int, np.ndarray] = (0, p0)
         self._playing = True
@@ -434,8 +529,9 @@ class TrajectoryView(_ViewBase):
         gui = self.server.gui
         with gui.add_folder("Playback"):
             self.gui_play = gui.add_button_group("", ("Play", "Pause"))
-            self.gui_time = gui.add_slider("Frame", min=0, max=max(len(self.rounds) - 1, 1), step=1,
-                                           initial_value=0)  # fmt: skip
+            self.gui_time = gui.add_slider(
+                "Frame", min=0, max=max(len(self.rounds) - 1, 1), step=1, initial_value=0
+            )
             self.gui_rate = gui.add_slider("Frames/s", min=1, max=60, step=1, initial_value=int(min(fps, 30)))
             self.gui_status = gui.add_html(self._status())
 
@@ -467,9 +563,12 @@ class TrajectoryView(_ViewBase):
     def _status(self) -> str:
         i = self._frame
         state = "playing" if self._playing else "paused"
-        text = f"round <b>{int(self.rounds[i])}</b> &middot; frame {i + 1}/{len(self.rounds)} &middot; {state}"
-        return _status_html(round=int(self.rounds[i]), frame=self.frames_sent, state=state,
-                            mode=self.atoms.mode, text=text)  # fmt: skip
+        text = (
+            f"round <b>{int(self.rounds[i])}</b> &middot; frame {i + 1}/{len(self.rounds)} &middot; {state}"
+        )
+        return _status_html(
+            round=int(self.rounds[i]), frame=self.frames_sent, state=state, mode=self.atoms.mode, text=text
+        )
 
     def _push(self) -> None:
         now = time.perf_counter()

@@ -63,7 +63,9 @@ def bond_strain(positions: np.ndarray, bonds: np.ndarray, desired: np.ndarray) -
     return out
 
 
-def by_strain(positions: np.ndarray, bonds: np.ndarray, desired: np.ndarray, smax: float = 0.05) -> np.ndarray:
+def by_strain(
+    positions: np.ndarray, bonds: np.ndarray, desired: np.ndarray, smax: float = 0.05
+) -> np.ndarray:
     """Bond strain on the ramp, 0 -> ``smax`` (5 % by default); atoms without bonds in grey."""
     s = bond_strain(positions, bonds, desired)
     c = ramp(s / smax)
@@ -74,3 +76,16 @@ def by_strain(positions: np.ndarray, bonds: np.ndarray, desired: np.ndarray, sma
     else:
         c[:] = (150, 150, 150)
     return c
+
+
+def by_height(
+    groups: np.ndarray, positions: np.ndarray, initial: np.ndarray, up: np.ndarray, scale: float = 0.2
+) -> np.ndarray:
+    """Component colours, darkened where an atom sank below its place at round 0 and lightened
+    where it rose (full effect at ``scale`` radii): ripples and caving in show even when small."""
+    base = by_component(groups).astype(float)
+    dz = (np.asarray(positions) - np.asarray(initial)) @ (np.asarray(up, float) / np.linalg.norm(up))
+    t = np.clip(dz / scale, -1.0, 1.0)[:, None]
+    dark, light = base * 0.25, base + (255 - base) * 0.75
+    out = np.where(t < 0, base + (dark - base) * -t, base + (light - base) * t)
+    return out.round().astype(np.uint8)

@@ -81,8 +81,15 @@ class Runner:
     flat out. Starts paused unless ``playing``.
     """
 
-    def __init__(self, sim: Simulation, *, speed: int = 10, frame_hz: float = 30.0, playing: bool = False,
-                 max_speed: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self,
+        sim: Simulation,
+        *,
+        speed: int = 10,
+        frame_hz: float = 30.0,
+        playing: bool = False,
+        max_speed: bool = False,
+    ) -> None:
         self.sim = sim
         self.world = sim.world
         self.speed = max(1, int(speed))
@@ -159,8 +166,15 @@ class Runner:
     def _take(self, rate: float) -> Snapshot:
         w = self.world
         seq = getattr(self, "_snap", None)
-        return Snapshot(w.positions, w.velocities, w.round, w.energy(), w.momentum(), rate,
-                        0 if seq is None else seq.seq + 1)  # fmt: skip
+        return Snapshot(
+            w.positions,
+            w.velocities,
+            w.round,
+            w.energy(),
+            w.momentum(),
+            rate,
+            0 if seq is None else seq.seq + 1,
+        )
 
     def _publish(self, force: bool = True) -> None:
         # A snapshot costs copies and an energy sum: made at most twice per frame of the view

@@ -1,0 +1,233 @@
+"""``previs view``, ``previs render``, ``previs plot`` and ``previs export``: seeing a run.
+
+``view SCENE|TRAJ`` serves the live browser view (or plays a trajectory with a timeline);
+``render`` lays out rows of frames like the paper's figures (and ``--video`` writes a run as
+MP4/GIF); ``plot`` draws energy, momentum and kinetic energy per component; ``export --html``
+writes one self-contained HTML animation. All need the ``view`` extra; each says so if missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import PrevisError
+
+__all__ = ["register"]
+
+
+def _need_view_extra():
+    try:
+        import viser  # noqa: F401
+    except ImportError:
+        raise PrevisError("this command needs the view extra: pip install 'previs[view]'") from None
+
+
+def _common() -> argparse.ArgumentParser:
+    c = argparse.ArgumentParser(add_help=False)
+    c.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    return c
+
+
+def register(sub) -> None:
+    common = _common()
+    p = sub.add_parser(
+        "view", parents=[common], help="live 3-D view of a scene in the browser (or play a trajectory)"
+    )
+    p.add_argument("target", help="scene file (.toml) or trajectory (.gsd)")
+    p.add_argument(
+        "--host", default="127.0.0.1", help="address to serve on (default: 127.0.0.1, this machine only)"
+    )
+    p.add_argument("--port", type=int, default=8080, help="port (default: 8080; the next free one if taken)")
+    p.add_argument("--speed", type=int, default=10, help="rounds per frame (default: 10)")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second sent to the page (default: 30)")
+    p.add_argument("--paused", action="store_true", help="start paused")
+    p.add_argument(
+        "--sphere-limit",
+        type=int,
+        default=None,
+        help="draw points instead of spheres above this many atoms (default: 20000)",
+    )
+    p.set_defaults(func=_view)
+
+    p = sub.add_parser("render", parents=[common], help="figure: rows of frames at given rounds (or --video)")
+    p.add_argument("target", nargs="?", help="scene file or trajectory (or give --scene, repeatable)")
+    p.add_argument(
+        "--scene", action="append", default=[], help="a row: scene file or trajectory (repeatable)"
+    )
+    p.add_argument(
+        "--label", action="append", default=[], help="row label, one per row (default: scene name)"
+    )
+    p.add_argument(
+        "--rounds", default="0,250,350,450,700", help="comma-separated rounds (default: 0,250,350,450,700)"
+    )
+    p.add_argument("--out", default="figure.png", help="image to write (default: figure.png)")
+    p.add_argument(
+        "--quality",
+        choices=("final", "preview"),
+        default="final",
+        help="final: ray-traced (OVITO Tachyon); preview: fast rasterised (default: final)",
+    )
+    p.add_argument("--size", default="480x360", help="panel size in pixels, WxH (default: 480x360)")
+    p.add_argument(
+        "--colour-by",
+        choices=("component", "height", "speed", "strain"),
+        default="component",
+        help="height: darker where atoms sank since round 0, lighter where they rose",
+    )
+    p.add_argument(
+        "--same-camera", action="store_true", help="one camera for all rows (variants of one scene)"
+    )
+    p.add_argument("--elevation", type=float, default=25.0, help="camera elevation in degrees (default: 25)")
+    p.add_argument(
+        "--turn", type=float, default=20.0, help="camera turn about the up axis, degrees (default: 20)"
+    )
+    p.add_argument("--title", default=None, help="a title above the figure")
+    p.add_argument("--video", default=None, help="instead of a figure, write the run as .mp4 or .gif")
+    p.add_argument("--every", type=int, default=10, help="video: rounds between frames (default: 10)")
+    p.add_argument("--last", type=int, default=None, help="video: last round (default: the scene's rounds)")
+    p.set_defaults(func=_render)
+
+    p = sub.add_parser(
+        "plot", parents=[common], help="energy, momentum and kinetic energy per component over rounds"
+    )
+    p.add_argument("target", help="trajectory (.gsd) or scene file")
+    p.add_argument("--out", default=None, help="image to write (default: TARGET's name + .png)")
+    p.add_argument("--every", type=int, default=10, help="a scene: rounds between samples (default: 10)")
+    p.add_argument("--last", type=int, default=None, help="a scene: last round (default: the scene's rounds)")
+    p.set_defaults(func=_plot)
+
+    p = sub.add_parser(
+        "export", parents=[common], help="write a self-contained HTML animation (plays offline)"
+    )
+    p.add_argument("target", help="trajectory (.gsd) or scene file")
+    p.add_argument("--html", required=True, help="the .html file to write")
+    p.add_argument(
+        "--every",
+        type=int,
+        default=None,
+        help="rounds between frames (default: every recorded frame; a scene: 20)",
+    )
+    p.add_argument("--last", type=int, default=None, help="last round (default: all)")
+    p.add_argument("--fps", type=float, default=30.0, help="playback frames per second (default: 30)")
+    p.set_defaults(func=_export)
+
+
+def _source(target):
+    from .view.source import open_source
+
+    return open_source(target)
+
+
+def _view(args) -> int:
+    _need_view_extra()
+    from .view.app import SPHERE_LIMIT, LiveView, TrajectoryView
+
+    src = _source(args.target)
+    limit = SPHERE_LIMIT if args.sphere_limit is None else args.sphere_limit
+    title = f"previs: {src.label}"
+    if src.recorded:
+        view = TrajectoryView(
+            src.traj,
+            host=args.host,
+            port=args.port,
+            fps=args.fps,
+            sphere_limit=limit,
+            title=title,
+            desired=src.desired,
+            gravity=src.gravity,
+        )
+    else:
+        view = LiveView(
+            src.sim,
+            host=args.host,
+            port=args.port,
+            speed=args.speed,
+            fps=args.fps,
+            playing=not args.paused,
+            sphere_limit=limit,
+            title=title,
+        )
+    view.start()
+    what = "trajectory" if src.recorded else "scene"
+    print(
+        f"previs view: {what} {src.label!r}, {src.n_atoms} atoms drawn as {view.atoms.mode}"
+        + (f" (points above {limit} atoms)" if view.atoms.mode == "spheres" else f" (more than {limit})")
+    )
+    print(f"open {view.url} in a browser (Ctrl-C to stop)", flush=True)
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"note: serving on {args.host}: other machines can connect", file=sys.stderr)
+    view.serve_forever()
+    return 0
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise PrevisError(f"--size takes WIDTHxHEIGHT, for example 480x360, got {text!r}") from None
+    return w, h
+
+
+def _render(args) -> int:
+    _need_view_extra()
+    from . import render
+    from .view.source import parse_rounds
+
+    targets = ([args.target] if args.target else []) + list(args.scene)
+    if not targets:
+        raise PrevisError("render needs a scene or trajectory (or --scene, once per row)")
+    sources = [_source(t) for t in targets]
+    if args.video:
+        if len(sources) > 1:
+            raise PrevisError("--video takes one scene or trajectory")
+        r = render.write_video(
+            sources[0],
+            args.video,
+            every=args.every,
+            last=args.last,
+            size=_size(args.size),
+            quality="preview" if args.quality == "preview" else "final",
+            colour_by=args.colour_by,
+        )
+        print(f"wrote {args.video}: {r['frames']} frames in {r['seconds']:.1f} s ({r['backend']})")
+        return 0
+    if args.label and len(args.label) != len(sources):
+        raise PrevisError(f"--label given {len(args.label)} times for {len(sources)} rows")
+    r = render.render_figure(
+        sources,
+        parse_rounds(args.rounds),
+        args.out,
+        quality=args.quality,
+        size=_size(args.size),
+        colour_by=args.colour_by,
+        row_labels=args.label or None,
+        title=args.title,
+        same_camera=args.same_camera,
+        camera={"elevation": args.elevation, "turn": args.turn},
+    )
+    print(f"wrote {args.out}: {r['panels']} panels in {r['seconds']:.1f} s ({r['backend']})")
+    return 0
+
+
+def _plot(args) -> int:
+    _need_view_extra()
+    from . import render
+
+    src = _source(args.target)
+    out = args.out or str(Path(args.target).with_suffix(".png"))
+    d = render.plot_diagnostics(src, out, every=args.every, last=args.last)
+    print(f"wrote {out}: {len(d['round'])} samples, rounds {int(d['round'][0])}..{int(d['round'][-1])}")
+    return 0
+
+
+def _export(args) -> int:
+    _need_view_extra()
+    from .view.export import export_html
+
+    src = _source(args.target)
+    every = args.every or (1 if src.recorded else 20)  # a trajectory: frames whose round divides by it
+    r = export_html(src, args.html, every=every, last=args.last, fps=args.fps)
+    print(f"wrote {args.html}: {r['frames']} frames, {r['bytes'] / 1e6:.1f} MB, atoms as {r['mode']}")
+    return 0

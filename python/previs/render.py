@@ -1,0 +1,395 @@
+"""Figures, plots and videos of a run: ``previs render``, ``previs plot``, ``--video``.
+
+:func:`render_figure` lays out rows of frames like the paper's Figures 1-3: one row per scene (or
+trajectory), one panel per round, each panel labelled with its round and each row with its
+scene. Panels are drawn by OVITO's Python module: ``quality="final"`` ray-traces them with its
+Tachyon renderer (ambient occlusion, shadows, antialiasing), ``"preview"`` uses OVITO's fast
+rasterising renderer. Where OVITO cannot be imported or cannot render, a matplotlib renderer of
+shaded discs stands in, and :data:`last_backend` (and the command's output) says so.
+
+:func:`plot_diagnostics` draws energy, momentum and kinetic energy per component over the
+rounds; :func:`write_video` an MP4 or GIF of a run. Needs the ``view`` extra.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PrevisError
+from .view import colours
+from .view.camera import up_for, view_direction
+from .view.source import Source
+
+__all__ = ["render_figure", "render_panels", "plot_diagnostics", "write_video", "Camera", "last_backend"]
+
+last_backend = ""  # which renderer drew the last panels: "ovito-tachyon", "ovito-opengl", "matplotlib"
+
+
+class Camera:
+    """A fixed perspective camera for a row of panels: it frames every atom of every panel.
+
+    ``direction`` (3,) unit vector of the line of sight, ``position`` (3,), ``fov`` radians."""
+
+    def __init__(
+        self,
+        frames: Sequence[np.ndarray],
+        up: np.ndarray,
+        fov_deg: float = 35.0,
+        elevation: float = 25.0,
+        turn: float = 20.0,
+        margin: float = 0.7,
+    ) -> None:
+        allp = np.vstack(frames)
+        lo, hi = allp.min(axis=0) - 1, allp.max(axis=0) + 1
+        self.centre = (lo + hi) / 2
+        self.up = np.asarray(up, float)
+        self.direction = view_direction(self.up, elevation, turn)
+        self.fov = np.radians(fov_deg)
+        # distance so that the bounding sphere of the atoms fits the narrower field of view
+        r = float(np.linalg.norm(hi - lo)) / 2
+        self.distance = max(r, 2.0) / np.sin(self.fov / 2) * margin
+        self.position = self.centre - self.direction * self.distance
+
+
+COLOUR_BY = ("component", "height", "speed", "strain")
+
+
+def _colours(
+    src: Source,
+    pos: np.ndarray,
+    vel: np.ndarray | None,
+    by: str,
+    initial: np.ndarray | None = None,
+    up: np.ndarray | None = None,
+) -> np.ndarray:
+    if by not in COLOUR_BY:
+        raise PrevisError(f"colour by one of {', '.join(COLOUR_BY)}, not {by!r}")
+    if by == "speed" and vel is not None:
+        return colours.by_speed(vel)
+    if by == "strain":
+        return colours.by_strain(pos, src.bonds, src.desired)
+    if by == "height" and initial is not None:
+        return colours.by_height(src.groups, pos, initial, up)
+    return colours.by_component(src.groups)
+
+
+# -- panel renderers -----------------------------------------------------------------------------
+def _ovito_panels(frames, cols, cam: Camera, size, quality: str) -> list[np.ndarray]:
+    from ovito.data import DataCollection
+    from ovito.pipeline import Pipeline, StaticSource
+    from ovito.vis import OpenGLRenderer, TachyonRenderer, Viewport
+    from PIL import Image
+
+    global last_backend
+    if quality == "final":
+        renderer = TachyonRenderer(
+            ambient_occlusion=True,
+            shadows=True,
+            antialiasing=True,
+            antialiasing_samples=8,
+            ambient_occlusion_samples=12,
+        )
+        last_backend = "ovito-tachyon"
+    else:
+        renderer = OpenGLRenderer()
+        last_backend = "ovito-opengl"
+    out = []
+    with tempfile.TemporaryDirectory(prefix="previs-render-") as tmp:
+        for k, (pos, col) in enumerate(zip(frames, cols)):
+            dc = DataCollection()
+            p = dc.create_particles(count=len(pos))
+            p.create_property("Position", data=pos)
+            p.create_property("Radius", data=np.ones(len(pos)))
+            p.create_property("Color", data=col.astype(float) / 255.0)
+            pipe = Pipeline(source=StaticSource(data=dc))
+            pipe.add_to_scene()
+            try:
+                vp = Viewport(
+                    type=Viewport.Type.Perspective,
+                    camera_pos=tuple(cam.position),
+                    camera_dir=tuple(cam.direction),
+                    camera_up=tuple(cam.up),
+                    fov=cam.fov,
+                )
+                f = os.path.join(tmp, f"p{k}.png")
+                vp.render_image(size=size, filename=f, background=(1.0, 1.0, 1.0), renderer=renderer)
+                out.append(np.asarray(Image.open(f).convert("RGB")))
+            finally:
+                pipe.remove_from_scene()
+    return out
+
+
+def _matplotlib_panels(frames, cols, cam: Camera, size) -> list[np.ndarray]:
+    """Fallback: perspective-projected discs, far to near, each shaded like a lit sphere."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    global last_backend
+    last_backend = "matplotlib"
+    d = cam.direction
+    right = np.cross(d, cam.up)
+    right /= np.linalg.norm(right)
+    upv = np.cross(right, d)
+    f = 1 / np.tan(cam.fov / 2)
+    out = []
+    for pos, col in zip(frames, cols):
+        rel = pos - cam.position
+        z = rel @ d
+        keep = z > 0.5
+        x, y, z, c = (rel @ right)[keep], (rel @ upv)[keep], z[keep], col[keep]
+        sx, sy, sr = f * x / z, f * y / z, f / z  # normalised device units, radius 1
+        fig = plt.figure(figsize=(size[0] / 100, size[1] / 100), dpi=100)
+        ax = fig.add_axes([0, 0, 1, 1])
+        aspect = size[0] / size[1]
+        ax.set_xlim(-aspect, aspect)
+        ax.set_ylim(-1, 1)
+        ax.set_aspect("equal")
+        ax.axis("off")
+        order = np.argsort(-z)
+        for i in order:  # three discs make a lit sphere: body, shade ring, highlight
+            base = c[i] / 255.0
+            ax.add_patch(plt.Circle((sx[i], sy[i]), sr[i], color=base * 0.55, lw=0))
+            ax.add_patch(
+                plt.Circle((sx[i] - 0.12 * sr[i], sy[i] + 0.12 * sr[i]), sr[i] * 0.82, color=base, lw=0)
+            )
+            hl = np.minimum(base * 0.4 + 0.6, 1)
+            ax.add_patch(
+                plt.Circle((sx[i] - 0.35 * sr[i], sy[i] + 0.35 * sr[i]), sr[i] * 0.25, color=hl, lw=0)
+            )
+        fig.canvas.draw()
+        out.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+        plt.close(fig)
+    return out
+
+
+def render_panels(frames, cols, cam: Camera, size=(480, 360), quality: str = "final") -> list[np.ndarray]:
+    """Images (H, W, 3) uint8 of atoms at ``frames`` [(N, 3)] coloured ``cols`` [(N, 3) uint8],
+    seen by ``cam``. OVITO where it works, else matplotlib (see :data:`last_backend`)."""
+    if quality not in ("final", "preview"):
+        raise PrevisError(f"quality must be 'final' or 'preview', got {quality!r}")
+    if os.environ.get("PREVIS_RENDERER") != "matplotlib":
+        try:
+            return _ovito_panels(frames, cols, cam, size, quality)
+        except ImportError as e:
+            reason = f"OVITO is not importable ({e})"
+        except Exception as e:  # OVITO present but cannot render here (no Vulkan/OpenGL, ...)
+            reason = f"OVITO could not render ({type(e).__name__}: {e})"
+        print(f"previs: {reason}; drawing with matplotlib instead")
+    return _matplotlib_panels(frames, cols, cam, size)
+
+
+# -- figures -------------------------------------------------------------------------------------
+def render_figure(
+    sources: Sequence[Source],
+    rounds: Sequence[int],
+    out: str | Path,
+    *,
+    quality: str = "final",
+    size: tuple[int, int] = (480, 360),
+    colour_by: str = "component",
+    row_labels: Sequence[str] | None = None,
+    title: str | None = None,
+    same_camera: bool = False,
+    camera: dict | None = None,
+) -> dict:
+    """A grid of panels: one row per source, one column per round, written to ``out`` (PNG, PDF...).
+
+    Each row has its own fixed camera (``same_camera``: one for every row, for variants of one
+    scene); ``camera``: keywords for :class:`Camera` (``elevation``, ``turn``, ``fov_deg``,
+    ``margin``). Returns ``{"seconds", "backend", "panels"}``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t0 = time.perf_counter()
+    rounds = list(rounds)
+    rows = []
+    for src in sources:
+        states = src.at(rounds)
+        rows.append((src, states))
+    cams = []
+    for src, states in rows:
+        up = up_for(src.gravity if src.gravity is not None else np.zeros(3))
+        cams.append((up, [s.positions for s in states]))
+    if same_camera:
+        allf = [f for _, fr in cams for f in fr]
+        shared = Camera(allf, cams[0][0], **(camera or {}))
+        cams = [shared for _ in cams]
+    else:
+        cams = [Camera(fr, up, **(camera or {})) for up, fr in cams]
+    images = []
+    for (src, states), cam in zip(rows, cams):
+        p0 = src.at([0])[0].positions if colour_by == "height" else None
+        cols = [_colours(src, s.positions, s.velocities, colour_by, p0, cam.up) for s in states]
+        images.append(render_panels([s.positions for s in states], cols, cam, size, quality))
+    nr, nc = len(rows), len(rounds)
+    w, h = size[0] / 100, size[1] / 100
+    label_w = 0.35 if nr > 1 or row_labels else 0.0
+    fig = plt.figure(figsize=(nc * w + label_w, nr * h + (0.3 if title else 0)), dpi=100)
+    top = 1 - (0.3 / fig.get_figheight() if title else 0)
+    for r, row in enumerate(images):
+        for c, img in enumerate(row):
+            x0 = (label_w + c * w) / fig.get_figwidth()
+            y0 = top - (r + 1) * h / fig.get_figheight()
+            ax = fig.add_axes([x0, y0, w / fig.get_figwidth(), h / fig.get_figheight()])
+            ax.imshow(img)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            for s in ax.spines.values():
+                s.set_color("0.8")
+            ax.text(
+                0.03,
+                0.95,
+                f"{states_round(rows[r][1][c])}",
+                transform=ax.transAxes,
+                va="top",
+                ha="left",
+                fontsize=12,
+                fontweight="bold",
+                color="0.15",
+            )
+        if label_w:
+            label = row_labels[r] if row_labels else rows[r][0].label
+            fig.text(
+                label_w / 2 / fig.get_figwidth(),
+                top - (r + 0.5) * h / fig.get_figheight(),
+                label,
+                rotation=90,
+                ha="center",
+                va="center",
+                fontsize=11,
+            )
+    if title:
+        fig.text(0.5, 1 - 0.15 / fig.get_figheight(), title, ha="center", va="center", fontsize=12)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return {"seconds": time.perf_counter() - t0, "backend": last_backend, "panels": nr * nc}
+
+
+def states_round(s) -> int:
+    return int(s.round)
+
+
+# -- plots ---------------------------------------------------------------------------------------
+def diagnostics(src: Source, every: int = 10, last: int | None = None) -> dict[str, np.ndarray]:
+    """Per state: ``round`` (F,), energy parts (F,) (``total``, ``kinetic``, ``bond``, ``collision``,
+    ``gravity``; NaN without the scene), ``momentum`` (F, 3), and ``kinetic:<component>`` (F,)
+    = tau/2 sum |v|^2 over the component's atoms."""
+    world = src.world_for_diagnostics()
+    tau = src.tau if src.tau is not None else (world.model.tau if world is not None else 1.0)
+    rows: dict[str, list] = {"round": [], "momentum": []}
+    for s in src.frames(every, last):
+        rows["round"].append(s.round)
+        v = s.velocities if s.velocities is not None else np.zeros_like(s.positions)
+        rows["momentum"].append(v.sum(axis=0))
+        if world is not None:
+            world.set_state(s.positions, v, s.round)
+            for k, val in world.energy().items():
+                rows.setdefault(k, []).append(val)
+        for name, idx in src.names.items():
+            rows.setdefault(f"kinetic:{name}", []).append(tau / 2 * float((v[idx] ** 2).sum()))
+    if world is None:
+        rows["kinetic"] = list(np.sum([rows[f"kinetic:{n}"] for n in src.names], axis=0))
+    return {k: np.asarray(v, float) for k, v in rows.items()}
+
+
+def plot_diagnostics(src: Source, out: str | Path, every: int = 10, last: int | None = None) -> dict:
+    """Energy (total H and its parts), |momentum| and its components, kinetic energy per component,
+    over the rounds; three stacked plots written to ``out``. Returns the data plotted."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = diagnostics(src, every, last)
+    r = d["round"]
+    fig, axs = plt.subplots(3, 1, figsize=(8, 9), sharex=True, constrained_layout=True)
+    ax = axs[0]
+    if "total" in d:
+        for k, style in (
+            ("total", "-"),
+            ("kinetic", "--"),
+            ("bond", ":"),
+            ("collision", ":"),
+            ("gravity", "-."),
+        ):
+            if k in d and np.any(d[k] != 0):
+                ax.plot(r, d[k], style, label="H (total)" if k == "total" else k, lw=2 if k == "total" else 1)
+        ax.set_ylabel("energy")
+    else:
+        ax.plot(r, d["kinetic"], label="kinetic")
+        ax.set_ylabel("kinetic energy (no scene: no potential)")
+    ax.legend(fontsize=8, ncols=3)
+    ax.set_title(f"{src.label}: energy, momentum, kinetic energy per component")
+    ax = axs[1]
+    p = d["momentum"]
+    ax.plot(r, np.linalg.norm(p, axis=1), "k-", lw=2, label="|p|")
+    for i, axis in enumerate("xyz"):
+        ax.plot(r, p[:, i], lw=1, label=f"p{axis}")
+    ax.set_ylabel("momentum (sum of v)")
+    ax.legend(fontsize=8, ncols=4)
+    ax = axs[2]
+    for g, name in enumerate(src.names):
+        ax.plot(r, d[f"kinetic:{name}"], color=colours.PALETTE[g % len(colours.PALETTE)] / 255, label=name)
+    ax.set_ylabel("kinetic energy")
+    ax.set_xlabel("round")
+    ax.legend(fontsize=8, ncols=3)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return d
+
+
+# -- video ---------------------------------------------------------------------------------------
+def write_video(
+    src: Source,
+    out: str | Path,
+    *,
+    every: int = 10,
+    last: int | None = None,
+    fps: int = 30,
+    size: tuple[int, int] = (640, 480),
+    quality: str = "preview",
+    colour_by: str = "component",
+) -> dict:
+    """An MP4 (H.264, imageio-ffmpeg) or GIF of the run, a frame every ``every`` rounds, each
+    labelled with its round. The camera frames the first frame (atoms that fly off leave the
+    picture). Returns ``{"frames", "seconds", "backend"}``."""
+    import imageio.v3 as iio
+    from PIL import Image, ImageDraw
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    if out.suffix.lower() not in (".mp4", ".gif"):
+        raise PrevisError(f"--video writes .mp4 or .gif, not {out.suffix or 'no suffix'!r}")
+    up = up_for(src.gravity if src.gravity is not None else np.zeros(3))
+    states = list(src.frames(every, last))
+    cam = Camera([states[0].positions], up)
+    imgs = []
+    batch = 16
+    for k in range(0, len(states), batch):
+        chunk = states[k : k + batch]
+        cols = [_colours(src, s.positions, s.velocities, colour_by, states[0].positions, up) for s in chunk]
+        for s, img in zip(chunk, render_panels([s.positions for s in chunk], cols, cam, size, quality)):
+            im = Image.fromarray(img)
+            ImageDraw.Draw(im).text((10, 8), f"round {s.round}", fill=(30, 30, 30))
+            imgs.append(np.asarray(im))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix.lower() == ".gif":
+        iio.imwrite(out, np.stack(imgs), extension=".gif", duration=1000 / fps, loop=0)
+    else:
+        iio.imwrite(out, np.stack(imgs), plugin="pyav" if False else None, extension=".mp4", fps=fps)
+    return {"frames": len(imgs), "seconds": time.perf_counter() - t0, "backend": last_backend}

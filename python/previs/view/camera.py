@@ -1,0 +1,38 @@
+"""Where to look from: the up direction of a model and a camera that frames its atoms.
+
+Shared by the live view and the figures; no drawing library here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["up_for", "camera_for", "view_direction"]
+
+
+def up_for(gravity: np.ndarray) -> np.ndarray:
+    """The view's up direction: against the mean gravity, else +z. (3,) unit vector."""
+    g = np.asarray(gravity, float).reshape(-1, 3).sum(axis=0)
+    n = np.linalg.norm(g)
+    return -g / n if n > 0 else np.array([0.0, 0.0, 1.0])
+
+
+def camera_for(positions: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A camera (position, look_at) that frames every atom, looking down at about 30 degrees."""
+    lo, hi = positions.min(axis=0) - 1, positions.max(axis=0) + 1
+    centre = (lo + hi) / 2
+    radius = max(float(np.linalg.norm(hi - lo)) / 2, 2.0)
+    return centre - view_direction(up) * radius * 2.4, centre
+
+
+def view_direction(up: np.ndarray, elevation: float = 30.0, turn: float = 20.0) -> np.ndarray:
+    """(3,) unit vector the camera looks along: down at ``elevation`` degrees, turned ``turn``
+    degrees about ``up`` so that no axis of the model lies along the line of sight."""
+    up = np.asarray(up, float) / np.linalg.norm(up)
+    side = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)
+    fwd = np.cross(side, up)
+    e, t = np.radians(elevation), np.radians(turn)
+    horiz = fwd * np.cos(t) + side * np.sin(t)
+    d = horiz * np.cos(e) + up * np.sin(e)
+    return -d / np.linalg.norm(d)
