@@ -45,8 +45,14 @@ class Camera:
         turn: float = 20.0,
         margin: float = 0.7,
     ) -> None:
+        # Frame every atom of every panel, but not atoms that flew far off: the box is clamped to
+        # the first panel's box grown by half its size each way (plus 2 radii).
+        f0 = np.asarray(frames[0])
+        lo0, hi0 = f0.min(axis=0), f0.max(axis=0)
+        grow = (hi0 - lo0) / 2 + 2
         allp = np.vstack(frames)
-        lo, hi = allp.min(axis=0) - 1, allp.max(axis=0) + 1
+        lo = np.maximum(allp.min(axis=0), lo0 - grow) - 1
+        hi = np.minimum(allp.max(axis=0), hi0 + grow) + 1
         self.centre = (lo + hi) / 2
         self.up = np.asarray(up, float)
         self.direction = view_direction(self.up, elevation, turn)
