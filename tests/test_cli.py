@@ -4,8 +4,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from previs import scenefile
 from previs.trajectory import Trajectory
 
@@ -86,7 +84,8 @@ def test_errors_are_one_sentence_without_traceback(tmp_path):
     assert r.returncode == 1 and "--rounds must be >= 0" in r.stderr
 
 
-@pytest.mark.parametrize("name", ["rod-rod", "balls-on-surface", "ring-soft"])
-def test_shipped_scenes_check(name, tmp_path):
-    r = previs("check", ROOT / "scenes" / "paper" / f"{name}.toml", cwd=tmp_path)
-    assert r.returncode == 0 and "ok: tau is" in r.stdout
+def test_every_shipped_scene_checks(tmp_path):
+    scenes = sorted((ROOT / "scenes").rglob("*.toml"))
+    r = previs("check", *scenes, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.count("ok: tau is") == len(scenes) >= 7
