@@ -24,7 +24,7 @@ a thread wraps around a rod            :func:`wrap`
 two threads entangle                   :func:`contacts`, :func:`linking`, :func:`entanglement`
 balls bounce                           :func:`bounces`
 ripples reach far atoms later          :func:`arrival`, :func:`ripple`
-the surface caves in under a ball      :func:`cave_in`
+the surface caves in under a load      :func:`cave_in`, :func:`dent`
 the surface tilts                      :func:`tilt`
 balls slide off                        :func:`footprint`
 the ring rolls                         :func:`spin`, :func:`rolling`
@@ -56,6 +56,7 @@ __all__ = [
     "ripple",
     "plane_fit",
     "cave_in",
+    "dent",
     "tilt",
     "footprint",
     "spin",
@@ -147,14 +148,13 @@ def crossings(x: np.ndarray) -> int:
 
 
 def vibration(P: np.ndarray, t: np.ndarray, atoms: Any, after: float) -> dict[str, float]:
-    """Internal vibration of a component after round ``after`` (say, when contact ended).
+    """Internal vibration of a component after round ``after`` (say, when its contact ended).
 
-    ``before``: largest :func:`strain` before ``after`` relative to frame 0 ... of the free flight
-    only if ``after`` follows an impact, so rather use it on a run where the component is free at
-    frame 0. ``amplitude``: RMS of the strain over frames after ``after``; ``peak``: its largest
-    value there; ``crossings``: how often the distance between the component's two end atoms
-    crosses its mean after ``after`` (an undamped vibration: many); ``period``: rounds per
-    oscillation of that distance, from the crossings.
+    Returns ``before``: the largest :func:`strain` (relative to frame 0) before ``after``;
+    ``amplitude``: the RMS strain over the frames from ``after`` on; ``peak``: its largest value
+    there; ``crossings``: how often the distance between the component's first and last atoms
+    crosses its mean from ``after`` on (an undamped vibration: many times); ``period``: rounds per
+    oscillation of that distance, from the crossings; ``ends_range``: that distance's max - min.
     """
     t = np.asarray(t)
     s = strain(P, atoms)
@@ -350,6 +350,23 @@ def cave_in(p: np.ndarray, surface: Any, load: Any, radius: float = 1.5, up: Any
     if not under.any():
         return float("nan")
     return float(np.median(h) - h[under].mean())
+
+
+def dent(P: np.ndarray, surface: Any, up: Any = (0, 0, 1), moved: float = 0.1) -> dict[str, np.ndarray]:
+    """How a surface is pressed in, frame by frame, against its own frame 0 (for a surface that
+    does not drift as a whole, such as the paper's soft ground of unbonded, damped atoms).
+
+    Returns ``depth`` ``(F,)``: the largest downward displacement (along ``up``) of any surface
+    atom since frame 0 (atom radii), and ``count`` ``(F,)``: how many surface atoms have moved
+    more than ``moved`` from where they were at frame 0 (a local dent moves few of them).
+    """
+    X = np.asarray(P)[:, np.asarray(surface)]
+    up = np.asarray(up, float) / np.linalg.norm(up)
+    down = (X[0] - X) @ up
+    return {
+        "depth": down.max(axis=1),
+        "count": (np.linalg.norm(X - X[0], axis=-1) > moved).sum(axis=1),
+    }
 
 
 def tilt(p: np.ndarray, surface: Any, ref: Any = (0, 0, 1)) -> float:
