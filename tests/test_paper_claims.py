@@ -11,7 +11,7 @@ millimetres (k x 0.001 atom radii): a claim about the scene, not about one round
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +37,7 @@ def run(sc, rounds: int):
     return t, P, sim.names
 
 
-@lru_cache(maxsize=None)
+@cache
 def traj(name: str, rounds: int):
     return run(scene(name), rounds)
 
