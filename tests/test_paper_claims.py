@@ -75,7 +75,7 @@ def test_rods_vibrate_minutely_after_the_impact():
         assert s[:i0].max() < 1e-9  # rigid flight before the impact
         v = M.vibration(P, t, n[c], after=after)
         assert 5e-4 < v["amplitude"] < 1e-2  # 0.0019 atom radii: minute, and it stays (no damping)
-        assert v["crossings"] >= 8  # ~13: the rod's length oscillates, period ~190 rounds
+        assert v["crossings"] >= 8  # 12: the rod's length oscillates, period ~220 rounds
 
 
 def test_thread_wraps_around_the_rod_and_the_hit_is_inelastic():
@@ -85,13 +85,13 @@ def test_thread_wraps_around_the_rod_and_the_hit_is_inelastic():
     angle = np.array([x["angle"] for x in w])
     near = np.array([x["near"] for x in w])
     k = int(np.argmax(angle))
-    assert angle[k] > np.pi  # 5.3 rad (~300 degrees) at ~1900: more than half way round the rod
+    assert angle[k] > np.pi  # 5.5 rad (~320 degrees) at 2050: more than half way round the rod
     assert near[k] > 0.3  # 0.49 of the thread within 3 of the rod's axis then
     ends = np.linalg.norm(P[:, thr[-1]] - P[:, thr[0]], axis=1)
-    assert ends.min() < 0.25 * ends[0]  # 2.7 of 24.4: the thread folds round the rod
-    assert M.strain(P, rod).max() < 0.01  # while the rod stays a rod (0.005)
+    assert ends.min() < 0.25 * ends[0]  # 2.25 of 24.4: the thread folds round the rod
+    assert M.strain(P, rod).max() < 0.01  # while the rod stays a rod (0.0026)
     r = M.rebound(P, t, rod, thr)
-    assert r["restitution"] < 0.5  # 0.32, rods 0.79: the thread soaks up the impact
+    assert r["restitution"] < 0.5  # 0.35, rods 0.80: the thread soaks up the impact
 
 
 def test_two_threads_entangle_and_stay_together():
@@ -100,7 +100,7 @@ def test_two_threads_entangle_and_stay_together():
     i0, _ = first_contact(P, a, b)
     e = M.entanglement(P, t, a, b, after=t[i0])
     assert e["max_linking"] > 0.8  # 0.99: wound round each other (straight crossing strings: < 0.5)
-    assert e["touching"] > 0.4  # 0.61 of the frames after the first contact
+    assert e["touching"] > 0.4  # 0.70 of the frames after the first contact
     assert e["max_gap"] < 10  # 8.0: neither gets away (the rods are 28 apart by round 4000)
     tr, Pr, nr = traj("rod-rod", 2000)
     lk_rods = max(abs(M.linking(p[nr["a"]], p[nr["b"]])) for p in Pr[::10])
@@ -121,7 +121,7 @@ def test_balls_bounce_on_the_surface():
         i0, _ = first_contact(P, b, s)
         bo = M.bounces(P[:, b[0], 2], t)
         early = bo[(bo >= t[i0]) & (bo < 1000)]
-        assert len(early) >= 3  # 6 and 5 bounces in the first 1000 rounds (first at 120 and 180)
+        assert len(early) >= 3  # 8 and 5 bounces in the first 1000 rounds (first at 120 and 180)
 
 
 def test_ripples_reach_far_atoms_later_than_near_ones():
@@ -150,7 +150,7 @@ def test_balls_slide_and_fall_off_the_surface():
         off = np.nonzero(inside < 0)[0]
         assert len(off) and t[off[0]] <= 4400  # off the edge at ~3980 and ~4070
         slid = np.linalg.norm(P[off[0], b[0], :2] - P[at(t, 1000), b[0], :2])
-        assert slid > 5  # it slid there over the tilting surface
+        assert slid > 5  # 18 and 6.9: it slid there over the tilting surface
 
 
 # ---- Figure 3: a ring dropped on a tilted surface -----------------------------------------------
@@ -164,7 +164,7 @@ def ring_roll(t, P, n):
     return M.rolling(P, t, ring, 4.0, DOWNHILL, start=1.0, stop=stop)
 
 
-def shifted_drops(name: str, rounds: int, k=range(1, 9)):
+def shifted_drops(name: str, rounds: int, k=range(1, 13)):
     out = []
     for i in k:
         sc = scene(name)
@@ -194,8 +194,8 @@ def test_inelastic_ring_bounces_then_rolls_without_slip():
 
 def test_inelastic_ring_turns_the_rolling_way_in_most_shifted_drops():
     ratio = shifted_drops("ring-inelastic", 6000)
-    assert np.sum(ratio > 0.2) >= 5  # 6 of 8 (over 40 drops: 87 %); sliding without friction gives 0
-    assert np.nanmedian(ratio) > 0.3  # 0.54 (over 40: 0.60)
+    assert np.sum(ratio > 0.2) >= 7  # 9 of 12 (over 40 drops: 87 %); sliding without friction gives 0
+    assert np.nanmedian(ratio) > 0.3  # 0.55 (over 40: 0.60)
 
 
 def test_elastic_ring_rolls_and_deforms_and_recovers():
@@ -216,7 +216,7 @@ def test_elastic_ring_rolls_and_deforms_and_recovers():
 
 def test_elastic_ring_turns_the_rolling_way_in_most_shifted_drops():
     ratio = shifted_drops("ring-elastic", 6000)
-    assert np.sum(ratio > 0.2) >= 5  # 7 of 8 (over 16 drops: 81 %)
+    assert np.sum(ratio > 0.2) >= 7  # 9 of 12 (over 16 drops: 81 %)
     assert np.nanmedian(ratio) > 0.3  # 0.47
 
 
@@ -227,9 +227,9 @@ def test_soft_surface_caves_in_and_the_ring_falls_sideways():
     d = M.dent(P, s, up=(0, 1, 0))
     assert tilt[0] < 0.25  # 0.2 degrees: the symmetry break
     assert tilt[-1] > 75  # 88: it lies on the ground
-    k = int(np.argmax(tilt > 10))  # ~5300
-    assert d["depth"][k] > 0.3  # 0.5: the ground has caved in before the ring goes over
-    assert d["depth"].max() > 0.5  # 0.82
+    k = int(np.argmax(tilt > 10))  # round 5230
+    assert d["depth"][k] > 0.5  # 1.08: the ground has caved in before the ring goes over
+    assert d["depth"].max() > 1.0  # 1.52
     assert d["count"].max() < 30  # 12 of 289 atoms moved: a local dent
     c = M.centres(P, ring)
     assert 0 < c[-1, 1] < 2.5  # 1.3: lying on the ground, not fallen through it

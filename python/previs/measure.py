@@ -159,6 +159,8 @@ def vibration(P: np.ndarray, t: np.ndarray, atoms: Any, after: float) -> dict[st
     t = np.asarray(t)
     s = strain(P, atoms)
     late = t >= after
+    if late.sum() < 2:
+        raise ValueError(f"vibration needs frames after round {after}; the last is round {t[-1]}")
     X = np.asarray(P)[:, np.asarray(atoms)]
     ends = np.linalg.norm(X[:, -1] - X[:, 0], axis=1)[late]
     c = crossings(ends)
