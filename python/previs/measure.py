@@ -420,16 +420,19 @@ def rolling(
     radius: float,
     direction: Any,
     axis: Any = (0, 0, 1),
+    down: Any = (0, -1, 0),
     start: float = 1.0,
     stop: float | None = None,
 ) -> dict[str, float]:
     """Does a ring roll? Its travel against ``radius`` times its spin angle.
 
     ``direction``: (3,) the way down the slope; travel = displacement of the centre along it.
-    Rolling without slipping along ``direction`` on a surface below the ring turns it by
-    ``travel / radius`` about ``axis`` (sign: the sense that rolls that way, chosen so rolling
-    gives a positive ratio). The window starts at the first frame with travel >= ``start`` and ends
-    at the first frame with travel >= ``stop`` (default: the last frame). Returns ``travel`` and
+    ``axis``: the ring's normal; ``down``: from the ring's centre towards the surface it rolls on
+    (the defaults are the paper's ring: in the x-y plane, y up). Rolling without slipping along
+    ``direction`` turns the ring by ``travel / radius``, in the sense of ``direction x down``; the
+    angle is counted positive in that sense, so rolling gives a positive ratio. The window starts
+    at the first frame with travel >= ``start`` and ends at the first frame with travel >=
+    ``stop`` (default: the last frame). Returns ``travel`` and
     ``turn`` = radius x angle over the window, ``ratio`` = turn / travel (1: rolling; 0: sliding
     without turning), ``monotone``: fraction of 100-round steps in the window where the ring turns
     in the rolling sense, ``start_round``, ``stop_round``, and ``total_travel``, ``total_turn``
@@ -440,9 +443,8 @@ def rolling(
     ax = np.asarray(axis, float) / np.linalg.norm(axis)
     c = centres(P, atoms)
     trav = (c - c[0]) @ d
-    # rolling along d on a surface below turns the ring by -(d x down) ... about ax: sense below
-    down = np.cross(ax, d)  # the in-plane direction from the centre to the contact
-    sense = np.sign(np.cross(d, down) @ ax)  # the contact point must stay put: omega = d x down
+    # the contact point stays put: v + omega x (R down) = 0, so omega points along d x down
+    sense = np.sign(np.cross(d, np.asarray(down, float)) @ ax)
     ang = sense * spin(P, atoms, ax)
     nan = float("nan")
     if not (trav >= start).any():
