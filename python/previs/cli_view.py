@@ -60,7 +60,10 @@ def register(sub) -> None:
         "--label", action="append", default=[], help="row label, one per row (default: scene name)"
     )
     p.add_argument(
-        "--rounds", default="0,250,350,450,700", help="comma-separated rounds (default: 0,250,350,450,700)"
+        "--rounds",
+        action="append",
+        default=[],
+        help="comma-separated rounds (default: 0,250,350,450,700); once for all rows or once per row",
     )
     p.add_argument("--out", default="figure.png", help="image to write (default: figure.png)")
     p.add_argument(
@@ -82,6 +85,13 @@ def register(sub) -> None:
     p.add_argument("--elevation", type=float, default=25.0, help="camera elevation in degrees (default: 25)")
     p.add_argument(
         "--turn", type=float, default=20.0, help="camera turn about the up axis, degrees (default: 20)"
+    )
+    p.add_argument(
+        "--mark",
+        type=int,
+        action="append",
+        default=[],
+        help="draw this atom black (repeatable), to show turning",
     )
     p.add_argument("--title", default=None, help="a title above the figure")
     p.add_argument("--video", default=None, help="instead of a figure, write the run as .mp4 or .gif")
@@ -195,9 +205,14 @@ def _render(args) -> int:
         return 0
     if args.label and len(args.label) != len(sources):
         raise PrevisError(f"--label given {len(args.label)} times for {len(sources)} rows")
+    rounds = [parse_rounds(r) for r in (args.rounds or ["0,250,350,450,700"])]
+    if len(rounds) not in (1, len(sources)):
+        raise PrevisError(
+            f"--rounds given {len(rounds)} times for {len(sources)} rows: once, or once per row"
+        )
     r = render.render_figure(
         sources,
-        parse_rounds(args.rounds),
+        rounds if len(rounds) > 1 else rounds[0],
         args.out,
         quality=args.quality,
         size=_size(args.size),
@@ -206,6 +221,7 @@ def _render(args) -> int:
         title=args.title,
         same_camera=args.same_camera,
         camera={"elevation": args.elevation, "turn": args.turn},
+        marks=args.mark,
     )
     print(f"wrote {args.out}: {r['panels']} panels in {r['seconds']:.1f} s ({r['backend']})")
     return 0

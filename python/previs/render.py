@@ -81,7 +81,7 @@ def _colours(
     if by == "strain":
         return colours.by_strain(pos, src.bonds, src.desired)
     if by == "height" and initial is not None:
-        return colours.by_height(src.groups, pos, initial, up)
+        return colours.by_height(src.groups, pos, initial, up, bonds=src.bonds)
     return colours.by_component(src.groups)
 
 
@@ -205,12 +205,16 @@ def render_figure(
     title: str | None = None,
     same_camera: bool = False,
     camera: dict | None = None,
+    marks: Sequence[int] = (),
 ) -> dict:
     """A grid of panels: one row per source, one column per round, written to ``out`` (PNG, PDF...).
 
+    ``rounds``: one list for every row, or a list of lists (one per row, of equal lengths).
+
     Each row has its own fixed camera (``same_camera``: one for every row, for variants of one
-    scene); ``camera``: keywords for :class:`Camera` (``elevation``, ``turn``, ``fov_deg``,
-    ``margin``). Returns ``{"seconds", "backend", "panels"}``.
+    scene); ``marks``: atoms drawn black, to show turning (a ring rolling); ``camera``: keywords
+    for :class:`Camera` (``elevation``, ``turn``, ``fov_deg``, ``margin``).
+    Returns ``{"seconds", "backend", "panels"}``.
     """
     import matplotlib
 
@@ -218,10 +222,16 @@ def render_figure(
     import matplotlib.pyplot as plt
 
     t0 = time.perf_counter()
-    rounds = list(rounds)
+    per_row = (
+        [list(r) for r in rounds] if rounds and not np.isscalar(rounds[0]) else [list(rounds)] * len(sources)
+    )
+    if len(per_row) != len(sources):
+        raise PrevisError(f"{len(per_row)} lists of rounds for {len(sources)} rows: give one, or one per row")
+    if len({len(r) for r in per_row}) != 1:
+        raise PrevisError("every row needs the same number of rounds")
     rows = []
-    for src in sources:
-        states = src.at(rounds)
+    for src, rr in zip(sources, per_row):
+        states = src.at(rr)
         rows.append((src, states))
     cams = []
     for src, states in rows:
@@ -237,8 +247,10 @@ def render_figure(
     for (src, states), cam in zip(rows, cams):
         p0 = src.at([0])[0].positions if colour_by == "height" else None
         cols = [_colours(src, s.positions, s.velocities, colour_by, p0, cam.up) for s in states]
+        for c in cols:
+            c[[m for m in marks if m < len(c)]] = (25, 25, 25)
         images.append(render_panels([s.positions for s in states], cols, cam, size, quality))
-    nr, nc = len(rows), len(rounds)
+    nr, nc = len(rows), len(per_row[0])
     w, h = size[0] / 100, size[1] / 100
     label_w = 0.35 if nr > 1 or row_labels else 0.0
     fig = plt.figure(figsize=(nc * w + label_w, nr * h + (0.3 if title else 0)), dpi=100)
@@ -256,7 +268,7 @@ def render_figure(
             ax.text(
                 0.03,
                 0.95,
-                f"{states_round(rows[r][1][c])}",
+                f"{int(rows[r][1][c].round)}",
                 transform=ax.transAxes,
                 va="top",
                 ha="left",
@@ -282,10 +294,6 @@ def render_figure(
     fig.savefig(out, dpi=100)
     plt.close(fig)
     return {"seconds": time.perf_counter() - t0, "backend": last_backend, "panels": nr * nc}
-
-
-def states_round(s) -> int:
-    return int(s.round)
 
 
 # -- plots ---------------------------------------------------------------------------------------

@@ -79,13 +79,23 @@ def by_strain(
 
 
 def by_height(
-    groups: np.ndarray, positions: np.ndarray, initial: np.ndarray, up: np.ndarray, scale: float = 0.2
+    groups: np.ndarray,
+    positions: np.ndarray,
+    initial: np.ndarray,
+    up: np.ndarray,
+    scale: float = 0.2,
+    bonds: np.ndarray | None = None,
 ) -> np.ndarray:
     """Component colours, darkened where an atom sank below its place at round 0 and lightened
-    where it rose (full effect at ``scale`` radii): ripples and caving in show even when small."""
+    where it rose (full effect at ``scale`` radii): ripples and caving in show even when small.
+    With ``bonds`` (B, 2), only bonded atoms are shaded: loose atoms (balls) keep their colour."""
     base = by_component(groups).astype(float)
     dz = (np.asarray(positions) - np.asarray(initial)) @ (np.asarray(up, float) / np.linalg.norm(up))
     t = np.clip(dz / scale, -1.0, 1.0)[:, None]
     dark, light = base * 0.25, base + (255 - base) * 0.75
     out = np.where(t < 0, base + (dark - base) * -t, base + (light - base) * t)
+    if bonds is not None:
+        loose = np.ones(len(out), bool)
+        loose[np.asarray(bonds, np.int64).ravel()] = False
+        out[loose] = base[loose]
     return out.round().astype(np.uint8)
