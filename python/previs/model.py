@@ -39,7 +39,7 @@ def _real(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
     if np.issubdtype(a.dtype, np.complexfloating):
         raise ModelError(f"{name} must hold real numbers, got complex dtype {a.dtype}")
     _check_shape(name, a, shape)
-    return np.ascontiguousarray(a, dtype=np.float64)
+    return np.asarray(a, dtype=np.float64, order="C")
 
 
 def _ints(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:

@@ -260,3 +260,96 @@ fn impulse(m: &Model, grid: &Grid, pos: &[Vec3], vel: &[Vec3], extra: Option<&[V
     }
     j
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ModelSpec;
+
+    /// A jittered lattice of `n` atoms in two components that collide, bonded to lattice neighbours.
+    fn spec(n: usize) -> ModelSpec {
+        let side = (n as f64).cbrt().ceil() as usize;
+        let mut s = 99u64;
+        let mut r = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let positions: Vec<Vec3> = (0..n)
+            .map(|i| {
+                let (a, b, c) = (i % side, (i / side) % side, i / (side * side));
+                [
+                    1.7 * a as f64 + 0.2 * r(),
+                    1.7 * b as f64 + 0.2 * r(),
+                    1.7 * c as f64 + 0.2 * r(),
+                ]
+            })
+            .collect();
+        let velocities = (0..n).map(|_| [0.1 * r(), 0.1 * r(), 0.1 * r()]).collect();
+        let bonds = (0..n as i64 - 1)
+            .filter(|i| i % 3 != 0)
+            .map(|i| [i, i + 1])
+            .collect();
+        ModelSpec {
+            positions,
+            velocities,
+            tau: 0.01,
+            bonds,
+            groups: (0..n as i64).map(|i| i % 2).collect(),
+            collide: vec![[0, 1]],
+            self_collide: vec![(1, 2)],
+            damping: (0..n).map(|i| if i % 5 == 0 { 0.02 } else { 0.0 }).collect(),
+            gravity: vec![[0.0, 0.0, -0.001]; n],
+            held: (0..n).map(|i| i % 17 == 0).collect(),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn thread_count_determinism() {
+        let m = Model::new(&spec(6000)).unwrap();
+        let run = |threads| {
+            let mut w = World::new(m.clone(), Some(threads));
+            w.step(30).unwrap();
+            (w.positions().to_vec(), w.velocities().to_vec())
+        };
+        let one = run(1);
+        assert_eq!(run(2), one);
+        assert_eq!(run(8), one);
+    }
+
+    #[test]
+    fn held_atoms_keep_their_velocity() {
+        let m = Model::new(&spec(300)).unwrap();
+        let mut w = World::new(m.clone(), None);
+        w.add_impulse(0, [1.0, 2.0, 3.0]);
+        w.step(100).unwrap();
+        for i in (0..300).filter(|i| i % 17 == 0) {
+            assert_eq!(w.velocities()[i], m.initial_velocities()[i]);
+        }
+    }
+
+    #[test]
+    fn runaway_keeps_last_good_round() {
+        let mut s = spec(50);
+        s.tau = 5.0;
+        let mut w = World::new(Model::new(&s).unwrap(), None);
+        let err = w.step(100_000).unwrap_err();
+        let RunError::Runaway { round, ref atoms, .. } = err;
+        assert_eq!(w.round(), round - 1);
+        assert!(!atoms.is_empty());
+        assert!(w.positions().iter().flatten().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn replaced_bonds_take_effect_and_are_checked() {
+        let m = Model::new(&spec(40)).unwrap();
+        let mut w = World::new(m, None);
+        assert!(w.set_bonds(&[[3, 3]], None).is_err());
+        w.set_bonds(&[[0, 39], [1, 2]], Some(&[1.0, 1.7])).unwrap();
+        assert_eq!(w.model().n_bonds(), 2);
+        assert_eq!(w.model().bonds()[0], [0, 39]);
+        w.step(10).unwrap();
+    }
+}

@@ -1,0 +1,96 @@
+"""Bit-identical results for any thread count; a saved and restored state continues identically;
+Ctrl-C stops a long step cleanly."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import previs
+
+
+def soft_block(n: int = 20) -> previs.Model:
+    """A bonded n^3 block falling on a held floor, with damping: bonds, collisions and held atoms."""
+    g = np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), -1).reshape(-1, 3).astype(float)
+    off = np.array(
+        [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) > (0, 0, 0)]
+    )
+    idx = np.arange(n**3).reshape(n, n, n)
+    pairs = []
+    for o in off:
+        lo, hi = np.maximum(0, -o), n - np.maximum(0, o)
+        a = idx[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]].ravel()
+        pairs.append(np.stack([a, a + o[0] * n * n + o[1] * n + o[2]], 1))
+    floor = np.array([(x, y, -2.1) for x in range(-2, n + 2) for y in range(-2, n + 2)], float)
+    pos = np.vstack([g, floor])
+    rng = np.random.default_rng(5)
+    vel = np.zeros_like(pos)
+    vel[: n**3] = rng.normal(0, 0.05, (n**3, 3))
+    groups = np.r_[np.zeros(n**3, int), np.ones(len(floor), int)]
+    return previs.Model(
+        pos, tau=0.02, velocities=vel, bonds=np.vstack(pairs), groups=groups, collide=[(0, 1)],
+        damping=np.r_[np.full(n**3, 0.01), np.zeros(len(floor))], gravity=[0, 0, -0.01],
+        held=np.arange(n**3, len(pos)),
+    )  # fmt: skip
+
+
+def test_bit_identical_for_1_2_and_8_threads():
+    m = soft_block()
+    states = []
+    for threads in (1, 2, 8):
+        w = previs.World(m, threads=threads)
+        assert w.threads == threads
+        w.step(60)
+        assert len(w.contacts()) > 0
+        states.append((w.positions, w.velocities))
+    for p, v in states[1:]:
+        assert np.array_equal(p, states[0][0]) and np.array_equal(v, states[0][1])
+
+
+def test_saved_and_restored_state_continues_identically():
+    m = soft_block(8)
+    a = previs.World(m)
+    a.step(40)
+    saved = a.state()
+    a.step(50)
+    b = previs.World(m)
+    b.set_state(*saved)
+    assert b.round == 40
+    b.step(50)
+    assert b.round == a.round == 90
+    assert np.array_equal(a.positions, b.positions) and np.array_equal(a.velocities, b.velocities)
+    a.reset()
+    assert a.round == 0 and np.array_equal(a.positions, m.positions)
+
+
+def test_ctrl_c_stops_a_long_step_cleanly(tmp_path: Path):
+    script = tmp_path / "long.py"
+    script.write_text(
+        "import numpy as np, previs, sys\n"
+        "rng = np.random.default_rng(0)\n"
+        "m = previs.Model(rng.uniform(0, 60, (20000, 3)), tau=0.01, collide=[(0, 0)])\n"
+        "w = previs.World(m)\n"
+        "print('ready', flush=True)\n"
+        "try:\n"
+        "    w.step(10**9)\n"
+        "except KeyboardInterrupt:\n"
+        "    ok = np.isfinite(w.positions).all() and 0 < w.round < 10**9\n"
+        "    print('interrupted', w.round, ok, flush=True)\n"
+    )
+    env = dict(os.environ, PYTHONPATH=str(Path(previs.__file__).parents[1]))
+    p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        time.sleep(1.0)
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=30)
+    finally:
+        p.kill()
+    words = out.split()
+    assert words[0] == "interrupted" and words[2] == "True", out
