@@ -17,14 +17,13 @@ test: build lint rust-test py-test
 setup: $(STAMP)
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q "maturin>=1.16,<2" -e ".[test]" --no-build-isolation || \
-	  $(PY) -m pip install -q "maturin>=1.16,<2" -e ".[test]"
+	$(PY) -m pip install -q --upgrade pip "maturin>=1.16,<2"
 	touch $(STAMP)
 
-# Incremental release build of the Rust extension into the virtual environment.
+# Incremental release build of the Rust extension into the virtual environment (editable: the
+# Python sources are used in place), with the test dependencies.
 build: setup
-	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q -E test
 
 lint: setup
 	cargo fmt --all --check
