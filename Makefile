@@ -5,7 +5,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.deps-installed
 
-.PHONY: demo test build setup lint rust-test py-test clean
+.PHONY: demo test build setup lint rust-test py-test browsers figures clean
 
 # The main job: build, then simulate a shipped scene (the paper's colliding rods), write its
 # trajectory (runs/rod-rod.gsd: open it in OVITO) and say what it holds.
@@ -24,9 +24,20 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # Incremental release build of the Rust extension into the virtual environment (editable: the
-# Python sources are used in place), with the test dependencies.
+# Python sources are used in place), with the test dependencies and the view extra.
 build: setup
-	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q -E test
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q -E test,view
+
+# The view's tests drive Debian's Chromium (Playwright cannot download browsers here) and OVITO
+# renders through Vulkan (libvulkan1, mesa's software drivers). Installed only when missing;
+# as root, or through sudo. If this fails, the view tests fail (they never skip).
+BROWSER_PKGS := chromium libvulkan1 mesa-vulkan-drivers
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+browsers:
+	@if command -v chromium >/dev/null && /sbin/ldconfig -p | grep -q libvulkan.so.1; then :; else \
+	  echo "installing $(BROWSER_PKGS) (apt-get)"; \
+	  $(SUDO) apt-get update -q && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -q $(BROWSER_PKGS); \
+	fi
 
 lint: setup
 	cargo fmt --all --check
@@ -37,8 +48,12 @@ lint: setup
 rust-test:
 	cargo test --release -p previs-core
 
-py-test: build
+py-test: build browsers
 	$(VENV)/bin/pytest -q
+
+# The paper's Figures 1-3, reproduced in docs/figures/ (ray-traced; about a minute each here).
+figures: build
+	$(VENV)/bin/python docs/figures/make_figures.py
 
 clean:
 	rm -rf $(VENV) target

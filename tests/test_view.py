@@ -9,13 +9,13 @@ import time
 
 import numpy as np
 import pytest
-from browser import PageLog, coloured_pixels, launch, screenshot_rgb
 from playwright.sync_api import sync_playwright
-from view_models import balls_on_surface
 
 from previs import Model, World
 from previs.simulation import Simulation
 from previs.view import LiveView
+from tests.browser import PageLog, coloured_pixels, launch, screenshot_rgb
+from tests.view_models import balls_on_surface
 
 VIEWPORT = {"width": 1000, "height": 700}
 

@@ -93,6 +93,7 @@ def register(sub) -> None:
         default=[],
         help="draw this atom black (repeatable), to show turning",
     )
+    p.add_argument("--follow", action="store_true", help="frame each panel on its own atoms")
     p.add_argument("--title", default=None, help="a title above the figure")
     p.add_argument("--video", default=None, help="instead of a figure, write the run as .mp4 or .gif")
     p.add_argument("--every", type=int, default=10, help="video: rounds between frames (default: 10)")
@@ -222,6 +223,7 @@ def _render(args) -> int:
         same_camera=args.same_camera,
         camera={"elevation": args.elevation, "turn": args.turn},
         marks=args.mark,
+        follow=args.follow,
     )
     print(f"wrote {args.out}: {r['panels']} panels in {r['seconds']:.1f} s ({r['backend']})")
     return 0

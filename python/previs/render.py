@@ -206,6 +206,7 @@ def render_figure(
     same_camera: bool = False,
     camera: dict | None = None,
     marks: Sequence[int] = (),
+    follow: bool = False,
 ) -> dict:
     """A grid of panels: one row per source, one column per round, written to ``out`` (PNG, PDF...).
 
@@ -213,7 +214,8 @@ def render_figure(
 
     Each row has its own fixed camera (``same_camera``: one for every row, for variants of one
     scene); ``marks``: atoms drawn black, to show turning (a ring rolling); ``camera``: keywords
-    for :class:`Camera` (``elevation``, ``turn``, ``fov_deg``, ``margin``).
+    for :class:`Camera` (``elevation``, ``turn``, ``fov_deg``, ``margin``); ``follow``: frame each
+    panel on its own atoms (a model that sinks or flies off stays in the picture).
     Returns ``{"seconds", "backend", "panels"}``.
     """
     import matplotlib
@@ -249,7 +251,14 @@ def render_figure(
         cols = [_colours(src, s.positions, s.velocities, colour_by, p0, cam.up) for s in states]
         for c in cols:
             c[[m for m in marks if m < len(c)]] = (25, 25, 25)
-        images.append(render_panels([s.positions for s in states], cols, cam, size, quality))
+        if follow:  # each panel framed on its own atoms, the line of sight kept
+            kw = camera or {}
+            images.append(
+                [render_panels([s.positions], [c], Camera([s.positions], cam.up, **kw), size, quality)[0]
+                 for s, c in zip(states, cols)]
+            )  # fmt: skip
+        else:
+            images.append(render_panels([s.positions for s in states], cols, cam, size, quality))
     nr, nc = len(rows), len(per_row[0])
     w, h = size[0] / 100, size[1] / 100
     label_w = 0.35 if nr > 1 or row_labels else 0.0

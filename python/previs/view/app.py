@@ -15,6 +15,8 @@ Not here: the simulation thread (``runner.py``), colours (``colours.py``), HTML 
 
 from __future__ import annotations
 
+import contextlib
+import io
 import threading
 import time
 from collections.abc import Mapping
@@ -96,6 +98,17 @@ def _icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(verts, np.float32), np.array(faces, np.uint32)
 
 
+def quiet_server(host: str, port: int, label: str | None = None) -> viser.ViserServer:
+    """A viser server that prints nothing (viser prints its address box; previs prints its own).
+
+    Binds ``host``:``port`` (the next free port if taken: see :meth:`get_port`). The share button
+    is hidden: it would open a tunnel to viser's public relay, and previs serves locally only."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host=host, port=port, verbose=False, label=label)
+    server.gui.configure_theme(control_width="medium", show_share_button=False)
+    return server
+
+
 class AtomsNode:
     """The atoms in the scene: instanced spheres (``mode == "spheres"``) or points (``"points"``)."""
 
@@ -171,8 +184,7 @@ class _ViewBase:
         self.bonds = np.asarray(bonds, np.int64).reshape(-1, 2)
         self.desired = np.asarray(desired, float)
         self.fps = float(fps)
-        self.server = viser.ViserServer(host=host, port=port, verbose=False, label=title)
-        self.server.gui.configure_theme(control_width="medium", show_share_button=False)
+        self.server = quiet_server(host, port, label=title)
         up = up_for(np.zeros(3) if gravity is None else gravity)
         self.server.scene.set_up_direction(tuple(up))
         cam, look = camera_for(positions, up)
@@ -299,7 +311,8 @@ class _ViewBase:
         self._dirty.set()
         if self._thread.is_alive():
             self._thread.join(5)
-        self.server.stop()
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server.stop()
 
     def __enter__(self):
         return self.start()

@@ -8,6 +8,8 @@ from ``file://`` with no network.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import socket
 import time
 from pathlib import Path
@@ -38,14 +40,12 @@ def export_html(
 ) -> dict:
     """Write ``out``: the run of ``src`` (a frame every ``every`` rounds up to ``last``), played at
     ``fps`` frames per second. Returns ``{"frames", "bytes", "seconds", "mode"}``."""
-    import viser
-
-    from .app import SPHERE_LIMIT, AtomsNode
+    from .app import SPHERE_LIMIT, AtomsNode, quiet_server
 
     t0 = time.perf_counter()
     states = list(src.frames(every, last))
     # A private server on loopback only holds the scene while it is serialized; no page connects.
-    server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+    server = quiet_server("127.0.0.1", _free_port())
     try:
         up = up_for(src.gravity if src.gravity is not None else np.zeros(3))
         server.scene.set_up_direction(tuple(up))
@@ -71,7 +71,8 @@ def export_html(
         rec.insert_sleep(1.0 / fps)
         html = rec.as_html()
     finally:
-        server.stop()
+        with contextlib.redirect_stdout(io.StringIO()):
+            server.stop()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(html, encoding="utf-8")

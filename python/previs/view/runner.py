@@ -224,7 +224,7 @@ class Runner:
                     else:
                         nxt = time.perf_counter()
             except Exception as e:  # a runaway state: stop playing, keep the last good round
-                self.error = e
                 self._playing.clear()
+                self.error = e
                 with self.lock:
                     self._publish()
