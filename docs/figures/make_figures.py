@@ -37,7 +37,16 @@ FIGURES = {
     # ripples: darker where the surface sank since round 0, lighter where it rose.
     "figure-2.png": [
         f"{S}/balls-on-surface.toml",
-        *("--rounds", "0,250,350,450,700,2000,3500,4100", "--colour-by", "height", "--elevation", "18"),
+        *(
+            "--rounds",
+            "0,250,350,450,700,2000,3500,4100",
+            "--colour-by",
+            "height",
+            "--elevation",
+            "18",
+            "--zoom",
+            "1.35",
+        ),
         "--follow",  # the surface sinks as it takes the balls' momentum: each panel framed on it
     ],
     # Figure 3: inelastic ring rolls on the held surface; the elastic ring rolls and stays elastic;
@@ -55,7 +64,19 @@ FIGURES = {
         *("--label", "inelastic ring, soft surface"),
         *("--rounds", "0,1000,2000,3000,4000,4800", "--rounds", "0,1000,2000,3000,3500,4000"),
         *("--rounds", "0,3000,6000,9200,10500,12000"),
-        *("--mark", "0", "--mark", "5", "--same-camera", "--turn", "75", "--elevation", "15"),
+        *(
+            "--mark",
+            "0",
+            "--mark",
+            "5",
+            "--same-camera",
+            "--turn",
+            "75",
+            "--elevation",
+            "15",
+            "--zoom",
+            "1.5",
+        ),
     ],
 }
 

@@ -93,6 +93,7 @@ def register(sub) -> None:
         default=[],
         help="draw this atom black (repeatable), to show turning",
     )
+    p.add_argument("--zoom", type=float, default=1.0, help="closer than the default framing (> 1) or further")
     p.add_argument("--follow", action="store_true", help="frame each panel on its own atoms")
     p.add_argument("--title", default=None, help="a title above the figure")
     p.add_argument("--video", default=None, help="instead of a figure, write the run as .mp4 or .gif")
@@ -221,7 +222,7 @@ def _render(args) -> int:
         row_labels=args.label or None,
         title=args.title,
         same_camera=args.same_camera,
-        camera={"elevation": args.elevation, "turn": args.turn},
+        camera={"elevation": args.elevation, "turn": args.turn, "margin": 1.0 / args.zoom},
         marks=args.mark,
         follow=args.follow,
     )

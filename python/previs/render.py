@@ -43,7 +43,7 @@ class Camera:
         fov_deg: float = 35.0,
         elevation: float = 25.0,
         turn: float = 20.0,
-        margin: float = 0.7,
+        margin: float = 1.0,
     ) -> None:
         # Frame every atom of every panel, but not atoms that flew far off: the box is clamped to
         # the first panel's box grown by half its size each way (plus 2 radii).
