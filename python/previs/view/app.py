@@ -109,6 +109,27 @@ def quiet_server(host: str, port: int, label: str | None = None) -> viser.ViserS
     return server
 
 
+def frame_scene(server: viser.ViserServer, positions: np.ndarray, gravity: np.ndarray | None) -> np.ndarray:
+    """Up direction (against gravity), a camera framing ``positions``, and lights that keep the
+    component colours saturated (viser's default environment light washes them out). Returns up."""
+    up = up_for(np.zeros(3) if gravity is None else gravity)
+    server.scene.set_up_direction(tuple(up))
+    cam, look = camera_for(positions, up)
+    server.initial_camera.position = tuple(cam)
+    server.initial_camera.look_at = tuple(look)
+    server.initial_camera.up = tuple(up)
+    server.scene.configure_environment_map("warehouse", environment_intensity=0.3)
+    server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+    return up
+
+
+def _to_linear(colors: np.ndarray) -> np.ndarray:
+    """sRGB uint8 -> the uint8 values viser's shaded meshes show as those colours (the page lights
+    and tone-maps them again; without this, component colours come out pastel)."""
+    c = np.asarray(colors, float) / 255.0
+    return (np.clip(c, 0, 1) ** 2.2 * 255).round().astype(np.uint8)
+
+
 class AtomsNode:
     """The atoms in the scene: instanced spheres (``mode == "spheres"``) or points (``"points"``)."""
 
@@ -124,6 +145,7 @@ class AtomsNode:
         self.mode = "spheres" if n <= sphere_limit else "points"
         p = np.asarray(positions, np.float32)
         if self.mode == "spheres":
+            colors = _to_linear(colors)
             v, f = _icosphere(2 if n <= 2000 else 1)
             self.handle = server.scene.add_batched_meshes_simple(
                 "/atoms",
@@ -157,7 +179,7 @@ class AtomsNode:
                 h.points = p
         if colors is not None:
             if self.mode == "spheres":
-                h.batched_colors = colors
+                h.batched_colors = _to_linear(colors)
             else:
                 h.colors = colors
 
@@ -185,12 +207,7 @@ class _ViewBase:
         self.desired = np.asarray(desired, float)
         self.fps = float(fps)
         self.server = quiet_server(host, port, label=title)
-        up = up_for(np.zeros(3) if gravity is None else gravity)
-        self.server.scene.set_up_direction(tuple(up))
-        cam, look = camera_for(positions, up)
-        self.server.initial_camera.position = tuple(cam)
-        self.server.initial_camera.look_at = tuple(look)
-        self.server.initial_camera.up = tuple(up)
+        frame_scene(self.server, positions, gravity)
         self.server.scene.add_grid("/floor", width=200, height=200, visible=False)
         self.atoms = AtomsNode(self.server, positions, colours.by_component(self.groups), sphere_limit)
         self._bond_node = None

@@ -14,10 +14,7 @@ import socket
 import time
 from pathlib import Path
 
-import numpy as np
-
 from . import colours
-from .camera import camera_for, up_for
 from .source import Source
 
 __all__ = ["export_html"]
@@ -40,29 +37,22 @@ def export_html(
 ) -> dict:
     """Write ``out``: the run of ``src`` (a frame every ``every`` rounds up to ``last``), played at
     ``fps`` frames per second. Returns ``{"frames", "bytes", "seconds", "mode"}``."""
-    from .app import SPHERE_LIMIT, AtomsNode, quiet_server
+    from .app import SPHERE_LIMIT, AtomsNode, frame_scene, quiet_server
 
     t0 = time.perf_counter()
     states = list(src.frames(every, last))
     # A private server on loopback only holds the scene while it is serialized; no page connects.
     server = quiet_server("127.0.0.1", _free_port())
     try:
-        up = up_for(src.gravity if src.gravity is not None else np.zeros(3))
-        server.scene.set_up_direction(tuple(up))
-        cam, look = camera_for(states[0].positions, up)
-        server.initial_camera.position = tuple(cam)
-        server.initial_camera.look_at = tuple(look)
-        server.initial_camera.up = tuple(up)
+        frame_scene(server, states[0].positions, src.gravity)
         atoms = AtomsNode(
             server,
             states[0].positions,
             colours.by_component(src.groups),
             SPHERE_LIMIT if sphere_limit is None else sphere_limit,
         )
-        lo = states[0].positions.min(axis=0)
-        label = server.scene.add_label(
-            "/round", f"{src.label}: round {states[0].round}", position=tuple(lo - 1.0)
-        )
+        top = states[0].positions.max(axis=0) + 2.0  # the round, above the atoms' highest corner
+        label = server.scene.add_label("/round", f"{src.label}: round {states[0].round}", position=tuple(top))
         rec = server.get_scene_serializer()
         for s in states[1:]:
             rec.insert_sleep(1.0 / fps)
