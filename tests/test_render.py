@@ -11,7 +11,7 @@ from PIL import Image
 from previs import render
 from previs.cli import main
 from previs.view.source import open_source
-from tests.view_models import balls_on_surface
+from previs.view.testing import balls_on_surface
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes" / "paper"
 

@@ -14,8 +14,7 @@ from playwright.sync_api import sync_playwright
 from previs import Model, World
 from previs.simulation import Simulation
 from previs.view import LiveView
-from tests.browser import PageLog, coloured_pixels, launch, screenshot_rgb
-from tests.view_models import balls_on_surface
+from previs.view.testing import PageLog, balls_on_surface, coloured_pixels, launch, screenshot_rgb
 
 VIEWPORT = {"width": 1000, "height": 700}
 

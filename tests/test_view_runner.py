@@ -14,7 +14,7 @@ from previs.view import colours
 from previs.view.camera import camera_for, up_for, view_direction
 from previs.view.runner import Poke, Runner
 from previs.view.source import open_source, parse_rounds
-from tests.view_models import balls_on_surface
+from previs.view.testing import balls_on_surface
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes" / "paper"
 
