@@ -1,0 +1,114 @@
+"""Measure the live view in headless Chromium: frames per second the page receives and draws.
+
+    python -m previs.view.bench [--seconds 6] [--out results.json]
+
+For each model (the paper's scenes, and gases of 10^4 and 10^5 atoms drawn as spheres and as
+points), it starts a :class:`~previs.view.LiveView` (rounds as fast as possible, one frame of
+rounds per engine call), opens the page, and reports over a window of ``--seconds``:
+``received_fps`` (frames of atom positions that reached the page, per second, read from the
+status line's frame count on the page), ``drawn_fps`` (the page's requestAnimationFrame rate) and
+``rounds_per_s``. The machine's WebGL is software (SwiftShader) when Chromium runs with
+--disable-gpu: a real GPU draws far faster; these numbers are a floor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import tempfile
+import time
+from pathlib import Path
+
+from ..simulation import Simulation
+from .app import LiveView
+from .testing import gas, launch
+
+_RAF = """() => { window.__previsFrames = 0; const f = () => { window.__previsFrames++;
+  requestAnimationFrame(f); }; requestAnimationFrame(f); }"""
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def measure(
+    browser, sim: Simulation, name: str, *, sphere_limit: int, seconds: float, speed: int = 1
+) -> dict:
+    view = LiveView(sim, port=_port(), speed=speed, fps=30, playing=True, sphere_limit=sphere_limit)
+    view.runner.max_speed = True
+    view.start()
+    page = browser.new_page()
+    try:
+        t_load = time.perf_counter()
+        page.goto(view.url)
+        page.wait_for_selector("#previs-status", timeout=120_000)
+        page.wait_for_function(
+            "() => +document.querySelector('#previs-status').dataset.frame > 5", timeout=120_000
+        )
+        load_s = time.perf_counter() - t_load
+        page.evaluate(_RAF)
+
+        def sample():
+            return page.evaluate(
+                "() => [performance.now(), +document.querySelector('#previs-status').dataset.frame,"
+                " +document.querySelector('#previs-status').dataset.round, window.__previsFrames]"
+            )
+
+        a = sample()
+        r0 = view.runner.snapshot().round
+        t0 = time.perf_counter()
+        time.sleep(seconds)
+        b = sample()
+        r1 = view.runner.snapshot().round
+        dt = (b[0] - a[0]) / 1000
+        return {
+            "model": name, "atoms": view.atoms.n, "mode": view.atoms.mode, "load_s": round(load_s, 2),
+            "received_fps": round((b[1] - a[1]) / dt, 1), "drawn_fps": round((b[3] - a[3]) / dt, 1),
+            "sent_fps": round(view.frames_sent / (time.perf_counter() - t_load), 1),
+            "rounds_per_s": round((r1 - r0) / (time.perf_counter() - t0), 1),
+        }  # fmt: skip
+    finally:
+        page.close()
+        view.close()
+
+
+def main(argv=None) -> int:
+    from playwright.sync_api import sync_playwright
+
+    from .. import scenefile
+
+    ap = argparse.ArgumentParser(prog="python -m previs.view.bench")
+    ap.add_argument("--seconds", type=float, default=6.0)
+    ap.add_argument("--out", default=None)
+    ap.add_argument(
+        "--scenes", default=str(Path(scenefile.__file__).resolve().parents[2] / "scenes" / "paper")
+    )
+    ap.add_argument("--skip-large-spheres", action="store_true", help="leave out 10^5 atoms as spheres")
+    a = ap.parse_args(argv)
+    cases = []
+    for f in ("rod-rod", "balls-on-surface", "ring-inelastic"):
+        path = Path(a.scenes) / f"{f}.toml"
+        cases.append((f, lambda p=path: scenefile.load(p).simulation(), 10**9, 10))
+    for n in (10_000, 100_000):
+        cases.append((f"gas-{n}", lambda n=n: gas(n), 10**9, 1))  # spheres
+        cases.append((f"gas-{n}", lambda n=n: gas(n), 0, 1))  # points
+    if a.skip_large_spheres:
+        cases = [c for c in cases if not (c[0] == "gas-100000" and c[2])]
+    rows = []
+    with sync_playwright() as pw, tempfile.TemporaryDirectory() as prof:
+        browser = launch(pw, prof, {"width": 1200, "height": 800})
+        for name, make, limit, speed in cases:
+            row = measure(browser, make(), name, sphere_limit=limit, seconds=a.seconds, speed=speed)
+            print(json.dumps(row), flush=True)
+            rows.append(row)
+        browser.close()
+    if a.out:
+        Path(a.out).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
