@@ -151,3 +151,44 @@ def test_sources_from_scene_and_trajectory(tmp_path):
     assert parse_rounds("0, 250,350") == [0, 250, 350]
     with pytest.raises(PrevisError):
         parse_rounds("a,b")
+
+
+def test_previs_view_command_serves_loopback_and_stops_on_ctrl_c():
+    import os
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import urllib.request
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cmd = [
+        sys.executable,
+        "-m",
+        "previs.cli",
+        "view",
+        str(SCENES / "ring-inelastic.toml"),
+        "--port",
+        str(port),
+    ]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        lines = [p.stdout.readline(), p.stdout.readline()]
+        assert "309 atoms drawn as spheres" in lines[0], lines
+        assert f"http://127.0.0.1:{port}/" in lines[1], lines
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=20) as r:
+            assert r.status == 200 and b"<html" in r.read(2000).lower()
+        with socket.socket() as s:  # not reachable on other addresses of this machine
+            s.settimeout(2)
+            addr = socket.gethostbyname(socket.gethostname())
+            if not addr.startswith("127."):
+                assert s.connect_ex((addr, port)) != 0, "the view listens beyond loopback"
+        p.send_signal(signal.SIGINT)
+        assert p.wait(20) == 130
+    finally:
+        if p.poll() is None:
+            p.kill()
+    with socket.socket() as s:
+        assert s.connect_ex(("127.0.0.1", port)) != 0, "still listening after Ctrl-C"

@@ -4,7 +4,8 @@
 
 For each model (the paper's scenes, and gases of 10^4 and 10^5 atoms drawn as spheres and as
 points), it starts a :class:`~previs.view.LiveView` (rounds as fast as possible, one frame of
-rounds per engine call), opens the page, and reports over a window of ``--seconds``:
+rounds per engine call, paced at 30 frames a second as by default; ``--max-speed`` for flat out),
+opens the page, and reports over a window of ``--seconds``:
 ``received_fps`` (frames of atom positions that reached the page, per second, read from the
 status line's frame count on the page), ``drawn_fps`` (the page's requestAnimationFrame rate) and
 ``rounds_per_s``. The machine's WebGL is software (SwiftShader) when Chromium runs with
@@ -35,10 +36,18 @@ def _port() -> int:
 
 
 def measure(
-    browser, sim: Simulation, name: str, *, sphere_limit: int, seconds: float, speed: int = 1
+    browser,
+    sim: Simulation,
+    name: str,
+    *,
+    sphere_limit: int,
+    seconds: float,
+    speed: int = 1,
+    max_speed: bool = False,
+    warmup: float = 3.0,
 ) -> dict:
     view = LiveView(sim, port=_port(), speed=speed, fps=30, playing=True, sphere_limit=sphere_limit)
-    view.runner.max_speed = True
+    view.runner.max_speed = max_speed
     view.start()
     page = browser.new_page()
     try:
@@ -50,6 +59,7 @@ def measure(
         )
         load_s = time.perf_counter() - t_load
         page.evaluate(_RAF)
+        time.sleep(warmup)  # let a backlog of frames drain before the window opens
 
         def sample():
             return page.evaluate(
@@ -86,6 +96,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--scenes", default=str(Path(scenefile.__file__).resolve().parents[2] / "scenes" / "paper")
     )
+    ap.add_argument("--max-speed", action="store_true", help="rounds as fast as possible")
     ap.add_argument("--skip-large-spheres", action="store_true", help="leave out 10^5 atoms as spheres")
     a = ap.parse_args(argv)
     cases = []
@@ -99,9 +110,10 @@ def main(argv=None) -> int:
         cases = [c for c in cases if not (c[0] == "gas-100000" and c[2])]
     rows = []
     with sync_playwright() as pw, tempfile.TemporaryDirectory() as prof:
-        browser = launch(pw, prof, {"width": 1200, "height": 800})
+        browser = launch(pw, prof, {"width": 1000, "height": 700})
         for name, make, limit, speed in cases:
-            row = measure(browser, make(), name, sphere_limit=limit, seconds=a.seconds, speed=speed)
+            row = measure(browser, make(), name, sphere_limit=limit, seconds=a.seconds, speed=speed,
+                          max_speed=a.max_speed)  # fmt: skip
             print(json.dumps(row), flush=True)
             rows.append(row)
         browser.close()
