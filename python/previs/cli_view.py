@@ -47,7 +47,7 @@ def register(sub) -> None:
         "--sphere-limit",
         type=int,
         default=None,
-        help="draw points instead of spheres above this many atoms (default: 20000)",
+        help="draw points instead of spheres above this many atoms (default: 10000)",
     )
     p.set_defaults(func=_view)
 

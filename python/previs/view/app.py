@@ -31,9 +31,16 @@ from .runner import Runner
 
 __all__ = ["SPHERE_LIMIT", "AtomsNode", "LiveView", "TrajectoryView"]
 
-# Above this many atoms the view draws points instead of spheres. Measured in headless Chromium
-# (software WebGL, the slowest page a user could have) with tests/bench_view.py: see README.
-SPHERE_LIMIT = 20_000
+# Above this many atoms the view draws points instead of spheres. Measured with
+# `python -m previs.view.bench` in headless Chromium on software WebGL (SwiftShader, 2 busy cores):
+# at 10^4 atoms spheres drew 0.3 frames/s and points 4.9 (16x cheaper); at 10^5 spheres took two
+# minutes to appear. Spheres (80 triangles each above 2,000 atoms) are what makes atoms draggable,
+# so they are kept up to 10^4, where a GPU (50-100x SwiftShader) still draws them smoothly;
+# past that, points. `previs view --sphere-limit N` overrides it.
+SPHERE_LIMIT = 10_000
+
+# "Show bonds" draws at most this many (the first ones): a line per bond per frame.
+MAX_BONDS_DRAWN = 50_000
 
 COLOUR_MODES = ("component", "speed", "bond strain")
 
@@ -283,7 +290,8 @@ class _ViewBase:
             self.atoms.update(pos, self._colors(pos, vel) if recolour else None)
             self._last_colour_seq = key[1]
             if self.gui_bonds.value and len(self.bonds):
-                seg = np.stack([pos[self.bonds[:, 0]], pos[self.bonds[:, 1]]], axis=1).astype(np.float32)
+                b = self.bonds[:MAX_BONDS_DRAWN]
+                seg = np.stack([pos[b[:, 0]], pos[b[:, 1]]], axis=1).astype(np.float32)
                 if self._bond_node is None:
                     self._bond_node = self.server.scene.add_line_segments(
                         "/bonds", seg, colors=(90, 90, 90), line_width=1.5

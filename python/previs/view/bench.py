@@ -6,8 +6,9 @@ For each model (the paper's scenes, and gases of 10^4 and 10^5 atoms drawn as sp
 points), it starts a :class:`~previs.view.LiveView` (rounds as fast as possible, one frame of
 rounds per engine call, paced at 30 frames a second as by default; ``--max-speed`` for flat out),
 opens the page, and reports over a window of ``--seconds``:
-``received_fps`` (frames of atom positions that reached the page, per second, read from the
-status line's frame count on the page), ``drawn_fps`` (the page's requestAnimationFrame rate) and
+``sent_fps`` (frames the server pushed), ``received_fps`` (websocket messages the browser
+received per second: about one per frame, each frame being sent as one atomic batch; the plot
+and status line ride in the same batches), ``drawn_fps`` (the page's requestAnimationFrame rate) and
 ``rounds_per_s``. The machine's WebGL is software (SwiftShader) when Chromium runs with
 --disable-gpu: a real GPU draws far faster; these numbers are a floor.
 """
@@ -50,35 +51,34 @@ def measure(
     view.runner.max_speed = max_speed
     view.start()
     page = browser.new_page()
+    frames: list[float] = []  # websocket messages from the server, as the browser receives them
+    page.on("websocket", lambda ws: ws.on("framereceived", lambda _p: frames.append(time.perf_counter())))
     try:
         t_load = time.perf_counter()
         page.goto(view.url)
-        page.wait_for_selector("#previs-status", timeout=120_000)
         page.wait_for_function(
-            "() => +document.querySelector('#previs-status').dataset.frame > 5", timeout=120_000
+            "() => +document.querySelector('#previs-status')?.dataset.frame > 5", timeout=120_000
         )
         load_s = time.perf_counter() - t_load
         page.evaluate(_RAF)
-        time.sleep(warmup)  # let a backlog of frames drain before the window opens
+        page.wait_for_timeout(warmup * 1000)  # let a backlog of frames drain before the window opens
 
         def sample():
-            return page.evaluate(
-                "() => [performance.now(), +document.querySelector('#previs-status').dataset.frame,"
-                " +document.querySelector('#previs-status').dataset.round, window.__previsFrames]"
-            )
+            return page.evaluate("() => [performance.now(), window.__previsFrames]")
 
         a = sample()
-        r0 = view.runner.snapshot().round
+        r0, s0, n0 = view.runner.snapshot().round, view.frames_sent, len(frames)
         t0 = time.perf_counter()
-        time.sleep(seconds)
+        page.wait_for_timeout(seconds * 1000)  # (Playwright delivers the events while it waits)
         b = sample()
-        r1 = view.runner.snapshot().round
-        dt = (b[0] - a[0]) / 1000
+        t1 = time.perf_counter()
+        r1, s1, n1 = view.runner.snapshot().round, view.frames_sent, len(frames)
         return {
             "model": name, "atoms": view.atoms.n, "mode": view.atoms.mode, "load_s": round(load_s, 2),
-            "received_fps": round((b[1] - a[1]) / dt, 1), "drawn_fps": round((b[3] - a[3]) / dt, 1),
-            "sent_fps": round(view.frames_sent / (time.perf_counter() - t_load), 1),
-            "rounds_per_s": round((r1 - r0) / (time.perf_counter() - t0), 1),
+            "sent_fps": round((s1 - s0) / (t1 - t0), 1),
+            "received_fps": round((n1 - n0) / (t1 - t0), 1),
+            "drawn_fps": round((b[1] - a[1]) / ((b[0] - a[0]) / 1000), 1),
+            "rounds_per_s": round((r1 - r0) / (t1 - t0), 1),
         }  # fmt: skip
     finally:
         page.close()
