@@ -348,9 +348,11 @@ def plot_diagnostics(src: Source, out: str | Path, every: int = 10, last: int | 
             ("collision", ":"),
             ("gravity", "-."),
         ):
-            if k in d and np.any(d[k] != 0):
-                ax.plot(r, d[k], style, label="H (total)" if k == "total" else k, lw=2 if k == "total" else 1)
-        ax.set_ylabel("energy")
+            if k in d and np.any(d[k] != d[k][0]):
+                lab = "H (total)" if k == "total" else k
+                ax.plot(r, d[k] - d[k][0], style, label=lab, lw=2 if k == "total" else 1)
+        # the potentials carry large constants (r^2 ln s): changes show what moves between parts
+        ax.set_ylabel(f"energy change since round {int(r[0])}")
     else:
         ax.plot(r, d["kinetic"], label="kinetic")
         ax.set_ylabel("kinetic energy (no scene: no potential)")
