@@ -494,13 +494,14 @@ class LiveView(_ViewBase):
         if s.seq != self._hist_seq:
             self._hist_seq = s.seq
             h = self._hist
-            if h["round"] and s.round <= h["round"][-1]:
+            if h["round"] and s.energy["round"] < h["round"][-1]:  # a reset
                 for v in h.values():
                     v.clear()
-            h["round"].append(s.round)
-            h["total"].append(s.energy["total"])
-            h["kinetic"].append(s.energy["kinetic"])
-            h["momentum"].append(float(np.linalg.norm(s.momentum)))
+            if not h["round"] or s.energy["round"] > h["round"][-1]:  # a new energy sum
+                h["round"].append(s.energy["round"])
+                h["total"].append(s.energy["total"])
+                h["kinetic"].append(s.energy["kinetic"])
+                h["momentum"].append(float(np.linalg.norm(s.momentum)))
             if len(h["round"]) > 2000:  # keep the plot light: every other sample of the past
                 for k in h:
                     h[k] = h[k][::2]

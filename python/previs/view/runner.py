@@ -26,8 +26,9 @@ class Snapshot:
     """The state at one round, copied out of the world.
 
     ``positions``, ``velocities``: (N, 3) float64; ``round``: int; ``energy``: the world's
-    :meth:`~previs.World.energy` dict; ``momentum``: (3,) float64; ``rounds_per_s``: the recent
-    round rate; ``seq``: increases by one with every new snapshot."""
+    :meth:`~previs.World.energy` dict plus its ``round`` (refreshed 5 times a second while
+    playing); ``momentum``: (3,) float64; ``rounds_per_s``: the recent round rate; ``seq``:
+    increases by one with every new snapshot."""
 
     positions: np.ndarray
     velocities: np.ndarray
@@ -105,6 +106,8 @@ class Runner:
         self._poke: Poke | None = None
         self._rate = _Rate()
         self._last_pub = 0.0
+        self._energy_t = 0.0
+        self._energy: dict = {}
         self.error: Exception | None = None
         self._snap = self._take(0.0)
         self._thread = threading.Thread(target=self._loop, name="previs-sim", daemon=True)
@@ -163,14 +166,19 @@ class Runner:
             self._thread.join(timeout)
 
     # -- the thread ------------------------------------------------------------------------
-    def _take(self, rate: float) -> Snapshot:
+    def _take(self, rate: float, force: bool = True) -> Snapshot:
         w = self.world
         seq = getattr(self, "_snap", None)
+        # The energy sum costs about as much as a round: while playing it is refreshed 5 times a
+        # second (the plot's rate), not with every frame; ``energy_round`` says which round it is of.
+        now = time.perf_counter()
+        if force or seq is None or now - self._energy_t >= 0.2:
+            self._energy, self._energy_t = {**w.energy(), "round": w.round}, now
         return Snapshot(
             w.positions,
             w.velocities,
             w.round,
-            w.energy(),
+            self._energy,
             w.momentum(),
             rate,
             0 if seq is None else seq.seq + 1,
@@ -184,7 +192,7 @@ class Runner:
             return
         self._last_pub = now
         rate = self._rate.add(now, self.world.round)
-        self._snap = self._take(rate)
+        self._snap = self._take(rate, force)
 
     def _advance(self, rounds: int, force: bool = False) -> None:
         with self.lock:
