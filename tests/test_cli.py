@@ -89,3 +89,19 @@ def test_every_shipped_scene_checks(tmp_path):
     r = previs("check", *scenes, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert r.stdout.count("ok: tau is") == len(scenes) >= 7
+
+
+def test_a_run_that_blows_up_says_where_and_keeps_its_frames(tmp_path):
+    from previs import Scene
+    from previs import scene as S
+
+    kick = [[0.0, 0.0, 0.3 if i == 1 else 0.0] for i in range(20)]
+    sc = Scene(tau=0.9, check_stability=False).add(S.rod("stiff", 20, velocity=kick))
+    scenefile.save(sc, tmp_path / "boom.toml")
+    r = previs("run", "boom.toml", "--every", 1, "-q", cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert "ran away" in r.stderr and "(that is 'stiff' atom 1" in r.stderr
+    keeps = r.stderr.splitlines()[0]
+    assert keeps.startswith("previs: runs/boom.gsd keeps ")
+    with Trajectory(tmp_path / "runs" / "boom.gsd") as t:
+        assert t.frames >= 2 and t.rounds[-1] == t.frames - 1

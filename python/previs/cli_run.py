@@ -159,12 +159,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         _run_loop(sim, rounds, progress)
     except KeyboardInterrupt:
         status, code = f"interrupted at round {world.round}", 130
-    except RunawayError:
+    except RunawayError as e:
         progress.stop()
         if writer is not None:
             if writer.last_round != world.round:
                 writer.write()  # the last good round, to see what ran away
             writer.close()
+            print(f"previs: {out} keeps {writer.frames} frames, up to round {world.round}", file=sys.stderr)
+        atoms = getattr(e, "atoms", None) or []
+        if atoms:
+            named = ", ".join(f"{c!r} atom {i}" for c, i in (built.component_of(int(a)) for a in atoms))
+            raise RunawayError(f"{e} (that is {named})") from None
         raise
     finally:
         progress.stop()
