@@ -204,3 +204,13 @@ def test_the_readme_scene_example_runs():
     ns: dict = {}
     exec(code.replace("sim.run(4000)", "sim.run(20)"), ns)
     assert ns["sim"].world.round == 20 and ns["model"].n_bonds == 70 * 69 // 2 + 69
+
+
+def test_editing_a_component_or_a_copied_scene():
+    sc = previs.Scene(tau=0.01).add(S.string("s", 10))
+    other = sc.copy()
+    sc["s"].params["n"] = 12
+    sc["s"].offset = (0, 0, 5)
+    m = sc.build().model
+    assert m.n_atoms == 12 and m.positions[0, 2] == 5
+    assert other.build().model.n_atoms == 10

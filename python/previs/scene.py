@@ -421,6 +421,7 @@ class Component:
         if not isinstance(self.held, bool):
             self.held = tuple(_int(f"{where}: held atom", i) for i in np.asarray(self.held).ravel().tolist())
         self._pos: np.ndarray | None = None
+        self._pos_key = ""
         self.positions()  # a bad shape fails here, naming the component
 
     @property
@@ -429,7 +430,9 @@ class Component:
 
     def positions(self) -> np.ndarray:
         """``(n, 3)`` float64 positions of its atoms at round 0 (a copy)."""
-        if self._pos is None:
+        key = repr((self.shape, self.params, self.rotate, self.offset))
+        if self._pos is None or key != self._pos_key:  # fields may be edited after construction
+            self._pos_key = key
             p = _shape_positions(self.shape, self.params, self.where)
             if self.rotate is not None:
                 c = p.mean(axis=0)
@@ -632,6 +635,10 @@ class Scene:
     extras: dict[str, Any] = field(default_factory=dict)
 
     # ---- editing ---------------------------------------------------------------------------
+
+    def copy(self) -> Scene:
+        """A deep copy, to vary a parameter without touching this scene."""
+        return copy.deepcopy(self)
 
     def add(self, *components: Component) -> Scene:
         """Add components (names must be new). Returns the scene, for chaining."""
