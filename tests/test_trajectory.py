@@ -143,3 +143,15 @@ def test_a_killed_or_interrupted_run_keeps_every_frame_written(tmp_path, sig):
         sim.run(int(t.rounds[last]))
         assert np.array_equal(t.positions(last), sim.world.positions)
         assert np.array_equal(t.velocities(last), sim.world.velocities)
+
+
+def test_flushing_less_often_still_keeps_every_frame_on_close(tmp_path):
+    sim = small_scene().simulation()
+    w = TrajectoryWriter(tmp_path / "t.gsd", sim.world, sim.names, flush_seconds=100.0)
+    for _ in range(5):
+        w.write()
+        sim.run(3)
+    w.close()
+    w.close()  # twice is harmless
+    with Trajectory(tmp_path / "t.gsd") as t:
+        assert t.rounds.tolist() == [0, 3, 6, 9, 12]

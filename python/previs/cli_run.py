@@ -43,6 +43,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-trajectory", action="store_true", help="write no trajectory (timing runs)")
     p.add_argument(
+        "--flush",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="flush the trajectory at most this often (default 0: every frame; a kill loses nothing)",
+    )
+    p.add_argument(
         "--resume", action="store_true", help="continue the trajectory in --out from its last frame"
     )
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
@@ -148,12 +155,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         rounds = max(0, rounds - world.round)
     if not args.no_trajectory:
         out.parent.mkdir(parents=True, exist_ok=True)
-        writer = TrajectoryWriter(out, world, built.names, scene_text=text, append=args.resume)
+        writer = TrajectoryWriter(
+            out, world, built.names, scene_text=text, append=args.resume, flush_seconds=max(0.0, args.flush)
+        )
         sim.add_hook(writer.hook, every=every, name="trajectory")
     start = world.round
     e0, p0 = world.energy()["total"], world.momentum()
     progress = _Progress(rounds, label, args.quiet)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     status, code = "done", 0
     try:
         _run_loop(sim, rounds, progress)
@@ -173,7 +182,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise
     finally:
         progress.stop()
-    dt = time.perf_counter() - t0
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
     if writer is not None:
         if writer.last_round != world.round:
             writer.write()
@@ -187,7 +196,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"rounds      {done} ({status}; now at round {world.round}), tau {m.tau:g}, {world.threads} thread(s)"
     )
     rate = f"{done / dt:,.0f} rounds/s" if dt > 0 else "-"
-    print(f"time        {dt:.3f} s, {rate}")
+    print(f"time        {dt:.3f} s, {rate} ({cpu:.3f} s of CPU)")
     print(f"energy      {e0:.9g} -> {e1:.9g} (change {e1 - e0:+.3g})")
     print(f"momentum    {_fmt_vec(p0)} -> {_fmt_vec(p1)}")
     if writer is not None:

@@ -17,6 +17,7 @@ names, groups, bonds). :func:`export_xyz` writes extended XYZ for other tools.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -50,6 +51,11 @@ class TrajectoryWriter:
     ``scene_text``: the scene file's TOML, kept in frame 0 so a trajectory says what made it.
     ``append=True`` continues an existing file (``previs run --resume``).
 
+    Each frame is flushed as it is written (GSD syncs the data to disk, then its index), so a
+    killed run keeps every frame and never a torn one. ``flush_seconds > 0`` flushes at most that
+    often instead (each flush costs an ``fsync``): a killed process then loses at most the frames
+    of the last ``flush_seconds``; :meth:`close` (also on Ctrl-C or an error) flushes the rest.
+
     Use as a context manager, or call :meth:`close`. As a :class:`~previs.Simulation` observer:
     ``sim.add_hook(writer.hook, every=k)`` (see :func:`record`).
     """
@@ -62,8 +68,11 @@ class TrajectoryWriter:
         *,
         scene_text: str | None = None,
         append: bool = False,
+        flush_seconds: float = 0.0,
     ) -> None:
         self.path = Path(path)
+        self.flush_seconds = float(flush_seconds)
+        self._flushed = time.perf_counter()
         self.world = world
         n = world.model.n_atoms
         self.types, self.typeid = _types(names or {}, n)
@@ -105,7 +114,10 @@ class TrajectoryWriter:
             if self.scene_text is not None:
                 f.log["previs/scene"] = np.frombuffer(self.scene_text.encode("utf-8"), np.uint8)
         self._f.append(f)
-        self._f.flush()
+        now = time.perf_counter()
+        if now - self._flushed >= self.flush_seconds:
+            self._f.flush()
+            self._flushed = now
         self.frames += 1
         self.last_round = int(rnd)
 
