@@ -212,7 +212,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         path = Path(f)
         scene = scenefile.load(path, check_stability=False)  # every problem but stability
         try:
-            scene.build()
+            scene.build(check_stability=True)  # even where the scene turns the check off
             stable = True
         except StabilityError:
             stable = False
