@@ -214,3 +214,31 @@ def test_editing_a_component_or_a_copied_scene():
     m = sc.build().model
     assert m.n_atoms == 12 and m.positions[0, 2] == 5
     assert other.build().model.n_atoms == 10
+
+
+def _brute(pos, d):
+    i, k = np.triu_indices(len(pos), 1)
+    dd = np.linalg.norm(pos[k] - pos[i], axis=1)
+    sel = (dd > 0) & (dd < d)
+    return np.stack([i[sel], k[sel]], 1)
+
+
+def test_within_pairs_equal_brute_force_including_ties_and_coincident_atoms():
+    rng = np.random.default_rng(7)
+    for trial in range(12):
+        n = int(rng.integers(2, 300))
+        pos = rng.uniform(-6, 6, (n, 3)) * rng.uniform(0.2, 2)
+        if trial % 3 == 0:
+            pos = np.round(pos)  # exact distances 1, 2, sqrt 2 ... and atoms on the same point
+        d = float(rng.choice([2.0, rng.uniform(0.5, 3)]))
+        assert np.array_equal(S.pairs_within(pos, d), _brute(pos, d))
+
+
+def test_chain_pairs_equal_the_index_gap_rule():
+    for n in (1, 2, 5, 20):
+        for k in (1, 2, 9, 25):
+            for cyclic in (False, True):
+                i, j = np.triu_indices(n, 1)
+                gap = np.minimum(j - i, n - (j - i)) if cyclic else j - i
+                want = np.stack([i[gap <= k], j[gap <= k]], 1)
+                assert np.array_equal(S.chain_pairs(n, k, cyclic).reshape(-1, 2), want)

@@ -53,6 +53,8 @@ __all__ = [
     "SHAPES",
     "none",
     "all_pairs",
+    "chain_pairs",
+    "pairs_within",
     "chain",
     "within",
     "pairs",
@@ -133,19 +135,11 @@ class BondRule:
         elif self.rule == "chain":
             if self.k < 1:
                 raise SceneError(f"{where}: chain reach k must be >= 1, got {self.k}")
-            i, k = np.triu_indices(n, 1)
-            gap = k - i
-            if self.cyclic:
-                gap = np.minimum(gap, n - gap)
-            sel = gap <= self.k
-            p = np.stack([i[sel], k[sel]], 1)
+            p = chain_pairs(n, self.k, self.cyclic)
         elif self.rule == "within":
             if not self.distance > 0:
                 raise SceneError(f"{where}: within distance must be > 0, got {self.distance}")
-            i, k = np.triu_indices(n, 1)
-            d = np.linalg.norm(pos[k] - pos[i], axis=1)
-            sel = (d > 0) & (d < self.distance)
-            p = np.stack([i[sel], k[sel]], 1)
+            p = pairs_within(pos, self.distance)
         else:
             p = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
             bad = (p < 0) | (p >= n)
@@ -172,6 +166,72 @@ class BondRule:
                 f"({len(p)}), got {len(r)} numbers"
             )
         return p, r
+
+
+def _lex(p: np.ndarray) -> np.ndarray:
+    """Pairs ``(B, 2)`` with i < k, unique, in lexicographic order (as ``np.triu_indices``)."""
+    if len(p) == 0:
+        return np.zeros((0, 2), np.int64)
+    p = np.sort(p, axis=1).astype(np.int64)
+    n = int(p.max()) + 1
+    key = np.sort(p[:, 0] * n + p[:, 1])
+    key = key[np.r_[True, key[1:] != key[:-1]]]
+    return np.stack([key // n, key % n], 1)
+
+
+def chain_pairs(n: int, k: int, cyclic: bool = False) -> np.ndarray:
+    """``(B, 2)`` pairs ``i < j`` at most ``k`` apart in index (``cyclic``: around a ring of n)."""
+    idx = np.arange(n, dtype=np.int64)
+    parts = []
+    for d in range(1, min(k, n - 1) + 1):
+        if cyclic:
+            parts.append(np.stack([idx, (idx + d) % n], 1))
+        else:
+            parts.append(np.stack([idx[: n - d], idx[d:]], 1))
+    return _lex(np.vstack(parts)) if parts else np.zeros((0, 2), np.int64)
+
+
+_HALF = [
+    (dx, dy, dz) for dz in (-1, 0, 1) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dz, dy, dx) >= (0, 0, 0)
+]
+
+
+def pairs_within(pos: np.ndarray, distance: float) -> np.ndarray:
+    """``(B, 2)`` pairs ``i < k`` with ``0 < |c_k - c_i| < distance``, in lexicographic order.
+
+    A cell list (cells of side ``distance``), so large lattices build in O(N) memory and time; the
+    same distance formula as a brute-force check, so both give the same pairs."""
+    pos = np.asarray(pos, float)
+    n = len(pos)
+    if n < 2:
+        return np.zeros((0, 2), np.int64)
+    c = np.floor((pos - pos.min(axis=0)) / distance).astype(np.int64) + 1
+    dims = c.max(axis=0) + 2
+    key = (c[:, 2] * dims[1] + c[:, 1]) * dims[0] + c[:, 0]
+    order = np.argsort(key, kind="stable")
+    cells, starts, counts = np.unique(key[order], return_index=True, return_counts=True)
+    out = []
+    for dx, dy, dz in _HALF:
+        nk = cells + (dz * dims[1] + dy) * dims[0] + dx
+        j = np.minimum(np.searchsorted(cells, nk), len(cells) - 1)
+        ok = cells[j] == nk
+        a, b = np.nonzero(ok)[0], j[ok]
+        tot = counts[a] * counts[b]
+        if tot.sum() == 0:
+            continue
+        rep = np.repeat(np.arange(len(a)), tot)
+        within_cell = np.arange(int(tot.sum())) - np.repeat(np.cumsum(tot) - tot, tot)
+        cb = counts[b][rep]
+        i = order[starts[a][rep] + within_cell // cb]
+        k = order[starts[b][rep] + within_cell % cb]
+        if (dx, dy, dz) == (0, 0, 0):
+            keep = i < k
+            i, k = i[keep], k[keep]
+        i, k = np.minimum(i, k), np.maximum(i, k)
+        d = np.linalg.norm(pos[k] - pos[i], axis=1)
+        sel = (d > 0) & (d < distance)
+        out.append(np.stack([i[sel], k[sel]], 1))
+    return _lex(np.vstack(out)) if out else np.zeros((0, 2), np.int64)
 
 
 def none() -> BondRule:
@@ -461,9 +521,13 @@ class Component:
             return np.zeros((0, 2), np.int64), None
         p = np.vstack(ps)
         r = np.concatenate(rs)
-        _, first = np.unique(p[:, 0] * (len(pos) + 1) + p[:, 1], return_index=True)
-        first.sort()
-        return p[first], (r[first] if any_r else None)
+        if len(ps) > 1:  # one rule gives unique pairs; a union keeps each pair's first
+            key = p[:, 0] * (len(pos) + 1) + p[:, 1]
+            order = np.argsort(key, kind="stable")
+            ks = key[order]
+            first = np.sort(order[np.r_[True, ks[1:] != ks[:-1]]])
+            p, r = p[first], r[first]
+        return p, (r if any_r else None)
 
     def copy(self, **changes: Any) -> Component:
         """A copy with some fields changed (``name=``, ``velocity=``, ...)."""
