@@ -896,12 +896,12 @@ class Scene:
     ) -> tuple[np.ndarray, np.ndarray]:
         ia, ib = names[gl.a], names[gl.b]
         if gl.within is not None:
-            d = np.linalg.norm(pos[ia][:, None] - pos[ib][None], axis=2)
-            i, k = np.nonzero((d > 0) & (d < gl.within))
             if gl.a == gl.b:
-                sel = i < k
-                i, k = i[sel], k[sel]
-            p = np.stack([i, k], 1)
+                p = pairs_within(pos[ia], gl.within)
+            else:  # pairs of the two together that join one atom of a to one of b
+                q = pairs_within(np.vstack([pos[ia], pos[ib]]), gl.within)
+                q = q[(q[:, 0] < len(ia)) & (q[:, 1] >= len(ia))]
+                p = np.stack([q[:, 0], q[:, 1] - len(ia)], 1)
         else:
             p = np.asarray(gl.pairs, np.int64).reshape(-1, 2)
             for col, (name, idx) in enumerate(((gl.a, ia), (gl.b, ib))):
