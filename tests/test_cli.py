@@ -37,6 +37,12 @@ def test_run_writes_the_trajectory_and_prints_a_summary(tmp_path):
     assert "rounds      100 (done; now at round 300)" in r.stdout
     with Trajectory(tmp_path / "out" / "rod-thread.gsd") as t:
         assert t.rounds.tolist() == [0, 50, 100, 150, 200, 250, 300]
+    # a changed scene does not continue an old trajectory
+    sc = scenefile.load(RODS)
+    sc.tau = 0.005
+    scenefile.save(sc, tmp_path / "rod-thread.toml")
+    r = previs("run", "rod-thread.toml", "--out", "out", "--resume", cwd=tmp_path)
+    assert r.returncode == 1 and "was made by a different version of rod-thread.toml" in r.stderr
     r = previs("info", "out/rod-thread.gsd", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "frames      7, rounds 0..300, every 50" in r.stdout and "scene       rod-thread" in r.stdout
