@@ -4,8 +4,19 @@ A model is made of identical unit-ball atoms joined by bonds; the user says whic
 and interaction dynamics emerge. :class:`Model` describes it, :class:`World` runs it.
 """
 
-from .errors import ModelError, PrevisError, RunawayError, StabilityError
+from .errors import ControllerError, HookError, ModelError, PrevisError, RunawayError, StabilityError
 from .model import Model, World
+from .simulation import Simulation
 
-__all__ = ["Model", "World", "PrevisError", "ModelError", "StabilityError", "RunawayError"]
+__all__ = [
+    "Model",
+    "World",
+    "Simulation",
+    "PrevisError",
+    "ModelError",
+    "StabilityError",
+    "RunawayError",
+    "HookError",
+    "ControllerError",
+]
 __version__ = "0.1.0"

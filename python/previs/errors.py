@@ -32,3 +32,20 @@ class RunawayError(PrevisError, RuntimeError):
 
     round: int
     atoms: list[int]
+
+
+class HookError(PrevisError, RuntimeError):
+    """A hook of a :class:`~previs.Simulation` raised; the run stopped at ``round``.
+
+    ``name`` is the hook's name; the hook's own exception is chained as ``__cause__`` and the
+    message ends with the frames of its traceback outside previs (the user's code).
+    """
+
+    def __init__(self, message: str, *, name: str = "", round: int = -1) -> None:
+        super().__init__(message)
+        self.name = name
+        self.round = round
+
+
+class ControllerError(HookError):
+    """A controller (a hook that acts on atoms) raised; see :class:`HookError`."""

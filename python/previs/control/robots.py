@@ -1,0 +1,436 @@
+"""Robots made of atoms, and the controllers that drive them (``scenes/robotics``, examples).
+
+- :func:`wheeled_robot`: a chassis on two ring wheels and a rear skid, on a floor that is held
+  (rigid) or elastic (its edges held, so it caves in under the robot like a trampoline).
+  :class:`WheelMotor` spins a wheel by tangential impulses on its rim (a pure torque: they sum to
+  zero), :class:`GoalSteering` keeps the robot heading to a goal by differential drive.
+- :func:`gripper_scene`: two held fingers on a held floor beside a thread lying on it;
+  :class:`GripperController` closes, grips by bonding, lifts, carries and lowers it.
+
+Every length is in atom radii and every time in rounds. Each builder returns ``(model, names)``;
+``names`` maps component names (``"floor"``, ``"chassis"``, ``"wheel_l"`` ...) to atom indices.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import ModelError
+from ..model import Model
+from .controller import Senses
+from .drivers import Keyframes
+from .grasp import Grip
+from .sensors import CentreOfMass, Contacts, Orientation, Positions, Velocities
+
+__all__ = [
+    "Assembly",
+    "wheeled_robot",
+    "WheelMotor",
+    "GoalSteering",
+    "wheel_state",
+    "gripper_scene",
+    "GripperController",
+    "heading",
+]
+
+
+class Assembly:
+    """A small builder: named components of atoms, bonds in local indices, collision rules by name."""
+
+    def __init__(self) -> None:
+        self.pos: list[np.ndarray] = []
+        self.names: dict[str, np.ndarray] = {}
+        self.order: list[str] = []
+        self.bonds: list[np.ndarray] = []
+        self.held: list[np.ndarray] = []
+        self.gravity: list[np.ndarray] = []
+        self.damping: list[np.ndarray] = []
+        self.pairs: list[tuple[str, str]] = []
+        self.n = 0
+
+    def add(self, name: str, pos: Any, bonds: Any = None, *, held: Any = False, gravity: Any = (0, 0, 0),
+            damping: float = 0.0) -> np.ndarray:  # fmt: skip
+        p = np.asarray(pos, float).reshape(-1, 3)
+        idx = np.arange(self.n, self.n + len(p))
+        self.pos.append(p)
+        self.names[name] = idx
+        self.order.append(name)
+        if bonds is not None and len(bonds):
+            self.bonds.append(np.asarray(bonds, np.int64).reshape(-1, 2) + self.n)
+        self.held.append(np.broadcast_to(np.asarray(held, bool), len(p)).copy())
+        self.gravity.append(np.tile(np.asarray(gravity, float), (len(p), 1)))
+        self.damping.append(np.full(len(p), float(damping)))
+        self.n += len(p)
+        return idx
+
+    def bond(self, a: Any, b: Any) -> None:
+        """Bond every atom of ``a`` to every atom of ``b`` (global indices)."""
+        a, b = np.atleast_1d(a), np.atleast_1d(b)
+        self.bonds.append(np.stack(np.meshgrid(a, b, indexing="ij"), -1).reshape(-1, 2))
+
+    def collide(self, a: str, b: str) -> None:
+        self.pairs.append((a, b))
+
+    def build(self, tau: float) -> tuple[Model, dict[str, np.ndarray]]:
+        pos = np.vstack(self.pos)
+        groups = np.concatenate([np.full(len(self.names[k]), i) for i, k in enumerate(self.order)])
+        gid = {k: i for i, k in enumerate(self.order)}
+        bonds = np.vstack(self.bonds) if self.bonds else np.zeros((0, 2), np.int64)
+        bonds = np.unique(np.sort(bonds, axis=1), axis=0)
+        m = Model(
+            pos, tau=tau, bonds=bonds, groups=groups, collide=[(gid[a], gid[b]) for a, b in self.pairs],
+            held=np.concatenate(self.held), gravity=np.vstack(self.gravity),
+            damping=np.concatenate(self.damping),
+        )  # fmt: skip
+        return m, dict(self.names)
+
+
+def _plane(nx: int, ny: int, spacing: float = 1.0, origin: Any = (0, 0, 0)) -> tuple[np.ndarray, np.ndarray]:
+    """A plane of nx * ny atoms (index nx * y + x) and its bonds within distance < 2 * spacing."""
+    x, y = np.meshgrid(np.arange(nx), np.arange(ny))
+    p = np.c_[x.ravel(), y.ravel(), np.zeros(nx * ny)] * spacing + np.asarray(origin, float)
+    bonds = []
+    for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        ok = (x + dx >= 0) & (x + dx < nx) & (y + dy >= 0) & (y + dy < ny)
+        a = (nx * y + x)[ok]
+        bonds.append(np.c_[a, a + dx + nx * dy])
+    return p, np.vstack(bonds)
+
+
+def _ring(n: int, radius: float, reach: int) -> tuple[np.ndarray, np.ndarray]:
+    """A ring of n atoms in the x-z plane around the origin; atom i bound to i-reach..i+reach."""
+    t = 2 * np.pi * np.arange(n) / n
+    p = np.c_[radius * np.cos(t), np.zeros(n), radius * np.sin(t)]
+    b = [(i, (i + d) % n) for i in range(n) for d in range(1, reach + 1)]
+    return p, np.array(b)
+
+
+def wheeled_robot(
+    floor: str = "held",
+    *,
+    size: tuple[int, int] = (36, 18),
+    spacing: float = 2.0,
+    start: tuple[float, float] = (12.0, 17.0),
+    yaw: float = 0.0,
+    flat: str | None = None,
+    gravity: float = 0.002,
+    rim: int = 16,
+    jitter: float = 0.0,
+    seed: int = 1,
+    tau: float = 0.05,
+) -> tuple[Model, dict[str, np.ndarray]]:
+    """A two-wheeled robot on a floor of ``size`` atoms ``spacing`` apart (the paper's plane, each
+    atom bound to its 8 neighbours; spaced 2, the atoms touch and the bumps between them give the
+    wheels their grip: on the paper's overlapping spacing 1 the floor is too smooth and the wheels
+    spin in place), facing ``yaw`` radians from +x with its axle midpoint at ``start``.
+
+    ``floor``: ``"held"`` (rigid) or ``"elastic"`` (only its border held; gravity on the robot only,
+    so the floor caves in under it). Wheels: rings of 20 atoms of radius 4 in the robot's x-z plane,
+    each atom bound to its 9 neighbours either side (the paper's inelastic ring), on an axle of two
+    hub atoms bound to every rim atom and to the chassis. ``flat``: ``"wheel_l"`` or ``"wheel_r"``
+    makes that wheel a flat tyre: its rim bound only to 2 neighbours either side, and to the hubs by
+    every fourth atom only, so it flattens under the load. Components: ``floor``, ``chassis`` (a
+    rigid block with a rear skid touching the floor), ``hub_l``, ``hub_r``, ``wheel_l`` (+y side),
+    ``wheel_r``.
+    """
+    if floor not in ("held", "elastic"):
+        raise ModelError(f"floor must be 'held' or 'elastic', got {floor!r}")
+    a = Assembly()
+    nx, ny = size
+    fp, fb = _plane(nx, ny, spacing)
+    if jitter:  # an uneven floor: each atom moved at random in the floor's plane (fixed seed)
+        fp[:, :2] += np.random.default_rng(seed).uniform(-jitter, jitter, (len(fp), 2))
+    ix, iy = np.arange(nx * ny) % nx, np.arange(nx * ny) // nx
+    border = (ix == 0) | (ix == nx - 1) | (iy == 0) | (iy == ny - 1)
+    a.add("floor", fp, fb, held=True if floor == "held" else border)
+
+    g = (0.0, 0.0, -gravity)
+    c, s = np.cos(yaw), np.sin(yaw)
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    at = np.array([start[0], start[1], 0.0])
+
+    def place(p: np.ndarray) -> np.ndarray:
+        return p @ rot.T + at
+
+    radius = rim * spacing / (2 * np.pi)  # rim atoms as far apart as the floor's: they mesh
+    hz, half = radius + 2.0, 6.0  # axle height (rim atoms touch the floor at z = 2), half track
+    cp = chassis_shape(hz)
+    ci, ck = np.triu_indices(len(cp), 1)
+    chassis = a.add("chassis", place(cp), np.c_[ci, ck], gravity=g)
+    for side, y in (("l", half), ("r", -half)):
+        hubs = a.add(f"hub_{side}", place(np.array([[0, y - 0.8, hz], [0, y + 0.8, hz]])), gravity=g)
+        a.bond(hubs, chassis)
+        elastic = flat == f"wheel_{side}"
+        rp, rb = _ring(rim, radius, 2 if elastic else rim // 2 - 1)
+        ring = a.add(f"wheel_{side}", place(rp + [0, y, hz]), rb, gravity=g)
+        a.bond(hubs, ring[::4] if elastic else ring)
+        a.collide(f"wheel_{side}", "floor")
+    a.collide("chassis", "floor")
+    a.collide("wheel_l", "chassis")
+    a.collide("wheel_r", "chassis")
+    return a.build(tau)
+
+
+def chassis_shape(hz: float = 16 * 2.0 / (2 * np.pi) + 2.0) -> np.ndarray:
+    """(28, 3) the chassis in the robot's own frame (x forward, y left, z up; axle at x = 0):
+    a 5 x 2 x 2 block between the wheels, with a skid (a leg down to a foot just above the floor)
+    at each end, so that it cannot pitch over. ``hz``: the axle's height."""
+    cx, cy, cz = np.meshgrid([-4.0, -2.0, 0.0, 2.0, 4.0], [-2.0, 2.0], [hz - 1, hz + 1], indexing="ij")
+    cp = np.c_[cx.ravel(), cy.ravel(), cz.ravel()]
+    for x in (-6.0, 6.0):
+        cp = np.vstack([cp, np.c_[np.full(3, x), np.zeros(3), np.linspace(hz - 2, 3.0, 3)]])
+    return cp
+
+
+def _wrap(a: float) -> float:
+    return float((a + np.pi) % (2 * np.pi) - np.pi)
+
+
+def heading(R: np.ndarray) -> float:
+    """The yaw (radians from +x, in the x-y plane) of a robot built facing +x, from its
+    :class:`~previs.control.Orientation` reading."""
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def wheel_state(rim_p: np.ndarray, rim_v: np.ndarray, hub_p: np.ndarray, hub_v: np.ndarray):
+    """``(omega, tangents)`` of a wheel: its spin about the axle (radians per unit time, positive
+    when it rolls the robot forward, +x of the robot) and (20, 3) unit forward tangents at its rim
+    atoms, from rim and hub positions and velocities."""
+    h, hv = hub_p.mean(axis=0), hub_v.mean(axis=0)
+    axis = hub_p[1] - hub_p[0]
+    axis /= np.linalg.norm(axis)
+    r = rim_p - h
+    r -= np.outer(r @ axis, axis)
+    t = np.cross(r, axis)  # forward at the top of the wheel when axis is +y: (0,0,1)x(0,1,0) = -x
+    t = -t
+    rr = np.einsum("ij,ij->i", r, r)
+    omega = float(np.mean(np.einsum("ij,ij->i", t, rim_v - hv) / rr))
+    return omega, t / np.sqrt(rr)[:, None]
+
+
+def wheel_senses() -> dict:
+    """The readings :class:`WheelMotor` and :class:`GoalSteering` need."""
+    return {
+        "com": CentreOfMass("chassis"),
+        "R": Orientation("chassis", reference=chassis_shape()),
+        "pl": Positions("wheel_l"),
+        "vl": Velocities("wheel_l"),
+        "pr": Positions("wheel_r"),
+        "vr": Velocities("wheel_r"),
+        "hl": Positions("hub_l"),
+        "hvl": Velocities("hub_l"),
+        "hr": Positions("hub_r"),
+        "hvr": Velocities("hub_r"),
+    }
+
+
+class WheelMotor:
+    """Spins both wheels towards target spins ``(left, right)`` (radians per unit time) with a
+    proportional motor of ``gain``, its torque limited to ``limit`` impulse per rim atom per round.
+
+    Acts on ``["wheel_l", "wheel_r"]`` with :func:`wheel_senses`. Subclasses set ``self.target``
+    in :meth:`command`; this one keeps the targets it was given (open loop).
+    """
+
+    def __init__(self, left: float = 0.3, right: float = 0.3, gain: float = 0.02, limit: float = 0.004):
+        self.target = (float(left), float(right))
+        self.gain, self.limit = gain, limit
+        self.spin = (0.0, 0.0)
+
+    def command(self, s: Senses) -> None:
+        pass
+
+    def step(self, s: Senses) -> np.ndarray:
+        self.command(s)
+        wl, tl = wheel_state(s.pl, s.vl, s.hl, s.hvl)
+        wr, tr = wheel_state(s.pr, s.vr, s.hr, s.hvr)
+        self.spin = (wl, wr)
+        k = s.every
+        ul = np.clip(self.gain * (self.target[0] - wl), -self.limit, self.limit) * k
+        ur = np.clip(self.gain * (self.target[1] - wr), -self.limit, self.limit) * k
+        return np.vstack([ul * tl, ur * tr])
+
+
+class GoalSteering(WheelMotor):
+    """Drives to ``goal`` (x, y): cruise spin ``speed``, steering by a difference between the wheels
+    of ``turn`` x the heading error (radians) minus ``damp`` x the yaw rate (radians per round):
+    without the damping the robot, once turning, overshoots (its yaw has inertia and only the
+    tyres' grip to stop it). Stops (targets 0) within ``reach`` of the goal.
+
+    ``arrived``: the round it first came within ``reach`` (None until then).
+    """
+
+    def __init__(self, goal: Any, speed: float = 0.15, turn: float = 0.25, damp: float = 100.0,
+                 reach: float = 5.0, **kw: Any) -> None:  # fmt: skip
+        super().__init__(speed, speed, **kw)
+        self.goal = np.asarray(goal, float)[:2]
+        self.speed, self.turn, self.damp, self.reach = speed, turn, damp, reach
+        self.arrived: int | None = None
+        self._last: tuple[int, float] | None = None
+
+    def reset(self, s: Senses) -> None:
+        self.arrived, self._last = None, None
+
+    def command(self, s: Senses) -> None:
+        d = self.goal - s.com[:2]
+        if self.arrived is None and np.hypot(*d) < self.reach:
+            self.arrived = s.round
+        if self.arrived is not None:
+            self.target = (0.0, 0.0)
+            return
+        h = heading(s.R)
+        rate = 0.0
+        if self._last is not None and s.round > self._last[0]:
+            rate = _wrap(h - self._last[1]) / (s.round - self._last[0])
+        self._last = (s.round, h)
+        err = _wrap(np.arctan2(d[1], d[0]) - h)
+        u = np.clip(self.turn * err - self.damp * rate, -self.speed, self.speed)
+        self.target = (self.speed - u, self.speed + u)
+
+
+def gripper_scene(*, gravity: float = 0.002, tau: float = 0.05, thread: int = 24):
+    """Two fingers (held 2 x 2 x 3 blocks, driven kinematically) on either side of the middle of a
+    ``thread`` of atoms (bonds to index neighbours, 1.6 apart) lying on a held floor.
+
+    Components: ``floor``, ``thread`` (gravity on it only), ``finger_l``, ``finger_r``. Collisions:
+    fingers-thread, thread-floor, thread-thread for index gap >= 3 is not modelled (a thread may
+    pass through itself, as the paper's sparse matter)."""
+    a = Assembly()
+    fp, fb = _plane(50, 14, origin=(-10, -7, 0))
+    a.add("floor", fp, fb, held=True)
+    n = thread
+    tp = np.c_[(np.arange(n) - (n - 1) / 2) * 1.6, np.zeros(n), np.full(n, 2.0)]
+    a.add("thread", tp, np.c_[np.arange(n - 1), np.arange(1, n)], gravity=(0, 0, -gravity))
+    fx, fy, fz = np.meshgrid([-0.9, 0.9], [0.0, 1.8], [2.0, 3.8, 5.6], indexing="ij")
+    block = np.c_[fx.ravel(), fy.ravel(), fz.ravel()]
+    a.add("finger_l", block + [0, 3.0, 0], held=True)
+    a.add("finger_r", block + [0, -4.8, 0], held=True)
+    a.collide("finger_l", "thread")
+    a.collide("finger_r", "thread")
+    a.collide("thread", "floor")
+    return a.build(tau)
+
+
+class GripperController:
+    """Closes the fingers on the thread, grips it by bonding when both touch it, lifts it by
+    ``lift``, carries it ``carry`` along +x, lowers it and lets go.
+
+    Acts on no atoms by impulses: it steers two kinematic paths (``Keyframes`` for the fingers'
+    displacement) and makes and breaks the grip's bonds. Attach with :meth:`attach`. ``log``: list of
+    ``(round, event)``.
+    """
+
+    def __init__(self, lift: float = 12.0, carry: float = 20.0, close_rounds: int = 300,
+                 move_rounds: int = 900) -> None:  # fmt: skip
+        self.lift, self.carry = lift, carry
+        self.close_rounds, self.move_rounds = close_rounds, move_rounds
+        self.log: list[tuple[int, str]] = []
+
+    def attach(self, sim, every: int = 5):
+        from . import drive
+
+        self.sim = sim
+        self.grip = Grip(sim, ["finger_l", "finger_r"], "thread", reach=2.3)
+        self.phase, self.t0 = "close", 0
+        self.path_l = _Segments()
+        self.path_r = _Segments()
+        self.path_l.go(0, self.close_rounds, [0, -1.6, 0])
+        self.path_r.go(0, self.close_rounds, [0, 1.6, 0])
+        drive(sim, "finger_l", self.path_l, every=every, name="finger_l")
+        drive(sim, "finger_r", self.path_r, every=every, name="finger_r")
+        senses = {"touch_l": Contacts("finger_l", "thread"), "touch_r": Contacts("finger_r", "thread")}
+        return sim.add_controller(self, every=every, senses=senses, name="gripper")
+
+    def step(self, s: Senses) -> None:
+        n = s.round
+        if self.phase == "close" and len(s.touch_l) and len(s.touch_r):
+            self.path_l.stop(n)
+            self.path_r.stop(n)
+            made = self.grip.close()
+            self.log.append((n, f"grip ({made} bonds)"))
+            self.phase, self.t0 = "lift", n + 50
+            for p in (self.path_l, self.path_r):
+                p.go(self.t0, self.t0 + self.move_rounds, [0, 0, self.lift])
+                p.go(self.t0 + self.move_rounds, self.t0 + 2 * self.move_rounds, [self.carry, 0, 0])
+                p.go(self.t0 + 2 * self.move_rounds + 600, self.t0 + 3 * self.move_rounds + 600,
+                     [0, 0, -self.lift + 1.5])  # fmt: skip
+        elif self.phase == "lift" and n >= self.t0 + 3 * self.move_rounds + 600:
+            self.grip.open()
+            self.log.append((n, "release"))
+            self.phase = "done"
+        elif self.phase == "close" and n > self.close_rounds + 100:
+            raise RuntimeError("the fingers closed without touching the thread")
+
+
+class _Segments:
+    """A displacement path made of smooth moves appended while running."""
+
+    def __init__(self) -> None:
+        self.keys = Keyframes([0], [[0.0, 0.0, 0.0]])
+        self.moves: list[tuple[float, float, np.ndarray, np.ndarray]] = []
+        self.here = np.zeros(3)
+
+    def go(self, t0: float, t1: float, by: Any) -> None:
+        a = self.here.copy()
+        self.here = a + np.asarray(by, float)
+        self.moves.append((t0, t1, a, self.here.copy()))
+
+    def stop(self, n: float) -> None:
+        """Stay where the path is at round ``n``: drop later moves."""
+        p = self(n)
+        self.moves = [m for m in self.moves if m[1] <= n]
+        self.here = p
+        self.moves.append((n, n + 1, p, p))
+
+    def __call__(self, n: float) -> np.ndarray:
+        out = np.zeros(3)
+        for t0, t1, a, b in self.moves:
+            if n <= t0:
+                return a if out is None else (out if n < t0 else a)
+            out = Keyframes([t0, t1], [a, b])(n)
+        return out
+
+
+class Tyres:
+    """Tyre grip: Coulomb friction at the contacts of the wheels with the floor, as impulses.
+
+    Emergent friction between a ring of atoms and a plane (bumps between the floor's atoms) is too
+    weak and erratic for a driven robot: measured on the held floor, the wheels rolled 2 to 20
+    times the distance the robot went, and on an uneven floor it turned up to 2.5 rad unsteered.
+    So the robot wears tyres, a software component like any other: for each rim atom touching the
+    floor it takes ``grip`` (0..1) of the pair's relative velocity across the contact normal away,
+    at most ``mu`` times the collision force pressing them together (times ``every``), and gives the
+    floor atom the opposite impulse (Newton's third law: an elastic floor is dragged along).
+    Acts on ``["wheel_l", "wheel_r", "floor"]`` with :meth:`senses`.
+    """
+
+    def __init__(self, grip: float = 0.5, mu: float = 3.0) -> None:
+        self.grip, self.mu = float(grip), float(mu)
+
+    @staticmethod
+    def senses() -> dict:
+        return {"touch": Contacts(["wheel_l", "wheel_r"], "floor")}
+
+    def reset(self, s: Senses) -> None:
+        self.slot = np.full(s.sim.world.model.n_atoms, -1, np.int64)
+        self.slot[s.atoms] = np.arange(len(s.atoms))
+
+    def step(self, s: Senses) -> None:
+        c = s.touch
+        if not len(c):
+            return
+        p, v = s.frame.positions, s.frame.velocities
+        d = p[c[:, 1]] - p[c[:, 0]]
+        dist = np.linalg.norm(d, axis=1)
+        n = d / dist[:, None]
+        press = dist * np.maximum(0.0, 4.0 / dist**2 - 1.0)  # the collision force's size
+        rel = v[c[:, 0]] - v[c[:, 1]]
+        tang = rel - np.einsum("ij,ij->i", rel, n)[:, None] * n
+        j = -self.grip * 0.5 * tang  # half to each atom: the pair's relative slip times grip
+        size = np.linalg.norm(j, axis=1)
+        cap = self.mu * press * s.every
+        j *= np.minimum(1.0, cap / np.maximum(size, 1e-300))[:, None]
+        np.add.at(s.impulse, self.slot[c[:, 0]], j)
+        np.add.at(s.impulse, self.slot[c[:, 1]], -j)
