@@ -4,6 +4,8 @@
   (rigid) or elastic (its edges held, so it caves in under the robot like a trampoline).
   :class:`WheelMotor` spins a wheel by tangential impulses on its rim (a pure torque: they sum to
   zero), :class:`GoalSteering` keeps the robot heading to a goal by differential drive.
+  :class:`Tyres` gives the wheels their grip (see there why); :func:`wheeled_simulation` puts
+  it together.
 - :func:`gripper_scene`: two held fingers on a held floor beside a thread lying on it;
   :class:`GripperController` closes, grips by bonding, lifts, carries and lowers it.
 
@@ -33,6 +35,11 @@ __all__ = [
     "gripper_scene",
     "GripperController",
     "heading",
+    "chassis_shape",
+    "wheel_senses",
+    "Tyres",
+    "wheeled_simulation",
+    "attach_drive",
 ]
 
 
@@ -434,3 +441,23 @@ class Tyres:
         j *= np.minimum(1.0, cap / np.maximum(size, 1e-300))[:, None]
         np.add.at(s.impulse, self.slot[c[:, 0]], j)
         np.add.at(s.impulse, self.slot[c[:, 1]], -j)
+
+
+def wheeled_simulation(floor: str = "held", *, tyre_every: int = 2, grip: float = 0.5, **kw: Any):
+    """A :class:`~previs.Simulation` of :func:`wheeled_robot` (``kw`` passed on) with its
+    :class:`Tyres` attached (every ``tyre_every`` rounds); add a motor or steering controller with
+    :func:`attach_drive`."""
+    from ..model import World
+    from ..simulation import Simulation
+
+    m, names = wheeled_robot(floor, **kw)
+    sim = Simulation(World(m), names)
+    sim.add_controller(Tyres(grip), ["wheel_l", "wheel_r", "floor"], every=tyre_every,
+                       senses=Tyres.senses(), name="tyres")  # fmt: skip
+    return sim
+
+
+def attach_drive(sim, controller: WheelMotor, every: int = 10, name: str = "drive"):
+    """Attach a :class:`WheelMotor` (or a steering subclass) to the robot's wheels."""
+    return sim.add_controller(controller, ["wheel_l", "wheel_r"], every=every, senses=wheel_senses(),
+                              name=name)  # fmt: skip

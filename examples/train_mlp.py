@@ -1,0 +1,93 @@
+"""Improve the neural-net controller of the wheeled robot by random search over previs runs.
+
+    python examples/train_mlp.py [--iterations 15] [--population 4] [--out scenes/robotics/steer_mlp.json]
+
+Each candidate net steers the robot from two starting headings (0.6 and -0.6 rad off the goal's
+direction) on a held floor; its score is minus the closest it came to the goal, minus the rounds it
+took (/ 500). Writes the best weights (JSON) and ``train_mlp.png``: best score per iteration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from previs.control import robots
+from previs.control.mlp import MLP, MLPSteering, random_search
+
+ROOT = Path(__file__).resolve().parent.parent
+CASES = [(0.6, (58.0, 17.0)), (-0.6, (58.0, 17.0))]  # (start yaw, goal); start at (12, 17)
+
+
+def run(net: MLP, yaw: float, goal, rounds: int = 2400) -> tuple[float, int | None]:
+    """One previs run: ``(closest distance to the goal, round of arrival or None)``."""
+    sim = robots.wheeled_simulation("held", yaw=yaw)
+    ctl = MLPSteering(net, goal)
+    robots.attach_drive(sim, ctl)
+    while sim.world.round < rounds and ctl.arrived is None:
+        sim.run(200)
+    return ctl.closest, ctl.arrived
+
+
+def score(net: MLP, rounds: int = 2400) -> float:
+    total = 0.0
+    for yaw, goal in CASES:
+        closest, arrived = run(net, yaw, goal, rounds)
+        total -= closest + (rounds if arrived is None else arrived) / 500
+    return total / len(CASES)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--iterations", type=int, default=15)
+    ap.add_argument("--population", type=int, default=4)
+    ap.add_argument("--rounds", type=int, default=2400)
+    ap.add_argument("--out", type=Path, default=ROOT / "scenes" / "robotics" / "steer_mlp.json")
+    ap.add_argument("--plot", type=Path, default=Path("train_mlp.png"))
+    args = ap.parse_args(argv)
+
+    net = MLP((4, 6, 2), seed=0, scale=0.1)
+    t0 = time.perf_counter()
+
+    def log(it: int, best: float, sigma: float) -> None:
+        dt = time.perf_counter() - t0
+        print(f"iteration {it:3d}: best score {best:8.3f}  step {sigma:.3f}  ({dt:.0f} s)")
+
+    start = score(net, args.rounds)
+    print(f"start: score {start:.3f}")
+    best, history = random_search(
+        lambda p: score(net.with_params(p), args.rounds),
+        net.params(),
+        iterations=args.iterations,
+        population=args.population,
+        log=log,
+    )
+    net.with_params(best).save(args.out)
+    print(f"best score {history[-1]:.3f} (start {history[0]:.3f}); weights in {args.out}")
+    for yaw, goal in CASES:
+        closest, arrived = run(net.with_params(best), yaw, goal, args.rounds)
+        print(f"  from yaw {yaw:+.1f}: closest {closest:.1f}, arrived at round {arrived}")
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib is not installed: no plot")
+        return
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(np.arange(len(history)), history, marker="o")
+    ax.set_xlabel(f"iteration (each: {args.population} candidates x {len(CASES)} previs runs)")
+    ax.set_ylabel("best score (higher is better)")
+    ax.set_title("MLP steering the wheeled robot: random search")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(args.plot, dpi=120)
+    print(f"plot in {args.plot}")
+
+
+if __name__ == "__main__":
+    main()
