@@ -111,8 +111,9 @@ def _as_numpy_net(net: Any) -> Callable[[np.ndarray], np.ndarray]:
 
 class MLPSteering(WheelMotor):
     """The wheeled robot steered to ``goal`` by a net: inputs ``(sin e, cos e, min(dist / 20, 1),
-    100 x yaw rate)`` (e: heading error, radians; yaw rate in radians per round), outputs (-1..1)
-    mapped to wheel spins ``speed * (1 + out)``; stops within ``reach``. ``net``: an :class:`MLP`
+    100 x yaw rate)`` (e: heading error, radians; yaw rate in radians per round), outputs
+    ``(drive, turn)`` in (-1, 1) mapped to wheel spins ``speed * (1 + drive -+ turn)`` (left, right);
+    stops within ``reach``. ``net``: an :class:`MLP`
     of sizes (4, ..., 2), or the same net in PyTorch (``MLP.torch()``).
     """
 
@@ -145,7 +146,7 @@ class MLPSteering(WheelMotor):
         self._last = (s.round, h)
         e = _wrap(np.arctan2(d[1], d[0]) - h)
         out = np.asarray(self.net(np.array([np.sin(e), np.cos(e), min(dist / 20, 1.0), 100 * rate])))
-        self.target = (self.speed * (1 + out[0]), self.speed * (1 + out[1]))
+        self.target = (self.speed * (1 + out[0] - out[1]), self.speed * (1 + out[0] + out[1]))
 
 
 def random_search(score: Callable[[np.ndarray], float], x0: Any, *, sigma: float = 0.3,

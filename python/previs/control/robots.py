@@ -297,9 +297,11 @@ class GoalSteering(WheelMotor):
         self.target = (self.speed - u, self.speed + u)
 
 
-def gripper_scene(*, gravity: float = 0.002, tau: float = 0.05, thread: int = 24):
+def gripper_scene(*, gravity: float = 0.002, tau: float = 0.05, thread: int = 24, damping: float = 0.001):
     """Two fingers (held 2 x 2 x 3 blocks, driven kinematically) on either side of the middle of a
-    ``thread`` of atoms (bonds to index neighbours, 1.6 apart) lying on a held floor.
+    ``thread`` of atoms (bonds to index neighbours, 1.6 apart) lying on a held floor. ``damping``
+    on the thread (air drag) lets its swing die down and keeps it from sliding for ever on the
+    frictionless floor once let go.
 
     Components: ``floor``, ``thread`` (gravity on it only), ``finger_l``, ``finger_r``. Collisions:
     fingers-thread, thread-floor, thread-thread for index gap >= 3 is not modelled (a thread may
@@ -309,7 +311,7 @@ def gripper_scene(*, gravity: float = 0.002, tau: float = 0.05, thread: int = 24
     a.add("floor", fp, fb, held=True)
     n = thread
     tp = np.c_[(np.arange(n) - (n - 1) / 2) * 1.6, np.zeros(n), np.full(n, 2.0)]
-    a.add("thread", tp, np.c_[np.arange(n - 1), np.arange(1, n)], gravity=(0, 0, -gravity))
+    a.add("thread", tp, np.c_[np.arange(n - 1), np.arange(1, n)], gravity=(0, 0, -gravity), damping=damping)
     fx, fy, fz = np.meshgrid([-0.9, 0.9], [0.0, 1.8], [2.0, 3.8, 5.6], indexing="ij")
     block = np.c_[fx.ravel(), fy.ravel(), fz.ravel()]
     a.add("finger_l", block + [0, 3.0, 0], held=True)
@@ -392,12 +394,12 @@ class _Segments:
         self.moves.append((n, n + 1, p, p))
 
     def __call__(self, n: float) -> np.ndarray:
-        out = np.zeros(3)
         for t0, t1, a, b in self.moves:
             if n <= t0:
-                return a if out is None else (out if n < t0 else a)
-            out = Keyframes([t0, t1], [a, b])(n)
-        return out
+                return a
+            if n < t1:
+                return Keyframes([t0, t1], [a, b])(n)
+        return self.here.copy()
 
 
 class Tyres:

@@ -1,0 +1,80 @@
+"""The robots of scenes/robotics: each test checks an outcome that emerges from the atoms."""
+
+from pathlib import Path
+
+import pytest
+
+import previs
+from previs.control import robots
+from previs.control.mlp import MLP, MLPSteering
+
+WEIGHTS = Path(__file__).resolve().parent.parent / "scenes" / "robotics" / "steer_mlp.json"
+
+
+def test_gripper_lifts_a_thread_that_sags_and_swings_and_puts_it_down_elsewhere():
+    model, names = robots.gripper_scene()
+    sim = previs.Simulation(previs.World(model), names)
+    g = robots.GripperController()
+    g.attach(sim)
+    th, fl = names["thread"], names["finger_l"]
+    sag, lag = [], []
+    while sim.world.round < 3800:
+        sim.run(50)
+        p = sim.world.positions
+        if g.phase == "lift":
+            sag.append(p[th[len(th) // 2], 2] - p[th[[0, -1]], 2].mean())
+            lag.append(p[th, 0].mean() - p[fl, 0].mean())
+    (r_grip, grip), (r_release, release) = g.log
+    assert grip.startswith("grip") and r_grip < 400 and release == "release"
+    assert max(sag) > 5  # the ends hang well below the gripped middle
+    assert max(lag) - min(lag) > 5  # it trails, then swings past the fingers when the carry stops
+    p = sim.world.positions[th]
+    assert p[:, 0].mean() > 15 and p[:, 2].max() < 6  # carried 20 radii, back on the floor
+
+
+@pytest.fixture(scope="module")
+def arrivals():
+    out = {}
+    for floor in ("held", "elastic"):
+        sim = robots.wheeled_simulation(floor, yaw=0.4)
+        ctl = robots.GoalSteering((58.0, 14.0))
+        robots.attach_drive(sim, ctl)
+        dip = 0.0
+        while sim.world.round < 3000 and ctl.arrived is None:
+            sim.run(200)
+            dip = max(dip, -sim.world.positions[sim.atoms("floor"), 2].min())
+        out[floor] = (ctl.arrived, dip)
+    return out
+
+
+def test_wheeled_robot_steers_to_its_goal_on_a_rigid_and_on_a_caving_floor(arrivals):
+    (held_at, held_dip), (soft_at, soft_dip) = arrivals["held"], arrivals["elastic"]
+    assert held_at is not None and soft_at is not None  # both reach the goal from a wrong heading
+    assert held_dip == 0 and soft_dip > 0.5  # the elastic floor caves in under the robot
+
+
+def test_a_flat_tyre_makes_the_robot_veer():
+    yaw, side = {}, {}
+    for flat in (None, "wheel_l"):
+        sim = robots.wheeled_simulation("held", flat=flat)
+        c = robots.attach_drive(sim, robots.WheelMotor(0.15, 0.15))
+        y0 = sim.world.positions[sim.atoms("chassis"), 1].mean()
+        sim.run(1600)
+        yaw[flat] = robots.heading(c.sensors["R"].read(sim.frame()))
+        side[flat] = sim.world.positions[sim.atoms("chassis"), 1].mean() - y0
+    assert abs(yaw[None]) < 0.05 and abs(side[None]) < 0.5  # good tyres: straight on
+    assert abs(yaw["wheel_l"]) > 0.4 and abs(side["wheel_l"]) > 1.5
+
+
+def test_the_trained_mlp_steers_the_robot_to_the_goal_and_the_untrained_one_does_not():
+    def closest(net):
+        sim = robots.wheeled_simulation("held", yaw=0.6)
+        ctl = MLPSteering(net, (58.0, 17.0))
+        robots.attach_drive(sim, ctl)
+        while sim.world.round < 2200 and ctl.arrived is None:
+            sim.run(200)
+        return ctl.closest
+
+    trained = closest(MLP.load(WEIGHTS))
+    assert trained < 5.0
+    assert closest(MLP((4, 4, 2), seed=0, scale=0.1)) > trained + 5
