@@ -4,18 +4,32 @@ A model is made of identical unit-ball atoms joined by bonds; the user says whic
 and interaction dynamics emerge. :class:`Model` describes it, :class:`World` runs it.
 """
 
-from .errors import ControllerError, HookError, ModelError, PrevisError, RunawayError, StabilityError
+from .errors import (
+    ControllerError,
+    HookError,
+    ModelError,
+    PrevisError,
+    RunawayError,
+    SceneError,
+    SceneFileError,
+    StabilityError,
+)
 from .model import Model, World
+from .scene import Component, Scene
 from .simulation import Simulation
 
 __all__ = [
     "Model",
     "World",
     "Simulation",
+    "Scene",
+    "Component",
     "PrevisError",
     "ModelError",
     "StabilityError",
     "RunawayError",
+    "SceneError",
+    "SceneFileError",
     "HookError",
     "ControllerError",
 ]
