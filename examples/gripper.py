@@ -9,13 +9,12 @@ hang: it sags from the grip and swings when the carry stops (the paper's section
 
 import time
 
-import previs
 from previs.control import robots
 
 
 def main() -> dict:
-    model, names = robots.gripper_scene()
-    sim = previs.Simulation(previs.World(model), names)
+    sim = robots.gripper_scene().simulation()
+    names = sim.names
     grip = robots.GripperController()
     grip.attach(sim)
     th, fl = names["thread"], names["finger_l"]

@@ -47,9 +47,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--rounds", type=int, default=2200)
     ap.add_argument("--out", type=Path, default=ROOT / "scenes" / "robotics" / "steer_mlp.json")
     ap.add_argument("--plot", type=Path, default=Path("train_mlp.png"))
+    ap.add_argument("--start", type=Path, help="weights to start from (default: a small random net)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the search")
     args = ap.parse_args(argv)
 
-    net = MLP((4, 4, 2), seed=0, scale=0.1)
+    net = MLP.load(args.start) if args.start else MLP((4, 4, 2), seed=0, scale=0.1)
     t0 = time.perf_counter()
 
     def log(it: int, best: float, sigma: float) -> None:
@@ -63,6 +65,7 @@ def main(argv: list[str] | None = None) -> None:
         net.params(),
         iterations=args.iterations,
         population=args.population,
+        seed=args.seed,
         log=log,
     )
     net.with_params(best).save(args.out)

@@ -1,22 +1,27 @@
-"""The robots of scenes/robotics: each test checks an outcome that emerges from the atoms."""
+"""The robots of scenes/robotics, loaded from their scene files with their [[controller]] tables:
+each test checks an outcome that emerges from the atoms."""
 
 from pathlib import Path
 
 import pytest
 
-import previs
+from previs import scenefile
 from previs.control import robots
 from previs.control.mlp import MLP, MLPSteering
 
-WEIGHTS = Path(__file__).resolve().parent.parent / "scenes" / "robotics" / "steer_mlp.json"
+ROOT = Path(__file__).resolve().parent.parent
+ROBOTICS = ROOT / "scenes" / "robotics"
+
+
+def load(name):
+    sim = scenefile.load(ROBOTICS / name).simulation()
+    return sim, {h.name: h.fn.target for h in sim.hooks if hasattr(h.fn, "target")}
 
 
 def test_gripper_lifts_a_thread_that_sags_and_swings_and_puts_it_down_elsewhere():
-    model, names = robots.gripper_scene()
-    sim = previs.Simulation(previs.World(model), names)
-    g = robots.GripperController()
-    g.attach(sim)
-    th, fl = names["thread"], names["finger_l"]
+    sim, ctl = load("gripper.toml")
+    g = ctl["gripper"]
+    th, fl = sim.atoms("thread"), sim.atoms("finger_l")
     sag, lag = [], []
     while sim.world.round < 3800:
         sim.run(50)
@@ -36,14 +41,12 @@ def test_gripper_lifts_a_thread_that_sags_and_swings_and_puts_it_down_elsewhere(
 def arrivals():
     out = {}
     for floor in ("held", "elastic"):
-        sim = robots.wheeled_simulation(floor, yaw=0.4)
-        ctl = robots.GoalSteering((58.0, 14.0))
-        robots.attach_drive(sim, ctl)
+        sim, ctl = load(f"wheeled-{floor}.toml")
         dip = 0.0
-        while sim.world.round < 3000 and ctl.arrived is None:
+        while sim.world.round < 3000 and ctl["steer"].arrived is None:
             sim.run(200)
             dip = max(dip, -sim.world.positions[sim.atoms("floor"), 2].min())
-        out[floor] = (ctl.arrived, dip)
+        out[floor] = (ctl["steer"].arrived, dip)
     return out
 
 
@@ -66,15 +69,15 @@ def test_a_flat_tyre_makes_the_robot_veer():
     assert abs(yaw["wheel_l"]) > 0.4 and abs(side["wheel_l"]) > 1.5
 
 
-def test_the_trained_mlp_steers_the_robot_to_the_goal_and_the_untrained_one_does_not():
-    def closest(net):
-        sim = robots.wheeled_simulation("held", yaw=0.6)
-        ctl = MLPSteering(net, (58.0, 17.0))
-        robots.attach_drive(sim, ctl)
-        while sim.world.round < 2200 and ctl.arrived is None:
-            sim.run(200)
-        return ctl.closest
+def test_the_trained_mlp_steers_the_robot_to_the_goal_and_the_untrained_one_does_not(monkeypatch):
+    monkeypatch.chdir(ROOT)  # the scene names its weights file relative to the project
+    sim, ctl = load("mlp-robot.toml")
+    while sim.world.round < 2400 and ctl["mlp"].arrived is None:
+        sim.run(200)
+    assert ctl["mlp"].arrived is not None
 
-    trained = closest(MLP.load(WEIGHTS))
-    assert trained < 5.0
-    assert closest(MLP((4, 4, 2), seed=0, scale=0.1)) > trained + 5
+    sim = robots.wheeled_simulation("held", yaw=0.6)
+    untrained = MLPSteering(MLP((4, 4, 2), seed=0, scale=0.1), (58.0, 17.0))
+    robots.attach_drive(sim, untrained)
+    sim.run(2400)
+    assert untrained.arrived is None and untrained.closest > 15

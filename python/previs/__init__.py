@@ -18,6 +18,9 @@ from .model import Model, World
 from .scene import Component, Scene
 from .simulation import Simulation
 
+# isort: split
+from . import control  # noqa: F401  (registers the [[controller]] table of scene files)
+
 __all__ = [
     "Model",
     "World",

@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from . import scenefile
-from .errors import PrevisError, RunawayError, SceneError, StabilityError
+from .control.scenetable import attach as attach_controllers
+from .errors import HookError, PrevisError, RunawayError, SceneError, StabilityError
 from .model import World
 from .simulation import Simulation
 from .trajectory import Trajectory, TrajectoryError, TrajectoryWriter, export_xyz
@@ -132,6 +133,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     built = scene.build()
     world = World(built.model, threads=args.threads)
     sim = Simulation(world, built.names)
+    attach_controllers(sim, scene.extras.get("controller"))  # [[controller]] tables
     text = scenefile.dumps(scene)
     label = scene.name or path.stem
     out = Path(args.out) / f"{path.stem}.gsd"
@@ -159,7 +161,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         _run_loop(sim, rounds, progress)
     except KeyboardInterrupt:
         status, code = f"interrupted at round {world.round}", 130
-    except RunawayError:
+    except (RunawayError, HookError):  # a blow-up, or a controller that raised: keep what was written
         progress.stop()
         if writer is not None:
             if writer.last_round != world.round:

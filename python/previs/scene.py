@@ -856,7 +856,11 @@ class Scene:
     def simulation(self, threads: int | None = None) -> Simulation:
         """A :class:`previs.Simulation` of this scene at round 0, its component names set."""
         built = self.build()
-        return Simulation(World(built.model, threads=threads), built.names)
+        sim = Simulation(World(built.model, threads=threads), built.names)
+        from .control.scenetable import attach  # the scene's [[controller]] tables, if any
+
+        attach(sim, self.extras.get("controller"))
+        return sim
 
     def __repr__(self) -> str:
         comps = ", ".join(f"{n}:{c.shape}" for n, c in self.components.items())

@@ -15,13 +15,15 @@ model and acts by setting forces on chosen atoms. Here a controller is plain Pyt
 Modules: :mod:`.sensors` (what a controller reads), :mod:`.controller` (how it is called),
 :mod:`.drivers` (atoms following a path), :mod:`.grasp` (bonds while running; events),
 :mod:`.mlp` (a small neural net and a search that improves it), :mod:`.robots` (robots made of
-atoms, used by ``scenes/robotics`` and the examples).
+atoms, used by ``scenes/robotics`` and the examples), :mod:`.scenetable` (the ``[[controller]]``
+table of scene files).
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from . import scenetable  # noqa: F401  (registers the [[controller]] table of scene files)
 from .controller import Controller, Senses
 from .drivers import Driver, Keyframes
 from .grasp import At, Grip, Tear, When, pairs_within, weld

@@ -21,7 +21,7 @@ from ..errors import ModelError
 from .controller import Senses
 from .robots import WheelMotor, _wrap, heading
 
-__all__ = ["MLP", "MLPSteering", "random_search"]
+__all__ = ["MLP", "MLPSteering", "mlp_steering", "random_search"]
 
 
 class MLP:
@@ -176,3 +176,10 @@ def random_search(score: Callable[[np.ndarray], float], x0: Any, *, sigma: float
         if log is not None:
             log(it + 1, best_score, sigma)
     return best, history
+
+
+def mlp_steering(weights: str, goal: Any, **kw: Any) -> MLPSteering:
+    """An :class:`MLPSteering` with its net read from a weights file (JSON, :meth:`MLP.save`);
+    for scene files: ``object = "previs.control.mlp:mlp_steering"``, ``params = { weights = ...,
+    goal = [x, y] }`` (a relative path is taken from the current directory)."""
+    return MLPSteering(MLP.load(weights), goal, **kw)

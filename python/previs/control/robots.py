@@ -9,8 +9,9 @@
 - :func:`gripper_scene`: two held fingers on a held floor beside a thread lying on it;
   :class:`GripperController` closes, grips by bonding, lifts, carries and lowers it.
 
-Every length is in atom radii and every time in rounds. Each builder returns ``(model, names)``;
-``names`` maps component names (``"floor"``, ``"chassis"``, ``"wheel_l"`` ...) to atom indices.
+Every length is in atom radii and every time in rounds. The builders return a
+:class:`previs.Scene` (``scenes/robotics/*.toml`` are these, saved); its components are named
+(``"floor"``, ``"chassis"``, ``"wheel_l"`` ...), and controllers speak of atoms by those names.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import scene as S
 from ..errors import ModelError
 from ..model import Model
 from .controller import Senses
@@ -27,7 +29,7 @@ from .grasp import Grip
 from .sensors import CentreOfMass, Contacts, Orientation, Positions, Velocities
 
 __all__ = [
-    "Assembly",
+    "wheeled_scene",
     "wheeled_robot",
     "WheelMotor",
     "GoalSteering",
@@ -43,78 +45,17 @@ __all__ = [
 ]
 
 
-class Assembly:
-    """A small builder: named components of atoms, bonds in local indices, collision rules by name."""
-
-    def __init__(self) -> None:
-        self.pos: list[np.ndarray] = []
-        self.names: dict[str, np.ndarray] = {}
-        self.order: list[str] = []
-        self.bonds: list[np.ndarray] = []
-        self.held: list[np.ndarray] = []
-        self.gravity: list[np.ndarray] = []
-        self.damping: list[np.ndarray] = []
-        self.pairs: list[tuple[str, str]] = []
-        self.n = 0
-
-    def add(self, name: str, pos: Any, bonds: Any = None, *, held: Any = False, gravity: Any = (0, 0, 0),
-            damping: float = 0.0) -> np.ndarray:  # fmt: skip
-        p = np.asarray(pos, float).reshape(-1, 3)
-        idx = np.arange(self.n, self.n + len(p))
-        self.pos.append(p)
-        self.names[name] = idx
-        self.order.append(name)
-        if bonds is not None and len(bonds):
-            self.bonds.append(np.asarray(bonds, np.int64).reshape(-1, 2) + self.n)
-        self.held.append(np.broadcast_to(np.asarray(held, bool), len(p)).copy())
-        self.gravity.append(np.tile(np.asarray(gravity, float), (len(p), 1)))
-        self.damping.append(np.full(len(p), float(damping)))
-        self.n += len(p)
-        return idx
-
-    def bond(self, a: Any, b: Any) -> None:
-        """Bond every atom of ``a`` to every atom of ``b`` (global indices)."""
-        a, b = np.atleast_1d(a), np.atleast_1d(b)
-        self.bonds.append(np.stack(np.meshgrid(a, b, indexing="ij"), -1).reshape(-1, 2))
-
-    def collide(self, a: str, b: str) -> None:
-        self.pairs.append((a, b))
-
-    def build(self, tau: float) -> tuple[Model, dict[str, np.ndarray]]:
-        pos = np.vstack(self.pos)
-        groups = np.concatenate([np.full(len(self.names[k]), i) for i, k in enumerate(self.order)])
-        gid = {k: i for i, k in enumerate(self.order)}
-        bonds = np.vstack(self.bonds) if self.bonds else np.zeros((0, 2), np.int64)
-        bonds = np.unique(np.sort(bonds, axis=1), axis=0)
-        m = Model(
-            pos, tau=tau, bonds=bonds, groups=groups, collide=[(gid[a], gid[b]) for a, b in self.pairs],
-            held=np.concatenate(self.held), gravity=np.vstack(self.gravity),
-            damping=np.concatenate(self.damping),
-        )  # fmt: skip
-        return m, dict(self.names)
+def _floor(nx: int, ny: int, spacing: float, held: str, **kw: Any):
+    """The paper's plane (each atom bound to its 8 neighbours), corner at the origin, in x-y."""
+    c = ((nx - 1) * spacing / 2, (ny - 1) * spacing / 2, 0.0)
+    if held == "all":
+        return S.plane("floor", (nx, ny), spacing, c, bonds="none", held=True, **kw)
+    i, j = np.arange(nx * ny) % nx, np.arange(nx * ny) // nx
+    border = np.flatnonzero((i == 0) | (i == nx - 1) | (j == 0) | (j == ny - 1))
+    return S.plane("floor", (nx, ny), spacing, c, bonds=S.within(1.5 * spacing), held=border, **kw)
 
 
-def _plane(nx: int, ny: int, spacing: float = 1.0, origin: Any = (0, 0, 0)) -> tuple[np.ndarray, np.ndarray]:
-    """A plane of nx * ny atoms (index nx * y + x) and its bonds within distance < 2 * spacing."""
-    x, y = np.meshgrid(np.arange(nx), np.arange(ny))
-    p = np.c_[x.ravel(), y.ravel(), np.zeros(nx * ny)] * spacing + np.asarray(origin, float)
-    bonds = []
-    for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):
-        ok = (x + dx >= 0) & (x + dx < nx) & (y + dy >= 0) & (y + dy < ny)
-        a = (nx * y + x)[ok]
-        bonds.append(np.c_[a, a + dx + nx * dy])
-    return p, np.vstack(bonds)
-
-
-def _ring(n: int, radius: float, reach: int) -> tuple[np.ndarray, np.ndarray]:
-    """A ring of n atoms in the x-z plane around the origin; atom i bound to i-reach..i+reach."""
-    t = 2 * np.pi * np.arange(n) / n
-    p = np.c_[radius * np.cos(t), np.zeros(n), radius * np.sin(t)]
-    b = [(i, (i + d) % n) for i in range(n) for d in range(1, reach + 1)]
-    return p, np.array(b)
-
-
-def wheeled_robot(
+def wheeled_scene(
     floor: str = "held",
     *,
     size: tuple[int, int] = (36, 18),
@@ -124,60 +65,62 @@ def wheeled_robot(
     flat: str | None = None,
     gravity: float = 0.002,
     rim: int = 16,
-    jitter: float = 0.0,
-    seed: int = 1,
     tau: float = 0.05,
-) -> tuple[Model, dict[str, np.ndarray]]:
+) -> S.Scene:
     """A two-wheeled robot on a floor of ``size`` atoms ``spacing`` apart (the paper's plane, each
-    atom bound to its 8 neighbours; spaced 2, the atoms touch and the bumps between them give the
-    wheels their grip: on the paper's overlapping spacing 1 the floor is too smooth and the wheels
-    spin in place), facing ``yaw`` radians from +x with its axle midpoint at ``start``.
+    atom bound to its 8 neighbours), facing ``yaw`` radians from +x with its axle midpoint at
+    ``start``: a :class:`previs.Scene`.
 
     ``floor``: ``"held"`` (rigid) or ``"elastic"`` (only its border held; gravity on the robot only,
-    so the floor caves in under it). Wheels: rings of 20 atoms of radius 4 in the robot's x-z plane,
-    each atom bound to its 9 neighbours either side (the paper's inelastic ring), on an axle of two
-    hub atoms bound to every rim atom and to the chassis. ``flat``: ``"wheel_l"`` or ``"wheel_r"``
-    makes that wheel a flat tyre: its rim bound only to 2 neighbours either side, and to the hubs by
-    every fourth atom only, so it flattens under the load. Components: ``floor``, ``chassis`` (a
-    rigid block with a rear skid touching the floor), ``hub_l``, ``hub_r``, ``wheel_l`` (+y side),
-    ``wheel_r``.
+    so the floor caves in under it). Wheels: rings of ``rim`` atoms in the robot's x-z plane, as far
+    apart as the floor's atoms, each bound to all but its opposite atoms (a rigid ring), on an axle
+    of two hub atoms bound to every rim atom and to the whole chassis. ``flat``: ``"wheel_l"`` or
+    ``"wheel_r"`` makes that wheel a flat tyre: its rim bound only to 2 neighbours either side, and
+    to the hubs by every fourth atom, so it flattens under the load. Components: ``floor``,
+    ``chassis`` (a rigid block with a skid at each end), ``hub_l``, ``wheel_l`` (+y side),
+    ``hub_r``, ``wheel_r``.
     """
     if floor not in ("held", "elastic"):
         raise ModelError(f"floor must be 'held' or 'elastic', got {floor!r}")
-    a = Assembly()
-    nx, ny = size
-    fp, fb = _plane(nx, ny, spacing)
-    if jitter:  # an uneven floor: each atom moved at random in the floor's plane (fixed seed)
-        fp[:, :2] += np.random.default_rng(seed).uniform(-jitter, jitter, (len(fp), 2))
-    ix, iy = np.arange(nx * ny) % nx, np.arange(nx * ny) // nx
-    border = (ix == 0) | (ix == nx - 1) | (iy == 0) | (iy == ny - 1)
-    a.add("floor", fp, fb, held=True if floor == "held" else border)
-
+    if flat not in (None, "wheel_l", "wheel_r"):
+        raise ModelError(f"flat must be None, 'wheel_l' or 'wheel_r', got {flat!r}")
+    name = f"wheeled robot, {floor} floor" + (f", flat tyre {flat}" if flat else "")
+    sc = S.Scene(tau=tau, rounds=3000, name=name)
+    sc.add(_floor(*size, spacing, "all" if floor == "held" else "border"))
     g = (0.0, 0.0, -gravity)
-    c, s = np.cos(yaw), np.sin(yaw)
-    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    c, s_ = np.cos(yaw), np.sin(yaw)
+    rot = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
     at = np.array([start[0], start[1], 0.0])
 
-    def place(p: np.ndarray) -> np.ndarray:
-        return p @ rot.T + at
+    def place(p: np.ndarray) -> list:
+        return np.round(np.asarray(p, float) @ rot.T + at, 12).tolist()
 
     radius = rim * spacing / (2 * np.pi)  # rim atoms as far apart as the floor's: they mesh
     hz, half = radius + 2.0, 6.0  # axle height (rim atoms touch the floor at z = 2), half track
-    cp = chassis_shape(hz)
-    ci, ck = np.triu_indices(len(cp), 1)
-    chassis = a.add("chassis", place(cp), np.c_[ci, ck], gravity=g)
+    sc.add(S.points("chassis", place(chassis_shape(hz)), bonds="all", gravity=g))
     for side, y in (("l", half), ("r", -half)):
-        hubs = a.add(f"hub_{side}", place(np.array([[0, y - 0.8, hz], [0, y + 0.8, hz]])), gravity=g)
-        a.bond(hubs, chassis)
+        sc.add(S.points(f"hub_{side}", place([[0, y - 0.8, hz], [0, y + 0.8, hz]]), gravity=g))
         elastic = flat == f"wheel_{side}"
-        rp, rb = _ring(rim, radius, 2 if elastic else rim // 2 - 1)
-        ring = a.add(f"wheel_{side}", place(rp + [0, y, hz]), rb, gravity=g)
-        a.bond(hubs, ring[::4] if elastic else ring)
-        a.collide(f"wheel_{side}", "floor")
-    a.collide("chassis", "floor")
-    a.collide("wheel_l", "chassis")
-    a.collide("wheel_r", "chassis")
-    return a.build(tau)
+        k = 2 if elastic else rim // 2 - 1
+        centre = place([[0, y, hz]])[0]
+        u = (rot @ [1.0, 0, 0]).tolist()
+        sc.add(S.ring(f"wheel_{side}", rim, radius, centre, u=u, v=(0, 0, 1), bonds=S.chain(k, cyclic=True),
+                      gravity=g))  # fmt: skip
+        sc.glue(f"hub_{side}", "chassis", within=100.0)
+        if elastic:  # spokes to every fourth rim atom only
+            sc.glue(f"hub_{side}", f"wheel_{side}", [[h, i] for h in (0, 1) for i in range(0, rim, 4)])
+        else:
+            sc.glue(f"hub_{side}", f"wheel_{side}", within=100.0)
+        sc.collide(f"wheel_{side}", "floor")
+        sc.collide(f"wheel_{side}", "chassis")
+    sc.collide("chassis", "floor")
+    return sc
+
+
+def wheeled_robot(floor: str = "held", **kw: Any) -> tuple[Model, dict[str, np.ndarray]]:
+    """``(model, names)`` of :func:`wheeled_scene` (same arguments)."""
+    b = wheeled_scene(floor, **kw).build()
+    return b.model, b.names
 
 
 def chassis_shape(hz: float = 16 * 2.0 / (2 * np.pi) + 2.0) -> np.ndarray:
@@ -241,6 +184,8 @@ class WheelMotor:
     in :meth:`command`; this one keeps the targets it was given (open loop).
     """
 
+    senses = staticmethod(lambda: wheel_senses())
+
     def __init__(self, left: float = 0.3, right: float = 0.3, gain: float = 0.02, limit: float = 0.004):
         self.target = (float(left), float(right))
         self.gain, self.limit = gain, limit
@@ -297,29 +242,26 @@ class GoalSteering(WheelMotor):
         self.target = (self.speed - u, self.speed + u)
 
 
-def gripper_scene(*, gravity: float = 0.002, tau: float = 0.05, thread: int = 24, damping: float = 0.001):
+def gripper_scene(*, gravity: float = 0.002, tau: float = 0.05, thread: int = 24,
+                  damping: float = 0.001) -> S.Scene:  # fmt: skip
     """Two fingers (held 2 x 2 x 3 blocks, driven kinematically) on either side of the middle of a
-    ``thread`` of atoms (bonds to index neighbours, 1.6 apart) lying on a held floor. ``damping``
-    on the thread (air drag) lets its swing die down and keeps it from sliding for ever on the
-    frictionless floor once let go.
+    ``thread`` of atoms (bonds to index neighbours, 1.6 apart) lying on a held floor: a
+    :class:`previs.Scene`. ``damping`` on the thread (air drag) lets its swing die down and keeps it
+    from sliding for ever on the frictionless floor once let go.
 
     Components: ``floor``, ``thread`` (gravity on it only), ``finger_l``, ``finger_r``. Collisions:
-    fingers-thread, thread-floor, thread-thread for index gap >= 3 is not modelled (a thread may
-    pass through itself, as the paper's sparse matter)."""
-    a = Assembly()
-    fp, fb = _plane(50, 14, origin=(-10, -7, 0))
-    a.add("floor", fp, fb, held=True)
-    n = thread
-    tp = np.c_[(np.arange(n) - (n - 1) / 2) * 1.6, np.zeros(n), np.full(n, 2.0)]
-    a.add("thread", tp, np.c_[np.arange(n - 1), np.arange(1, n)], gravity=(0, 0, -gravity), damping=damping)
-    fx, fy, fz = np.meshgrid([-0.9, 0.9], [0.0, 1.8], [2.0, 3.8, 5.6], indexing="ij")
-    block = np.c_[fx.ravel(), fy.ravel(), fz.ravel()]
-    a.add("finger_l", block + [0, 3.0, 0], held=True)
-    a.add("finger_r", block + [0, -4.8, 0], held=True)
-    a.collide("finger_l", "thread")
-    a.collide("finger_r", "thread")
-    a.collide("thread", "floor")
-    return a.build(tau)
+    fingers-thread, thread-floor; the thread may pass through itself (the paper's sparse matter)."""
+    sc = S.Scene(tau=tau, rounds=4200, name="gripper carrying a thread")
+    sc.add(S.plane("floor", (50, 14), 1.0, (14.5, -0.5, 0.0), bonds="none", held=True))
+    x0 = -(thread - 1) / 2 * 1.6
+    sc.add(S.string("thread", thread, (x0, 0, 2.0), (1.6, 0, 0), bonds=S.chain(1), gravity=(0, 0, -gravity),
+                    damping=damping))  # fmt: skip
+    sc.add(S.block("finger_l", (2, 2, 3), 1.8, (0, 3.9, 3.8), bonds="none", held=True))
+    sc.add(S.block("finger_r", (2, 2, 3), 1.8, (0, -3.9, 3.8), bonds="none", held=True))
+    sc.collide("finger_l", "thread")
+    sc.collide("finger_r", "thread")
+    sc.collide("thread", "floor")
+    return sc
 
 
 class GripperController:
@@ -449,11 +391,7 @@ def wheeled_simulation(floor: str = "held", *, tyre_every: int = 2, grip: float 
     """A :class:`~previs.Simulation` of :func:`wheeled_robot` (``kw`` passed on) with its
     :class:`Tyres` attached (every ``tyre_every`` rounds); add a motor or steering controller with
     :func:`attach_drive`."""
-    from ..model import World
-    from ..simulation import Simulation
-
-    m, names = wheeled_robot(floor, **kw)
-    sim = Simulation(World(m), names)
+    sim = wheeled_scene(floor, **kw).simulation()
     sim.add_controller(Tyres(grip), ["wheel_l", "wheel_r", "floor"], every=tyre_every,
                        senses=Tyres.senses(), name="tyres")  # fmt: skip
     return sim
@@ -463,3 +401,45 @@ def attach_drive(sim, controller: WheelMotor, every: int = 10, name: str = "driv
     """Attach a :class:`WheelMotor` (or a steering subclass) to the robot's wheels."""
     return sim.add_controller(controller, ["wheel_l", "wheel_r"], every=every, senses=wheel_senses(),
                               name=name)  # fmt: skip
+
+
+def robot_scenes() -> dict[str, S.Scene]:
+    """The scenes of ``scenes/robotics``, by file name, with their ``[[controller]]`` tables
+    (``examples/write_robot_scenes.py`` writes them; a test checks the files match)."""
+    from .scenetable import ControllerSpec
+
+    wheels, every = ["wheel_l", "wheel_r"], 10
+    tyres = ControllerSpec("previs.control.robots:Tyres", {}, [*wheels, "floor"], 2, "tyres")
+    goal = [58.0, 14.0]
+    out = {}
+    sc = gripper_scene()
+    sc.description = "Robot 1: two fingers close on a thread, grip it by bonding, lift, carry and lower it."
+    sc.extras["controller"] = [
+        ControllerSpec("previs.control.robots:GripperController", {}, None, 5, "gripper")
+    ]
+    out["gripper.toml"] = sc
+    for floor in ("held", "elastic"):
+        sc = wheeled_scene(floor, yaw=0.4)
+        sc.description = f"Robot 2: steered from a wrong heading to the goal {goal}, on a {floor} floor."
+        steer = ControllerSpec("previs.control.robots:GoalSteering", {"goal": goal}, wheels, every, "steer")
+        sc.extras["controller"] = [tyres, steer]
+        out[f"wheeled-{floor}.toml"] = sc
+    sc = wheeled_scene("held", flat="wheel_l")
+    sc.rounds = 2000
+    sc.description = (
+        "Robot 3: both wheels driven alike, open loop; the left tyre is flat and the robot veers."
+    )
+    motor = ControllerSpec("previs.control.robots:WheelMotor", {"left": 0.15, "right": 0.15}, wheels, every,
+                           "motor")  # fmt: skip
+    sc.extras["controller"] = [tyres, motor]
+    out["flat-tyre.toml"] = sc
+    sc = wheeled_scene("held", yaw=0.6)
+    sc.rounds = 2200
+    sc.description = "Robot 4: a neural net (weights in steer_mlp.json) steers the robot to the goal."
+    net = {"weights": "scenes/robotics/steer_mlp.json", "goal": [58.0, 17.0]}
+    sc.extras["controller"] = [
+        tyres,
+        ControllerSpec("previs.control.mlp:mlp_steering", net, wheels, every, "mlp"),
+    ]
+    out["mlp-robot.toml"] = sc
+    return out

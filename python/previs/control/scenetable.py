@@ -1,0 +1,175 @@
+"""The ``[[controller]]`` table of scene files: software components named ``module:object``.
+
+::
+
+    [[controller]]
+    object = "previs.control.robots:GoalSteering"   # module:object, importable
+    params = { goal = [58.0, 14.0] }                 # keyword arguments for it (optional)
+    atoms = ["wheel_l", "wheel_r"]                   # components it may push (optional)
+    every = 10                                       # it runs every 10 rounds (default 1)
+    name = "steer"                                   # in error messages (default: the object's)
+    senses = { com = ["CentreOfMass", "chassis"] }   # reading -> [sensor, its arguments...]
+
+``object``: a class is called with ``params`` to make the controller; a function is called with
+``params`` if there are any (a factory), else used itself as the controller. A controller with an
+``attach(sim, every)`` method attaches itself (it may add several hooks: a gripper and its
+finger drivers); otherwise it is added by :meth:`previs.Simulation.add_controller`, with
+``senses`` from the file or, if the file gives none, from its own ``senses()`` method. Sensor
+names are those of :mod:`previs.control.sensors`.
+
+:func:`attach` puts a scene's controllers on a simulation; ``Scene.simulation()`` and
+``previs run`` call it.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from typing import Any
+
+from .. import scenefile
+from ..errors import ModelError
+from . import sensors as _sensors
+
+__all__ = ["ControllerSpec", "attach", "load_table", "dump_table"]
+
+KEYS = ("object", "params", "atoms", "every", "name", "senses")
+SENSORS = {
+    k: getattr(_sensors, k) for k in _sensors.__all__ if k[0].isupper() and k not in ("Frame", "Sensor")
+}
+
+
+@dataclass
+class ControllerSpec:
+    """One ``[[controller]]`` entry, checked and with its object imported."""
+
+    object: str
+    params: dict[str, Any] = field(default_factory=dict)
+    atoms: list[str] | None = None
+    every: int = 1
+    name: str = ""
+    senses: dict[str, list] | None = None
+
+    def target(self) -> Any:
+        return _import(self.object)
+
+
+def _import(ref: str) -> Any:
+    mod, sep, obj = ref.partition(":")
+    if not sep or not mod or not obj:
+        raise ModelError(f"object must be 'module:object', got {ref!r}")
+    try:
+        m = importlib.import_module(mod)
+    except ImportError as e:
+        raise ModelError(f"cannot import module {mod!r}: {e}") from None
+    out: Any = m
+    for part in obj.split("."):
+        if not hasattr(out, part):
+            raise ModelError(f"module {mod!r} has no {obj!r}")
+        out = getattr(out, part)
+    return out
+
+
+def load_table(value: Any, problem) -> list[ControllerSpec]:
+    """``[[controller]]`` -> specs; every problem is reported at its key (``problem(path, msg)``)."""
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        problem((), "controller must be an array of tables ([[controller]])")
+        return []
+    out = []
+    for i, t in enumerate(value):
+        bad = False
+        for k in t:
+            if k not in KEYS:
+                problem((i, k), f"unknown key {k!r} in [[controller]] (keys: {', '.join(KEYS)})")
+                bad = True
+        obj = t.get("object")
+        if not isinstance(obj, str):
+            problem((i, "object"), "[[controller]] needs object = 'module:object'")
+            continue
+        try:
+            _import(obj)
+        except ModelError as e:
+            problem((i, "object"), str(e))
+            bad = True
+        params = t.get("params", {})
+        if not isinstance(params, dict):
+            problem((i, "params"), "params must be a table of keyword arguments")
+            bad = True
+        atoms = t.get("atoms")
+        if isinstance(atoms, str):
+            atoms = [atoms]
+        if atoms is not None and not (isinstance(atoms, list) and all(isinstance(a, str) for a in atoms)):
+            problem((i, "atoms"), "atoms must be a component name or a list of them")
+            bad = True
+        every = t.get("every", 1)
+        if not isinstance(every, int) or isinstance(every, bool) or every < 1:
+            problem((i, "every"), f"every must be an integer >= 1, got {every!r}")
+            bad = True
+        name = t.get("name", "")
+        if not isinstance(name, str):
+            problem((i, "name"), "name must be a string")
+            bad = True
+        senses = t.get("senses")
+        if senses is not None:
+            if not isinstance(senses, dict):
+                problem((i, "senses"), "senses must be a table: reading = [sensor, arguments...]")
+                bad = True
+            else:
+                for k, v in senses.items():
+                    if not (isinstance(v, list) and v and v[0] in SENSORS):
+                        problem(
+                            (i, "senses", k),
+                            f"must be [sensor, arguments...], sensor one of {', '.join(SENSORS)}",
+                        )
+                        bad = True
+        if not bad:
+            out.append(ControllerSpec(obj, dict(params), atoms, every, name, senses))
+    return out
+
+
+def dump_table(specs: list[ControllerSpec]) -> list[dict]:
+    out = []
+    for s in specs:
+        d: dict[str, Any] = {"object": s.object}
+        if s.params:
+            d["params"] = s.params
+        if s.atoms is not None:
+            d["atoms"] = s.atoms
+        if s.every != 1:
+            d["every"] = s.every
+        if s.name:
+            d["name"] = s.name
+        if s.senses:
+            d["senses"] = s.senses
+        out.append(d)
+    return out
+
+
+def attach(sim, specs: list[ControllerSpec] | None) -> list:
+    """Make and attach each controller of ``specs`` (a scene's ``extras["controller"]``) to
+    ``sim``; returns the controller objects, in order."""
+    made = []
+    for s in specs or []:
+        t = s.target()
+        if isinstance(t, type) or s.params:
+            try:
+                obj = t(**s.params)
+            except TypeError as e:
+                raise ModelError(
+                    f"controller {s.object!r}: cannot make it with params {s.params}: {e}"
+                ) from None
+        else:
+            obj = t
+        if hasattr(obj, "attach"):
+            obj.attach(sim, every=s.every)
+        else:
+            if s.senses is not None:
+                senses = {k: SENSORS[v[0]](*v[1:]) for k, v in s.senses.items()}
+            else:
+                senses = obj.senses() if callable(getattr(obj, "senses", None)) else None
+            sim.add_controller(obj, s.atoms, every=s.every, senses=senses, name=s.name)
+        made.append(obj)
+    return made
+
+
+scenefile.register_table("controller", load_table, dump_table)
