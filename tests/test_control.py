@@ -80,10 +80,11 @@ def test_readings_are_read_only_views():
             s.frame.positions[0, 0] = 1.0
         assert s.com.shape == (3,) and s.vel.shape == (3, 3)
 
-    senses = {"pos": Positions("a"), "vel": Velocities([0, 1, 2]), "com": CentreOfMass("a")}
+    senses = {"pos": Positions("a"), "vel": Velocities([0, 1, 2]), "com": CentreOfMass("a"),
+              "ends": Positions(("a", [0, -1]))}  # fmt: skip
     sim.add_controller(look, senses=senses)
     sim.run(1)
-    assert np.allclose(seen["com"], [5, 0, 0])
+    assert np.allclose(seen["com"], [5, 0, 0]) and np.allclose(seen["ends"][:, 0], [0, 10])
 
 
 def test_a_controller_that_raises_names_itself_and_the_round_and_keeps_what_was_recorded(tmp_path):

@@ -51,9 +51,17 @@ def frozen(a: Any) -> np.ndarray:
 
 
 def resolve_atoms(sim: Simulation, of: Any) -> np.ndarray:
-    """A component name, a list of names, or atom indices -> (K,) int64 atom indices."""
+    """A component name, a list of names, ``(name, local indices)`` (atoms of one component, by
+    their index in it: ``("thread", [0, -1])`` for its ends), or atom indices -> (K,) int64."""
     if isinstance(of, str):
         return sim.atoms(of)
+    if isinstance(of, tuple) and len(of) == 2 and isinstance(of[0], str):
+        comp = sim.atoms(of[0])
+        local = np.atleast_1d(np.asarray(of[1], np.int64))
+        bad = (local < -len(comp)) | (local >= len(comp))
+        if bad.any():
+            raise ModelError(f"{of[0]!r} has {len(comp)} atoms; there is no atom {int(local[bad][0])} in it")
+        return comp[local]
     if isinstance(of, (list, tuple)) and of and all(isinstance(x, str) for x in of):
         return np.concatenate([sim.atoms(x) for x in of])
     idx = np.atleast_1d(np.asarray(of))
