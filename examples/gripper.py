@@ -8,15 +8,17 @@ hang: it sags from the grip and swings when the carry stops (the paper's section
 """
 
 import time
+from pathlib import Path
 
-from previs.control import robots
+from previs import scenefile
+
+SCENE = Path(__file__).resolve().parent.parent / "scenes" / "robotics" / "gripper.toml"
 
 
 def main() -> dict:
-    sim = robots.gripper_scene().simulation()
+    sim = scenefile.load(SCENE).simulation()  # the scene file attaches its [[controller]]
     names = sim.names
-    grip = robots.GripperController()
-    grip.attach(sim)
+    grip = next(h.fn.target for h in sim.hooks if h.name == "gripper")
     th, fl = names["thread"], names["finger_l"]
     out = {"sag": [], "swing": []}
     t0 = time.perf_counter()

@@ -1,6 +1,6 @@
 """Improve the neural-net controller of the wheeled robot by random search over previs runs.
 
-    python examples/train_mlp.py [--iterations 12] [--population 4] [--out scenes/robotics/steer_mlp.json]
+    python examples/train_mlp.py [--iterations 30] [--population 4] [--out scenes/robotics/steer_mlp.json]
 
 Each candidate net steers the robot from two starting headings (0.6 and -0.6 rad off the goal's
 direction) on a held floor; its score is minus the closest it came to the goal, minus the rounds it
@@ -42,11 +42,11 @@ def score(net: MLP, rounds: int = 2400) -> float:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--iterations", type=int, default=12)
+    ap.add_argument("--iterations", type=int, default=30)
     ap.add_argument("--population", type=int, default=4)
-    ap.add_argument("--rounds", type=int, default=2200)
+    ap.add_argument("--rounds", type=int, default=2400)
     ap.add_argument("--out", type=Path, default=ROOT / "scenes" / "robotics" / "steer_mlp.json")
-    ap.add_argument("--plot", type=Path, default=Path("train_mlp.png"))
+    ap.add_argument("--plot", type=Path, default=ROOT / "examples" / "train_mlp.png")
     ap.add_argument("--start", type=Path, help="weights to start from (default: a small random net)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the search")
     args = ap.parse_args(argv)

@@ -4,20 +4,21 @@
 
 The elastic floor is held only at its border; gravity acts on the robot alone, so the floor caves
 in under it (the paper's section 4). The same controller (GoalSteering, every 10 rounds) drives
-both; compare the rounds to arrive.
+both (with the tyres, every 2 rounds: see ``previs.control.robots.Tyres``); compare the rounds to
+arrive. The scenes are ``scenes/robotics/wheeled-held.toml`` and ``wheeled-elastic.toml``.
 """
 
 import time
+from pathlib import Path
 
-from previs.control import robots
+from previs import scenefile
 
-GOAL, YAW = (58.0, 14.0), 0.4
+SCENES = Path(__file__).resolve().parent.parent / "scenes" / "robotics"
 
 
 def drive_to_goal(floor: str, rounds: int = 4000) -> dict:
-    sim = robots.wheeled_simulation(floor, yaw=YAW)
-    ctl = robots.GoalSteering(GOAL)
-    robots.attach_drive(sim, ctl)
+    sim = scenefile.load(SCENES / f"wheeled-{floor}.toml").simulation()  # with its [[controller]]s
+    ctl = next(h.fn.target for h in sim.hooks if h.name == "steer")
     floor_atoms = sim.atoms("floor")
     dip = 0.0
     t0 = time.perf_counter()

@@ -406,6 +406,8 @@ def attach_drive(sim, controller: WheelMotor, every: int = 10, name: str = "driv
 def robot_scenes() -> dict[str, S.Scene]:
     """The scenes of ``scenes/robotics``, by file name, with their ``[[controller]]`` tables
     (``examples/write_robot_scenes.py`` writes them; a test checks the files match)."""
+    from dataclasses import replace
+
     from .scenetable import ControllerSpec
 
     wheels, every = ["wheel_l", "wheel_r"], 10
@@ -422,7 +424,9 @@ def robot_scenes() -> dict[str, S.Scene]:
         sc = wheeled_scene(floor, yaw=0.4)
         sc.description = f"Robot 2: steered from a wrong heading to the goal {goal}, on a {floor} floor."
         steer = ControllerSpec("previs.control.robots:GoalSteering", {"goal": goal}, wheels, every, "steer")
-        sc.extras["controller"] = [tyres, steer]
+        # tyres every round here: on the rigid floor the wheels bounce, and grip sampled every 2
+        # rounds misses contacts (it took 2820 rounds to arrive instead of 1960)
+        sc.extras["controller"] = [replace(tyres, every=1), steer]
         out[f"wheeled-{floor}.toml"] = sc
     sc = wheeled_scene("held", flat="wheel_l")
     sc.rounds = 2000
@@ -434,7 +438,7 @@ def robot_scenes() -> dict[str, S.Scene]:
     sc.extras["controller"] = [tyres, motor]
     out["flat-tyre.toml"] = sc
     sc = wheeled_scene("held", yaw=0.6)
-    sc.rounds = 2200
+    sc.rounds = 2400
     sc.description = "Robot 4: a neural net (weights in steer_mlp.json) steers the robot to the goal."
     net = {"weights": "scenes/robotics/steer_mlp.json", "goal": [58.0, 17.0]}
     sc.extras["controller"] = [
