@@ -148,15 +148,17 @@ def wheel_state(rim_p: np.ndarray, rim_v: np.ndarray, hub_p: np.ndarray, hub_v: 
     """``(omega, tangents)`` of a wheel: its spin about the axle (radians per unit time, positive
     when it rolls the robot forward, +x of the robot) and (20, 3) unit forward tangents at its rim
     atoms, from rim and hub positions and velocities."""
-    h, hv = hub_p.mean(axis=0), hub_v.mean(axis=0)
-    axis = hub_p[1] - hub_p[0]
-    axis /= np.linalg.norm(axis)
+    h, hv = 0.5 * (hub_p[0] + hub_p[1]), 0.5 * (hub_v[0] + hub_v[1])
+    ax, ay, az = axis = (hub_p[1] - hub_p[0]) / np.linalg.norm(hub_p[1] - hub_p[0])
     r = rim_p - h
     r -= np.outer(r @ axis, axis)
-    t = np.cross(r, axis)  # forward at the top of the wheel when axis is +y: (0,0,1)x(0,1,0) = -x
-    t = -t
-    rr = np.einsum("ij,ij->i", r, r)
-    omega = float(np.mean(np.einsum("ij,ij->i", t, rim_v - hv) / rr))
+    # forward tangent = axis x r (rolling forward turns the wheel about +axis, its top going +x)
+    t = np.empty_like(r)
+    t[:, 0] = ay * r[:, 2] - az * r[:, 1]
+    t[:, 1] = az * r[:, 0] - ax * r[:, 2]
+    t[:, 2] = ax * r[:, 1] - ay * r[:, 0]
+    rr = (r * r).sum(axis=1)
+    omega = float(((t * (rim_v - hv)).sum(axis=1) / rr).mean())
     return omega, t / np.sqrt(rr)[:, None]
 
 
@@ -200,8 +202,9 @@ class WheelMotor:
         wr, tr = wheel_state(s.pr, s.vr, s.hr, s.hvr)
         self.spin = (wl, wr)
         k = s.every
-        ul = np.clip(self.gain * (self.target[0] - wl), -self.limit, self.limit) * k
-        ur = np.clip(self.gain * (self.target[1] - wr), -self.limit, self.limit) * k
+        lim = self.limit
+        ul = min(lim, max(-lim, self.gain * (self.target[0] - wl))) * k
+        ur = min(lim, max(-lim, self.gain * (self.target[1] - wr))) * k
         return np.vstack([ul * tl, ur * tr])
 
 
