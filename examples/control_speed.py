@@ -4,7 +4,9 @@ floor, 710 atoms) with no controller, and with a Python controller every round o
     python examples/control_speed.py [--rounds 3000] [--repeat 3]
 
 Between controller calls ``Simulation.run`` steps the engine in one call (GIL released), so a
-controller every k rounds costs one Python call per k rounds. Prints the best of ``--repeat``.
+controller every k rounds costs one Python call per k rounds. Prints the best of ``--repeat``, in
+wall and CPU time, and the wall time per round spent in the engine and in Python hooks (the robot
+driven moves and the floor deforms, so the engine's own share differs from the robot at rest).
 """
 
 import argparse
@@ -13,19 +15,18 @@ import time
 from previs.control import robots
 
 
-def rate(setup, rounds: int, repeat: int) -> tuple[float, float]:
-    """Best rounds/s over ``repeat`` runs, and the seconds spent in hooks in that run."""
-    best, hooks = 0.0, 0.0
-    for _ in range(repeat):
-        sim = robots.wheeled_scene("elastic", yaw=0.4).simulation()
-        setup(sim)
-        sim.run(10)  # warm up: first calls, caches
-        t = time.perf_counter()
-        sim.run(rounds)
-        r = rounds / (time.perf_counter() - t)
-        if r > best:
-            best, hooks = r, sim.timing["hooks"]
-    return best, hooks
+def rate(setup, rounds: int) -> tuple[float, float, float, float]:
+    """``(rounds per wall second, rounds per CPU second, engine us per round, hooks us per round)``
+    of one run. CPU time (this process; the engine runs on one thread below 5,000 atoms) is steadier
+    than wall time on a busy machine."""
+    sim = robots.wheeled_scene("elastic", yaw=0.4).simulation()
+    setup(sim)
+    sim.run(10)  # warm up: first calls, caches
+    sim.timing.update(engine=0.0, hooks=0.0)
+    t, c = time.perf_counter(), time.process_time()
+    sim.run(rounds)
+    w, c = rounds / (time.perf_counter() - t), rounds / (time.process_time() - c)
+    return w, c, sim.timing["engine"] / rounds * 1e6, sim.timing["hooks"] / rounds * 1e6
 
 
 def steer(every: int):
@@ -59,14 +60,16 @@ def main(argv=None) -> dict:
         "steering controller (10 sensors), every 10 rounds": steer(10),
         "as shipped: tyres every 2 + steering every 10": full,
     }
-    out = {}
-    base = None
-    for name, setup in cases.items():
-        r, hooks = rate(setup, a.rounds, a.repeat)
-        base = base or r
-        per_call = (1 / r - 1 / base) * 1e6
-        out[name] = r
-        print(f"{name:52s} {r:9,.0f} rounds/s  ({r / base:5.1%} of none; +{per_call:6.1f} us per round)")
+    best: dict[str, tuple] = {}
+    for _ in range(a.repeat):  # interleaved, so that a busy spell hits every case alike
+        for name, setup in cases.items():
+            r = rate(setup, a.rounds)
+            if name not in best or r[1] > best[name][1]:
+                best[name] = r
+    print(f"{'':50s} {'wall':>7s} {'CPU':>7s} rounds/s  engine  hooks us/round (best of {a.repeat} by CPU)")
+    for name, (w, c, eng, hooks) in best.items():
+        print(f"{name:50s} {w:7,.0f} {c:7,.0f}           {eng:6.0f} {hooks:6.0f}")
+    out = best
     return out
 
 
