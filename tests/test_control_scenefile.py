@@ -99,3 +99,48 @@ def test_the_shipped_robot_scenes_match_their_builders_and_load():
         assert text == scenefile.dumps(scene), f"{name} is stale: run examples/write_robot_scenes.py"
         m = scenefile.loads(text, name).build().model
         assert np.array_equal(m.positions, scene.build().model.positions)
+
+
+GRIP = """
+tau = 0.1
+rounds = 300
+
+[[component]]
+name = "hand"
+shape = "ball"
+at = [0.0, 0.0, 0.0]
+held = true
+
+[[component]]
+name = "load"
+shape = "ball"
+at = [1.9, 0.0, 0.0]
+gravity = [0.0, 0.0, -0.001]
+
+[[controller]]
+object = "previs.control.grasp:GripEvents"
+params = { gripper = "hand", obj = "load", at = 10, release = 200 }
+"""
+
+
+def test_scene_events_grip_and_release_by_bonds():
+    sim = scenefile.loads(GRIP).simulation()
+    sim.run(150)
+    assert len(sim.world.bonds) == 1  # gripped at round 10: the load swings from the hand
+    p = sim.world.positions
+    assert np.linalg.norm(p[1] - p[0]) == pytest.approx(1.9, abs=0.1) and p[1, 2] < -0.5
+    sim.run(150)
+    assert len(sim.world.bonds) == 0 and sim.world.velocities[1, 2] < -0.05  # let go at 200: it falls
+
+
+def test_an_observer_that_raises_is_a_hook_error_not_a_controller_error():
+    sim = scenefile.loads(GRIP).simulation()
+
+    def look(sim):
+        raise KeyError("gone")
+
+    sim.add_hook(look, every=7)
+    with pytest.raises(previs.HookError) as e:
+        sim.run(20)
+    assert not isinstance(e.value, previs.ControllerError) and "hook 'look'" in str(e.value)
+    assert e.value.round == 0

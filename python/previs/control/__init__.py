@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 from . import scenetable  # noqa: F401  (registers the [[controller]] table of scene files)
 from .controller import Controller, Senses
 from .drivers import Driver, Keyframes
-from .grasp import At, Grip, Tear, When, pairs_within, weld
+from .grasp import At, Grip, GripEvents, Tear, When, pairs_within, weld
 from .sensors import (
     BondStrain,
     CentreOfMass,
@@ -61,6 +61,7 @@ __all__ = [
     "Keyframes",
     "Driver",
     "Grip",
+    "GripEvents",
     "Tear",
     "At",
     "When",

@@ -20,7 +20,7 @@ from .sensors import resolve_atoms
 if TYPE_CHECKING:
     from ..simulation import Simulation
 
-__all__ = ["pairs_within", "Grip", "weld", "Tear", "At", "When"]
+__all__ = ["pairs_within", "Grip", "GripEvents", "weld", "Tear", "At", "When"]
 
 
 def pairs_within(sim: Simulation, a: Any, b: Any, reach: float = 2.0) -> np.ndarray:
@@ -145,3 +145,35 @@ class When:
             self.fired.append(sim.world.round)
             self.action(sim)
         self._was = now
+
+
+class GripEvents:
+    """Scene events for a grip, usable from a scene file's ``[[controller]]`` table::
+
+        [[controller]]
+        object = "previs.control.grasp:GripEvents"
+        params = { gripper = "hand", obj = "cable", at = 200, release = 1500, reach = 2.2, tear = 3.0 }
+
+    Bonds ``gripper`` to ``obj`` (names) at round ``at``, removes those bonds at ``release``
+    (None: never), and, with ``tear``, breaks any of them stretched past ``tear`` x its desired
+    distance (checked every ``every`` rounds). ``grip``: the :class:`Grip`; ``made``: bonds made.
+    """
+
+    def __init__(self, gripper: str, obj: str, at: int = 0, release: int | None = None,
+                 reach: float = 2.2, tear: float | None = None) -> None:  # fmt: skip
+        self.gripper, self.obj, self.at, self.release = gripper, obj, int(at), release
+        self.reach, self.tear = reach, tear
+        self.made = 0
+
+    def attach(self, sim: Simulation, every: int = 10) -> None:
+        self.grip = Grip(sim, self.gripper, self.obj, self.reach)
+
+        def close(sim: Simulation) -> None:
+            self.made = self.grip.close()
+
+        sim.add_hook(At(self.at, close), acts=True, rounds=[self.at], name=f"grip {self.gripper}")
+        if self.release is not None:
+            sim.add_hook(At(self.release, lambda sim: self.grip.open()), acts=True, rounds=[self.release],
+                         name=f"release {self.gripper}")  # fmt: skip
+        if self.tear is not None:
+            sim.add_hook(Tear(self.tear, (self.gripper, self.obj)), every, acts=True, name="tear")
