@@ -4,8 +4,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from previs import scenefile
 from previs.trajectory import Trajectory
 
@@ -39,6 +37,12 @@ def test_run_writes_the_trajectory_and_prints_a_summary(tmp_path):
     assert "rounds      100 (done; now at round 300)" in r.stdout
     with Trajectory(tmp_path / "out" / "rod-thread.gsd") as t:
         assert t.rounds.tolist() == [0, 50, 100, 150, 200, 250, 300]
+    # a changed scene does not continue an old trajectory
+    sc = scenefile.load(RODS)
+    sc.tau = 0.005
+    scenefile.save(sc, tmp_path / "rod-thread.toml")
+    r = previs("run", "rod-thread.toml", "--out", "out", "--resume", cwd=tmp_path)
+    assert r.returncode == 1 and "was made by a different version of rod-thread.toml" in r.stderr
     r = previs("info", "out/rod-thread.gsd", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "frames      7, rounds 0..300, every 50" in r.stdout and "scene       rod-thread" in r.stdout
@@ -86,7 +90,24 @@ def test_errors_are_one_sentence_without_traceback(tmp_path):
     assert r.returncode == 1 and "--rounds must be >= 0" in r.stderr
 
 
-@pytest.mark.parametrize("name", ["rod-rod", "balls-on-surface", "ring-soft"])
-def test_shipped_scenes_check(name, tmp_path):
-    r = previs("check", ROOT / "scenes" / "paper" / f"{name}.toml", cwd=tmp_path)
-    assert r.returncode == 0 and "ok: tau is" in r.stdout
+def test_every_shipped_scene_checks(tmp_path):
+    scenes = sorted((ROOT / "scenes").rglob("*.toml"))
+    r = previs("check", *scenes, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.count("ok: tau is") == len(scenes) >= 7
+
+
+def test_a_run_that_blows_up_says_where_and_keeps_its_frames(tmp_path):
+    from previs import Scene
+    from previs import scene as S
+
+    kick = [[0.0, 0.0, 0.3 if i == 1 else 0.0] for i in range(20)]
+    sc = Scene(tau=0.9, check_stability=False).add(S.rod("stiff", 20, velocity=kick))
+    scenefile.save(sc, tmp_path / "boom.toml")
+    r = previs("run", "boom.toml", "--every", 1, "-q", cwd=tmp_path)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert "ran away" in r.stderr and "(that is 'stiff' atom 1" in r.stderr
+    keeps = r.stderr.splitlines()[0]
+    assert keeps.startswith("previs: runs/boom.gsd keeps ")
+    with Trajectory(tmp_path / "runs" / "boom.gsd") as t:
+        assert t.frames >= 2 and t.rounds[-1] == t.frames - 1

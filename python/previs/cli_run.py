@@ -44,6 +44,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-trajectory", action="store_true", help="write no trajectory (timing runs)")
     p.add_argument(
+        "--flush",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="flush the trajectory at most this often (default 0: every frame; a kill loses nothing)",
+    )
+    p.add_argument(
         "--resume", action="store_true", help="continue the trajectory in --out from its last frame"
     )
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
@@ -150,27 +157,34 @@ def cmd_run(args: argparse.Namespace) -> int:
         rounds = max(0, rounds - world.round)
     if not args.no_trajectory:
         out.parent.mkdir(parents=True, exist_ok=True)
-        writer = TrajectoryWriter(out, world, built.names, scene_text=text, append=args.resume)
+        writer = TrajectoryWriter(
+            out, world, built.names, scene_text=text, append=args.resume, flush_seconds=max(0.0, args.flush)
+        )
         sim.add_hook(writer.hook, every=every, name="trajectory")
     start = world.round
     e0, p0 = world.energy()["total"], world.momentum()
     progress = _Progress(rounds, label, args.quiet)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     status, code = "done", 0
     try:
         _run_loop(sim, rounds, progress)
     except KeyboardInterrupt:
         status, code = f"interrupted at round {world.round}", 130
-    except (RunawayError, HookError):  # a blow-up, or a controller that raised: keep what was written
+    except (RunawayError, HookError) as e:  # a blow-up, or a controller that raised: keep the frames
         progress.stop()
         if writer is not None:
             if writer.last_round != world.round:
                 writer.write()  # the last good round, to see what ran away
             writer.close()
+            print(f"previs: {out} keeps {writer.frames} frames, up to round {world.round}", file=sys.stderr)
+        atoms = getattr(e, "atoms", None) or []
+        if atoms:
+            named = ", ".join(f"{c!r} atom {i}" for c, i in (built.component_of(int(a)) for a in atoms))
+            raise RunawayError(f"{e} (that is {named})") from None
         raise
     finally:
         progress.stop()
-    dt = time.perf_counter() - t0
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
     if writer is not None:
         if writer.last_round != world.round:
             writer.write()
@@ -184,7 +198,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"rounds      {done} ({status}; now at round {world.round}), tau {m.tau:g}, {world.threads} thread(s)"
     )
     rate = f"{done / dt:,.0f} rounds/s" if dt > 0 else "-"
-    print(f"time        {dt:.3f} s, {rate}")
+    print(f"time        {dt:.3f} s, {rate} ({cpu:.3f} s of CPU)")
     print(f"energy      {e0:.9g} -> {e1:.9g} (change {e1 - e0:+.3g})")
     print(f"momentum    {_fmt_vec(p0)} -> {_fmt_vec(p1)}")
     if writer is not None:
@@ -200,7 +214,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         path = Path(f)
         scene = scenefile.load(path, check_stability=False)  # every problem but stability
         try:
-            scene.build()
+            scene.build(check_stability=True)  # even where the scene turns the check off
             stable = True
         except StabilityError:
             stable = False
