@@ -46,9 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--flush",
         type=float,
-        default=0.0,
+        default=1.0,
         metavar="SECONDS",
-        help="flush the trajectory at most this often (default 0: every frame; a kill loses nothing)",
+        help="sync the trajectory to disk at most this often (default 1; 0: every frame). Ctrl-C and "
+        "errors lose nothing; a SIGKILL or power loss loses at most the last SECONDS of frames",
     )
     p.add_argument(
         "--resume", action="store_true", help="continue the trajectory in --out from its last frame"
