@@ -216,8 +216,8 @@ def test_elastic_ring_rolls_and_deforms_and_recovers():
 
 def test_elastic_ring_turns_the_rolling_way_in_most_shifted_drops():
     ratio = shifted_drops("ring-elastic", 6000)
-    assert np.sum(ratio > 0.2) >= 7  # 9 of 12 (over 16 drops: 81 %)
-    assert np.nanmedian(ratio) > 0.3  # 0.47
+    assert np.sum(ratio > 0.2) >= 7  # 9 of 12 (over 24 drops: 79 %)
+    assert np.nanmedian(ratio) > 0.3  # 0.47 (over 24: 0.51)
 
 
 def test_soft_surface_caves_in_and_the_ring_falls_sideways():
