@@ -5,8 +5,9 @@ the comment beside it; docs/paper.md explains each). One run per scene is cached
 using the fewest rounds that show the claims.
 
 The ring drops on the held surface are chaotic (a 1e-9 shift of the ring changes the outcome), so
-besides the shipped drop, each ring scene is also judged over a few drops shifted by whole
-millimetres (k x 0.001 atom radii): a claim about the scene, not about one rounding of it.
+besides the shipped drop, each ring scene is also judged over 12 drops shifted by whole
+millimetres (k x 0.001 atom radii): a claim about the scene that survives a change of the engine's
+rounding (a 1-in-several-hundred chance of failing then), where the shipped drop's may not.
 """
 
 from __future__ import annotations
@@ -24,6 +25,11 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenes" / "paper"
 EVERY = 10
 DOWNHILL = np.array([-2.6, -0.1, 0.0]) / np.hypot(2.6, 0.1)  # the tilted surface's way down
+RECHOOSE = (
+    "the shipped ring drop no longer rolls as it did. The drop is chaotic: if the shifted-drops test "
+    "of the same scene passes, the engine's rounding changed (not its physics) and the scene's free "
+    "values need choosing again (scripts/sweep_paper.py rings; docs/paper.md)"
+)
 
 
 def scene(name: str):
@@ -181,7 +187,7 @@ def test_inelastic_ring_bounces_then_rolls_without_slip():
     bo = M.bounces(c[:, 1], t, eps=1e-4)
     assert len(bo) and bo[0] - t[i0] < 200  # it bounces at once (contact 100, up again at 120)
     r = ring_roll(t, P, n)
-    assert 0.8 < r["ratio"] < 1.25  # turn / travel 0.99 from ~1980 to the edge at ~4800: rolling
+    assert 0.8 < r["ratio"] < 1.25, RECHOOSE  # turn / travel 0.99 from 1980 to the edge at 4800
     assert r["monotone"] > 0.9  # 1.0: it turns the rolling way throughout
     assert r["stop_round"] <= 5000
     trav = (c - c[0]) @ DOWNHILL
@@ -202,7 +208,7 @@ def test_elastic_ring_rolls_and_deforms_and_recovers():
     t, P, n = traj("ring-elastic", 4500)
     ring, s = n["ring"], n["surface"]
     r = ring_roll(t, P, n)
-    assert 0.3 < r["ratio"] < 1.3  # 0.59 from ~1980 to the edge at ~4000: rolls, with slip
+    assert 0.3 < r["ratio"] < 1.3, RECHOOSE  # 0.59 from 1980 to the edge at 4000: rolls, with slip
     assert r["monotone"] > 0.8  # 0.95
     rd = M.roundness(P, ring)
     i0, _ = first_contact(P, ring, s)
@@ -216,7 +222,7 @@ def test_elastic_ring_rolls_and_deforms_and_recovers():
 
 def test_elastic_ring_turns_the_rolling_way_in_most_shifted_drops():
     ratio = shifted_drops("ring-elastic", 6000)
-    assert np.sum(ratio > 0.2) >= 7  # 9 of 12 (over 24 drops: 79 %)
+    assert np.sum(ratio > 0.2) >= 6  # 9 of 12 (over 24 drops: 79 %)
     assert np.nanmedian(ratio) > 0.3  # 0.47 (over 24: 0.51)
 
 
