@@ -117,7 +117,7 @@ def test_two_threads_entangle_and_stay_together():
 
 
 def balls():
-    t, P, n = traj("balls-on-surface", 4500)
+    t, P, n = traj("balls-on-surface", 6500)
     return t, P, n["surface"], (n["ball_a"], n["ball_b"])
 
 
@@ -154,7 +154,9 @@ def test_balls_slide_and_fall_off_the_surface():
         inside = np.array([M.footprint(p, s, b)["inside"] for p in P])
         assert inside[at(t, 1000)] > 3  # on the surface for the bounces and caving in
         off = np.nonzero(inside < 0)[0]
-        assert len(off) and t[off[0]] <= 4400  # off the edge at ~3980 and ~4070
+        # off the edge at 4070 and 3980; when is chaotic: 11 drops of ball a shifted by 1e-12 .. 0.02
+        # left at 3280 .. 6160 (docs/paper.md), so the bound is loose
+        assert len(off) and t[off[0]] <= 6400
         slid = np.linalg.norm(P[off[0], b[0], :2] - P[at(t, 1000), b[0], :2])
         assert slid > 5  # 18 and 6.9: it slid there over the tilting surface
 
