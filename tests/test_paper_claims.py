@@ -196,7 +196,7 @@ def test_inelastic_ring_bounces_then_rolls_without_slip():
     v = M.rate(trav, t)
     i1, i2 = at(t, r["start_round"]), at(t, r["stop_round"])
     q = (i2 - i1) // 4
-    assert v[i2 - q : i2].mean() > 1.3 * v[i1 : i1 + q].mean()  # gains momentum: 0.0078 vs 0.0045
+    assert v[i2 - q : i2].mean() > 1.3 * v[i1 : i1 + q].mean(), RECHOOSE  # gains momentum: 0.0078, 0.0045
     assert M.roundness(P, ring).max() < 0.002  # 0.0006: the inelastic ring keeps its shape
 
 
