@@ -31,8 +31,8 @@ build: setup
 lint: setup
 	cargo fmt --all --check
 	cargo clippy --all-targets --release -- -D warnings
-	$(VENV)/bin/ruff check python tests examples
-	$(VENV)/bin/ruff format --check python tests examples
+	$(VENV)/bin/ruff check python tests examples scripts
+	$(VENV)/bin/ruff format --check python tests examples scripts
 
 rust-test:
 	cargo test --release -p previs-core
