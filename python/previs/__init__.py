@@ -4,10 +4,22 @@ A model is made of identical unit-ball atoms joined by bonds; the user says whic
 and interaction dynamics emerge. :class:`Model` describes it, :class:`World` runs it.
 """
 
-from .errors import ModelError, PrevisError, RunawayError, SceneError, SceneFileError, StabilityError
+from .errors import (
+    ControllerError,
+    HookError,
+    ModelError,
+    PrevisError,
+    RunawayError,
+    SceneError,
+    SceneFileError,
+    StabilityError,
+)
 from .model import Model, World
 from .scene import Component, Scene
 from .simulation import Simulation
+
+# isort: split
+from . import control  # noqa: F401  (registers the [[controller]] table of scene files)
 
 __all__ = [
     "Model",
@@ -21,5 +33,7 @@ __all__ = [
     "RunawayError",
     "SceneError",
     "SceneFileError",
+    "HookError",
+    "ControllerError",
 ]
 __version__ = "0.1.0"
