@@ -154,3 +154,29 @@ def test_server_shuts_down_cleanly(browser):
     left = {t.name for t in threading.enumerate()} - before
     assert not [n for n in left if n.startswith("previs")], f"threads left running: {left}"
     page.close()
+
+
+def test_points_mode_click_picks_an_atom_for_the_gizmo(browser):
+    port = free_port()
+    view = LiveView(one_atom_and_two_anchors(), port=port, fps=15, sphere_limit=0).start()
+    try:
+        page, log = open_view(browser, view)
+        assert status(page)["mode"] == "points"
+        page.wait_for_timeout(1000)
+        page.mouse.click(500, 350)  # atom 0 is drawn at the middle of the screen
+        t0 = time.time()
+        while view._gizmo is None and time.time() - t0 < 10:
+            time.sleep(0.1)
+        assert view._gizmo is not None, "a click on the atom gave no gizmo"
+        assert np.allclose(view._gizmo.position, [0, 0, 0])
+        # what dragging the gizmo does: pull atom 0 toward it while held
+        view.runner.poke(0, np.array([0.0, 2.0, 0.0]))
+        wait_moved = time.time()
+        while view.runner.snapshot().positions[0, 1] < 0.3 and time.time() - wait_moved < 15:
+            time.sleep(0.1)
+        view.runner.poke(None)
+        assert view.runner.snapshot().positions[0, 1] >= 0.3
+        assert not log.errors, f"console errors: {log.errors}"
+        page.close()
+    finally:
+        view.close()

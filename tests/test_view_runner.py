@@ -192,3 +192,13 @@ def test_previs_view_command_serves_loopback_and_stops_on_ctrl_c():
             p.kill()
     with socket.socket() as s:
         assert s.connect_ex(("127.0.0.1", port)) != 0, "still listening after Ctrl-C"
+
+
+def test_pick_atom_takes_the_first_atom_along_the_ray():
+    from previs.view.camera import pick_atom
+
+    pos = np.array([[0.0, 0, 0], [0, 0, -5], [3, 0, 0]])
+    assert pick_atom(pos, np.array([0, 0, 10.0]), np.array([0, 0, -1.0])) == 0
+    assert pick_atom(pos, np.array([0, 0, -10.0]), np.array([0, 0, 1.0])) == 1
+    assert pick_atom(pos, np.array([3.5, 0, 10.0]), np.array([0, 0, -1.0])) == 2
+    assert pick_atom(pos, np.array([10.0, 10, 10]), np.array([0, 0, -1.0])) is None

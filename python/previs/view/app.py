@@ -5,9 +5,10 @@
 frames with a timeline. Both push frames to the page from one thread of their own at up to
 ``fps`` (30) frames per second, whatever the round rate.
 
-How atoms are drawn: up to :data:`SPHERE_LIMIT` atoms as instanced unit spheres (shaded, and
-draggable: a held drag pokes an atom), above it as points with a sphere-like gradient (one vertex
-per atom; far cheaper for the page, not draggable). :attr:`AtomsNode.mode` says which.
+How atoms are drawn: up to :data:`SPHERE_LIMIT` atoms as instanced unit spheres (shaded; a held
+drag on one pokes it), above it as points with a sphere-like gradient (one vertex per atom, far
+cheaper for the page; points cannot be dragged, so a click picks the atom under the pointer and a
+translation gizmo on it pulls it while dragged). :attr:`AtomsNode.mode` says which.
 
 Not here: the simulation thread (``runner.py``), colours (``colours.py``), HTML export
 (``export.py``).
@@ -26,7 +27,7 @@ import viser
 
 from ..simulation import Simulation
 from . import colours
-from .camera import camera_for, up_for
+from .camera import camera_for, pick_atom, up_for
 from .runner import Runner
 
 __all__ = ["SPHERE_LIMIT", "AtomsNode", "LiveView", "TrajectoryView"]
@@ -232,7 +233,15 @@ class _ViewBase:
             self.gui_bonds = self.server.gui.add_checkbox("Show bonds", initial_value=False)
             self.server.gui.add_markdown(
                 f"{self.atoms.n} atoms drawn as **{self.atoms.mode}**"
-                + (" (drag an atom to pull it)" if self.atoms.mode == "spheres" and self._can_poke() else "")
+                + (
+                    (
+                        " (drag an atom to pull it)"
+                        if self.atoms.mode == "spheres"
+                        else " (click an atom, then drag the arrows to pull it)"
+                    )
+                    if self._can_poke()
+                    else ""
+                )
             )
 
         @self.gui_colour.on_update
@@ -455,14 +464,41 @@ class LiveView(_ViewBase):
         def _(_e) -> None:
             self.runner.max_speed = bool(self.gui_max.value)
 
+        # Callbacks are async so that viser runs them in order on its event loop: an "end" never
+        # overtakes the last "update" (which would leave the atom pulled after release).
         if self.atoms.mode == "spheres":
 
             @self.atoms.handle.on_drag("left")
-            def _(e) -> None:
+            async def _(e) -> None:
                 if e.instance_index is None or e.phase == "end":
                     self.runner.poke(None)
                 else:
                     self.runner.poke(int(e.instance_index), np.asarray(e.end_position, float))
+
+        else:  # points cannot be dragged: a click picks the atom, a gizmo on it pulls it
+            self._gizmo = None
+
+            @self.server.scene.on_click()
+            async def _(e) -> None:
+                pos = self.runner.snapshot().positions
+                atom = pick_atom(pos, np.asarray(e.ray_origin), np.asarray(e.ray_direction))
+                if self._gizmo is not None:
+                    self._gizmo.remove()
+                    self._gizmo = None
+                self.runner.poke(None)
+                if atom is None:
+                    return
+                g = self.server.scene.add_transform_controls(
+                    "/poke", scale=4.0, disable_rotations=True, position=tuple(pos[atom])
+                )
+                self._gizmo = g
+
+                @g.on_update
+                async def _(ev) -> None:
+                    if ev.phase == "end":
+                        self.runner.poke(None)
+                    else:
+                        self.runner.poke(atom, np.asarray(g.position, float))
 
     def _can_poke(self) -> bool:
         return True

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["up_for", "camera_for", "view_direction"]
+__all__ = ["up_for", "camera_for", "view_direction", "pick_atom"]
 
 
 def up_for(gravity: np.ndarray) -> np.ndarray:
@@ -36,3 +36,19 @@ def view_direction(up: np.ndarray, elevation: float = 30.0, turn: float = 20.0) 
     horiz = fwd * np.cos(t) + side * np.sin(t)
     d = horiz * np.cos(e) + up * np.sin(e)
     return -d / np.linalg.norm(d)
+
+
+def pick_atom(
+    positions: np.ndarray, origin: np.ndarray, direction: np.ndarray, radius: float = 1.0
+) -> int | None:
+    """The atom a click's ray hits first: among atoms whose centre lies within ``radius`` of the
+    ray (in front of its origin), the nearest along it. None if the ray misses every atom."""
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    rel = np.asarray(positions, float) - np.asarray(origin, float)
+    t = rel @ d
+    perp2 = (rel * rel).sum(axis=1) - t * t
+    hit = np.nonzero((t > 0) & (perp2 <= radius * radius))[0]
+    if not len(hit):
+        return None
+    return int(hit[np.argmin(t[hit])])
