@@ -7,12 +7,12 @@ STAMP  := $(VENV)/.deps-installed
 
 .PHONY: demo test build setup lint rust-test py-test browsers figures clean
 
-# The main job: build, then simulate a shipped scene (the paper's colliding rods), write its
-# trajectory (runs/rod-rod.gsd: open it in OVITO) and say what it holds.
+# The main job: build, simulate a shipped scene (the paper's colliding rods: trajectory in
+# runs/rod-rod.gsd, summary printed), then show it live in the browser view (Ctrl-C to stop).
+DEMO_SCENE ?= scenes/paper/rod-rod.toml
 demo: build
-	$(VENV)/bin/previs check scenes/paper/rod-rod.toml
-	$(VENV)/bin/previs run scenes/paper/rod-rod.toml --out runs
-	$(VENV)/bin/previs info runs/rod-rod.gsd
+	$(VENV)/bin/previs run $(DEMO_SCENE) --out runs
+	$(VENV)/bin/previs view $(DEMO_SCENE)
 
 # Every test: formatting and lints, Rust tests, Python tests.
 test: build lint rust-test py-test
