@@ -1,0 +1,416 @@
+"""The workloads of BENCHMARKS.md on previs, optionally side by side with the peers.
+
+    .venv/bin/python bench/run.py                              # every workload, default threads
+    .venv/bin/python bench/run.py --workloads paper-rods,fluid-1000 --threads 1,2
+    .venv/bin/python bench/run.py --peers --json out.json      # numba, Taichi (and LAMMPS) too
+
+The workloads are built from the exact arrays of the peers' ``workloads.py`` (imported from
+``--peers-dir``, default ``$PREVIS_PEERS_DIR`` or ``../shared/peers`` beside the repository), so
+previs and the peers run the same work. Before any timing, a correctness gate: previs's positions
+after 50 rounds of each check workload (the paper scenes, fluid-1000, block-1000) must equal the
+numpy peer's float64 reference (``ref_cache/`` of the peers' folder, made by its ``make_ref.py``) to
+1e-10, and be bit-identical for 1, 2 and 8 threads.
+
+Each previs workload runs in a child process of its own (so that its peak resident memory is its
+own): setup, one warm-up round, then ``--reps`` timed runs of the workload's rounds from round 0;
+the median is reported. A further run with the core's phase counters on gives the breakdown
+(neighbour search, bonds, collisions, integration), which costs a little more than the plain run.
+Peers run through their own harness (``peer_*.py --workload``) with their own virtual environments
+in the peers' folder, one thread below 5,000 atoms and two above, as in the peers' results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+CHECK_TOL = 1e-10
+SMALL = 5000  # peers run on one thread below this many atoms (as in their RESULTS)
+PEERS = {
+    "numba": (".venv", "peer_numba.py", {"NUMBA_NUM_THREADS": "2"}, {"NUMBA_NUM_THREADS": "1"}),
+    "taichi": (".venv-taichi", "peer_taichi.py", {"PEER_THREADS": "2"}, {"PEER_THREADS": "1"}),
+    "lammps": (
+        ".venv",
+        "peer_lammps.py",
+        {"OMP_NUM_THREADS": "2", "PEER_THREADS": "2", "LD_LIBRARY_PATH": "{peers}/.venv/lib"},
+        {"OMP_NUM_THREADS": "1", "PEER_THREADS": "1"},
+    ),
+}
+
+
+def peers_dir(given: str | None) -> str:
+    d = given or os.environ.get("PREVIS_PEERS_DIR") or os.path.join(ROOT, "..", "shared", "peers")
+    d = os.path.abspath(d)
+    if not os.path.exists(os.path.join(d, "workloads.py")):
+        sys.exit(f"no workloads.py in {d}: give --peers-dir or set PREVIS_PEERS_DIR")
+    return d
+
+
+def load_workloads(pdir: str):
+    sys.path.insert(0, pdir)
+    import workloads  # noqa: PLC0415  (the peers' definitions, imported by path)
+
+    return workloads
+
+
+def make_model(w, check_stability: bool = False):
+    """The previs Model of a peers' Workload: same arrays, same rules."""
+    import previs
+
+    g = len(w.allow)
+    collide, self_collide = [], {}
+    for a in range(g):
+        for b in range(a, g):
+            if not w.allow[a, b]:
+                continue
+            if a != b:
+                collide.append((a, b))
+            elif int(w.min_gap[a]) <= 1:
+                collide.append((a, a))
+            else:
+                self_collide[a] = int(w.min_gap[a])
+    return previs.Model(
+        w.pos,
+        tau=w.tau,
+        velocities=w.vel,
+        bonds=w.bonds,
+        desired=w.rest,
+        groups=w.group.astype(np.int64),
+        n_groups=g,
+        collide=collide,
+        self_collide=self_collide,
+        damping=w.damping,
+        gravity=w.gravity,
+        held=w.held,
+        check_stability=check_stability,
+    )
+
+
+# ----------------------------------------------------------------------------------------- child
+
+
+def child(args) -> None:
+    """One previs workload in this process: JSON on stdout."""
+    import previs
+
+    W = load_workloads(args.pdir)
+    w = W.build(args.child)
+    threads = None if args.threads_one in (None, 0) else args.threads_one
+    t0 = time.perf_counter()
+    model = make_model(w)
+    world = previs.World(model, threads=threads)
+    setup = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    world.step(1)
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(args.reps):
+        world.reset()
+        t0 = time.perf_counter()
+        world.step(w.rounds)
+        times.append(time.perf_counter() - t0)
+    finite = bool(np.isfinite(world.positions).all())
+    core = world._w
+    phases = None
+    if hasattr(core, "set_profiling"):
+        world.reset()
+        core.set_profiling(True)
+        t0 = time.perf_counter()
+        world.step(w.rounds)
+        prof_s = time.perf_counter() - t0
+        phases = dict(core.profile())
+        phases["wall_s"] = prof_s
+        core.set_profiling(False)
+    contacts = len(world.contacts())
+    rec = {
+        "workload": w.name,
+        "atoms": w.n,
+        "bonds": len(w.bonds),
+        "rounds": w.rounds,
+        "threads": world.threads,
+        "setup_s": setup,
+        "first_round_s": first,
+        "times_s": times,
+        "median_s": statistics.median(times),
+        "finite": finite,
+        "contacts_end": contacts,
+        "phases": phases,
+        "max_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+    print(json.dumps(rec))
+
+
+def run_child(pdir: str, name: str, threads: int | None, reps: int) -> dict:
+    cmd = [
+        sys.executable,
+        os.path.abspath(__file__),
+        "--child",
+        name,
+        "--peers-dir",
+        pdir,
+        "--reps",
+        str(reps),
+    ]
+    if threads:
+        cmd += ["--threads-one", str(threads)]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        return {"workload": name, "error": (p.stdout + p.stderr)[-800:]}
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+# ------------------------------------------------------------------------------------------ gate
+
+
+def reference(pdir: str, name: str):
+    f = os.path.join(pdir, "ref_cache", f"{name}.npz")
+    if not os.path.exists(f):
+        py = os.path.join(pdir, ".venv", "bin", "python")
+        if not os.path.exists(py):
+            sys.exit(f"no reference {f}: run the peers' setup.sh (or make_ref.py) in {pdir}")
+        subprocess.run([py, "make_ref.py"], cwd=pdir, check=True, capture_output=True)
+    return np.load(f)["pos"]
+
+
+def gate(pdir: str, W, names: list[str]) -> list[dict]:
+    """50 rounds of each check workload: |previs - numpy peer| <= 1e-10, identical for 1, 2, 8 threads."""
+    import previs
+
+    out = []
+    for name in names:
+        w = W.build(name)
+        ref = reference(pdir, name)
+        model = make_model(w)
+        got = {}
+        for t in (1, 2, 8):
+            world = previs.World(model, threads=t)
+            world.step(W.CHECK_ROUNDS)
+            got[t] = world.positions
+        diff = float(np.abs(got[1] - ref).max())
+        same = all(np.array_equal(got[1], got[t]) for t in (2, 8))
+        ok = diff <= CHECK_TOL and same
+        out.append({"workload": name, "max_abs_diff": diff, "threads_identical": same, "ok": ok})
+        print(
+            f"gate {name:12s} max |previs - numpy peer| = {diff:.1e}  1/2/8 threads identical: {same}"
+            f"  {'ok' if ok else 'FAILED'}",
+            flush=True,
+        )
+    return out
+
+
+def check_for(name: str) -> str:
+    if name.startswith("fluid-"):
+        return "fluid-1000"
+    if name.startswith("block-"):
+        return "block-1000"
+    return name
+
+
+# ----------------------------------------------------------------------------------------- peers
+
+
+def run_peer(pdir: str, peer: str, name: str, atoms: int, reps: int, timeout: int) -> dict:
+    venv, script, env2, env1 = PEERS[peer]
+    py = os.path.join(pdir, venv, "bin", "python")
+    if not os.path.exists(py):
+        return {"peer": peer, "error": f"no {venv} in the peers' folder (run its setup.sh)"}
+    env = dict(os.environ)
+    env.update({k: v.format(peers=pdir) for k, v in env2.items()})
+    if atoms < SMALL:
+        env.update(env1)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "out.json")
+        cmd = [py, script, "--workload", name, "--reps", str(reps), "--out", out]
+        try:
+            p = subprocess.run(cmd, cwd=pdir, env=env, capture_output=True, text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return {"peer": peer, "error": f"timeout after {timeout} s"}
+        if p.returncode != 0 or not os.path.exists(out):
+            return {"peer": peer, "error": (p.stdout + p.stderr)[-600:]}
+        with open(out) as f:
+            rec = json.load(f)
+    scale = rec["rounds"] / rec["rounds_timed"]
+    rec["median_s"] = statistics.median(rec["times_s"]) * scale
+    rec["threads"] = 1 if atoms < SMALL else 2
+    return rec
+
+
+def lammps_installed(pdir: str) -> bool:
+    py = os.path.join(pdir, ".venv", "bin", "python")
+    if not os.path.exists(py):
+        return False
+    env = dict(os.environ, LD_LIBRARY_PATH=os.path.join(pdir, ".venv", "lib"))
+    p = subprocess.run(
+        [py, "-c", "import lammps; lammps.lammps(cmdargs=['-log','none','-screen','none'])"],
+        env=env,
+        capture_output=True,
+    )
+    return p.returncode == 0
+
+
+# ----------------------------------------------------------------------------------------- table
+
+
+def fmt_s(x):
+    return "-" if x is None else (f"{x:.3g}" if x < 100 else f"{x:.0f}")
+
+
+def table(rows: list[dict], peer_names: list[str]) -> str:
+    head = [
+        "workload",
+        "atoms",
+        "thr",
+        "previs s",
+        "ms/round",
+        "M atom-rnd/s",
+        "M bond/s",
+        "M pair/s",
+        "search",
+        "bonds",
+        "collide",
+        "integ",
+        "rebuilds",
+        "RSS MiB",
+    ]
+    for p in peer_names:
+        head += [f"{p} s", f"{p}/previs"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        if "error" in r:
+            lines.append(f"| {r['workload']} | error: {r['error'][-200:]!r} |")
+            continue
+        s = r["median_s"]
+        ph = r.get("phases") or {}
+        bond_rate = r["bonds"] * r["rounds"] / s / 1e6
+        pairs = ph.get("contact_pairs")
+        pair_rate = "-" if pairs is None else f"{pairs / s / 1e6:.3g}"
+        tot = sum(ph.get(k, 0.0) for k in ("search_s", "bonds_s", "collisions_s", "integration_s")) or None
+
+        def share(k, ph=ph, tot=tot):
+            return "-" if not tot else f"{100 * ph.get(k, 0.0) / tot:.0f}%"
+
+        cells = [
+            r["workload"],
+            f"{r['atoms']:,}",
+            str(r["threads"]),
+            fmt_s(s),
+            f"{1e3 * s / r['rounds']:.3g}",
+            f"{r['atoms'] * r['rounds'] / s / 1e6:.3g}",
+            f"{bond_rate:.3g}",
+            pair_rate,
+            share("search_s"),
+            share("bonds_s"),
+            share("collisions_s"),
+            share("integration_s"),
+            str(ph.get("rebuilds", "-")),
+            f"{r['max_rss_mib']:.0f}",
+        ]
+        for p in peer_names:
+            pr = r.get("peers", {}).get(p)
+            if not pr or "error" in pr:
+                cells += ["err" if pr else "-", "-"]
+            else:
+                cells += [fmt_s(pr["median_s"]), f"{pr['median_s'] / s:.2f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--workloads", default="all", help="comma list, 'all', 'paper' or 'scale'")
+    ap.add_argument("--threads", default="default", help="comma list of thread counts ('default': World's)")
+    ap.add_argument("--reps", type=int, default=3, help="timed runs per workload (median reported)")
+    ap.add_argument("--peers", action="store_true", help="run numba, Taichi and LAMMPS side by side")
+    ap.add_argument("--peer-list", default="numba,taichi,lammps")
+    ap.add_argument("--peer-reps", type=int, default=2)
+    ap.add_argument("--peer-timeout", type=int, default=600)
+    ap.add_argument("--peers-dir", default=None)
+    ap.add_argument("--json", default=None, help="write every record here")
+    ap.add_argument("--md", default=None, help="write the table (markdown) here")
+    ap.add_argument("--no-gate", action="store_true")
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--threads-one", type=int, default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    args.pdir = peers_dir(args.peers_dir)
+    if args.child:
+        child(args)
+        return
+    W = load_workloads(args.pdir)
+    groups = {"all": W.ALL, "paper": W.PAPER, "scale": W.SCALE}
+    names = []
+    for part in args.workloads.split(","):
+        names += groups.get(part, [part])
+    unknown = [n for n in names if n not in W.ALL]
+    if unknown:
+        sys.exit(f"unknown workloads {unknown}; known: {W.ALL}")
+    threads = [None] if args.threads == "default" else [int(t) for t in args.threads.split(",")]
+    started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    gate_res = []
+    if not args.no_gate:
+        checks = sorted({check_for(n) for n in names}, key=W.CHECKS.index)
+        gate_res = gate(args.pdir, W, checks)
+        if not all(g["ok"] for g in gate_res):
+            sys.exit("correctness gate failed: no timings")
+    peer_names = []
+    if args.peers:
+        peer_names = [p for p in args.peer_list.split(",") if p != "lammps" or lammps_installed(args.pdir)]
+    rows = []
+    for name in names:
+        for t in threads:
+            r = run_child(args.pdir, name, t, args.reps)
+            if "error" not in r:
+                r["peers"] = {}
+                for p in peer_names:
+                    r["peers"][p] = run_peer(
+                        args.pdir, p, name, r["atoms"], args.peer_reps, args.peer_timeout
+                    )
+            rows.append(r)
+            msg = r.get("error", "")[-300:] or (
+                f"{r['median_s']:.4g} s ({1e3 * r['median_s'] / r['rounds']:.3g} ms/round, "
+                f"{r['threads']} thr)"
+                + "".join(
+                    f"; {p} {pr.get('median_s', float('nan')):.4g} s"
+                    for p, pr in r["peers"].items()
+                    if "error" not in pr
+                )
+            )
+            print(f"[{time.strftime('%H:%M:%S')}] {name}: {msg}", flush=True)
+    tab = table(rows, peer_names)
+    print()
+    print(
+        f"Seconds for the rounds (median of {args.reps}; peers: median of {args.peer_reps}); "
+        "<peer>/previs = peer seconds / previs seconds (the speed-up, >= 3 is the target). "
+        "Phases: share of the profiled run."
+    )
+    print(tab)
+    meta = {
+        "started": started,
+        "host": platform.node(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "load_avg_at_start": os.getloadavg(),
+        "command": " ".join(sys.argv),
+    }
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"meta": meta, "gate": gate_res, "rows": rows}, f, indent=1)
+    if args.md:
+        with open(args.md, "w") as f:
+            f.write(tab + "\n")
+
+
+if __name__ == "__main__":
+    main()
