@@ -9,11 +9,13 @@
 // Index loops over atoms read more like the paper than iterator chains.
 #![allow(clippy::needless_range_loop)]
 
+pub mod cells;
 pub mod diagnostics;
 pub mod error;
 pub mod forces;
 pub mod grid;
 pub mod model;
+pub mod neighbours;
 pub mod stability;
 pub mod world;
 
@@ -21,5 +23,6 @@ pub use diagnostics::{momentum, Energy};
 pub use error::{ModelError, RunError};
 pub use forces::Vec3;
 pub use model::{Model, ModelSpec};
+pub use neighbours::Neighbours;
 pub use stability::Stability;
-pub use world::{default_threads, World};
+pub use world::{default_threads, Profile, World};

@@ -6,28 +6,62 @@
 //! c(n+1) = c(n) + tau v(n+1)
 //! ```
 //!
-//! One parallel pass per round: each atom gathers its own impulse from the state of round `n`
-//! (its bonds in CSR order, then its grid neighbours in cell order) and writes its state of round
-//! `n + 1` into the back buffers. No atom writes another's data, so the result is bit-identical
-//! for any number of threads. The buffers are swapped only if the new state is sound, so a run that
-//! runs away leaves the last good round in place.
+//! One pass per round over fixed blocks of atoms ([`CHUNK`]), in parallel when the world has more
+//! than one thread: each atom gathers its own impulse from the state of round `n` and writes its
+//! state of round `n + 1` into the back buffers. No atom writes another's data, and every sum runs
+//! in an order fixed by the model (bonds by partner index in four interleaved partial sums
+//! combined in a fixed order, then the collision partners in contact by index, one running sum), so the result is
+//! bit-identical for any number of threads. Collision partners come from the Verlet list of
+//! [`crate::neighbours`], rebuilt (a second parallel region) only in the rounds that need it; the
+//! pass that integrates also measures how far atoms have moved since its build. The buffers are
+//! swapped only if the new state is sound, so a run that runs away leaves the last good round in
+//! place.
+//!
+//! With profiling on ([`World::set_profiling`]) the round runs as four timed passes instead
+//! (neighbour search, bonds, collisions, integration) through a per-atom impulse buffer; the same
+//! sums in the same order, so the same results, at the cost of the extra passes.
+
+use std::time::Instant;
 
 use rayon::prelude::*;
 
 use crate::error::RunError;
-use crate::forces::{bond_factor, collision_factor, dot, sub, Vec3};
-use crate::grid::Grid;
+use crate::forces::{sub, Vec3, CONTACT2};
 use crate::model::Model;
+use crate::neighbours::{BlockList, Neighbours, CHUNK, DEFAULT_SKIN};
 
 /// Past this coordinate (in atom radii) a state counts as runaway: f64 then resolves positions
 /// only to about 1e-4 radii, and no model of unit balls means it.
 pub const RUNAWAY_COORDINATE: f64 = 1e12;
 
-/// Atoms per parallel task: large enough to amortise scheduling, small enough to balance.
-const CHUNK: usize = 1024;
-
 /// How many atoms to name in a runaway error.
 const NAMED: usize = 8;
+
+/// Below this many atoms a world runs on one thread by default (measured: docs/performance.md).
+pub const PARALLEL_MIN_ATOMS: usize = 5000;
+
+/// Time and work per phase, summed over the profiled rounds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Profile {
+    /// Rounds profiled.
+    pub rounds: u64,
+    /// Seconds in neighbour-list rebuilds (grids and lists).
+    pub search_s: f64,
+    /// Seconds for the base impulse (gravity, caller's, damping) and the bond sums.
+    pub bonds_s: f64,
+    /// Seconds for the collision sums over the listed pairs.
+    pub collisions_s: f64,
+    /// Seconds for `v += j; c += tau v`, the soundness and displacement checks.
+    pub integration_s: f64,
+    /// Neighbour-list rebuilds.
+    pub rebuilds: u64,
+    /// Bond terms evaluated (each bond from each unheld end).
+    pub bond_terms: u64,
+    /// Listed collision pairs evaluated (from each unheld end).
+    pub list_terms: u64,
+    /// Of those, pairs closer than 2 (an impulse acted).
+    pub contact_terms: u64,
+}
 
 /// The state of a model and its round counter.
 #[derive(Debug)]
@@ -43,18 +77,36 @@ pub struct World {
     extra: Vec<Vec3>,
     has_extra: bool,
     round: u64,
-    grid: Grid,
-    pool: rayon::ThreadPool,
+    neigh: Neighbours,
+    /// Largest squared displacement of a colliding atom since the list's build.
+    max_disp2: f64,
+    pool: Option<rayon::ThreadPool>,
     threads: usize,
+    simd: bool,
+    profiling: bool,
+    profile: Profile,
+    /// `(n_atoms, 3)` while profiling: the impulse between the passes.
+    jbuf: Vec<Vec3>,
 }
 
 /// The thread count chosen when none is given: small models run on one thread, since on a busy
 /// machine a parallel region per round can wait a whole time slice for a second core.
 pub fn default_threads(n_atoms: usize) -> usize {
-    if n_atoms < 5000 {
+    if n_atoms < PARALLEL_MIN_ATOMS {
         1
     } else {
         std::thread::available_parallelism().map_or(1, |n| n.get())
+    }
+}
+
+pub(crate) fn simd_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
@@ -63,10 +115,12 @@ impl World {
     pub fn new(model: Model, threads: Option<usize>) -> World {
         let n = model.n_atoms();
         let threads = threads.unwrap_or_else(|| default_threads(n)).max(1);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .expect("thread pool");
+        let pool = (threads > 1).then(|| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("thread pool")
+        });
         World {
             pos: model.initial_pos.clone(),
             vel: model.initial_vel.clone(),
@@ -75,9 +129,14 @@ impl World {
             extra: vec![[0.0; 3]; n],
             has_extra: false,
             round: 0,
-            grid: Grid::default(),
+            neigh: Neighbours::new(&model, DEFAULT_SKIN),
+            max_disp2: 0.0,
             pool,
             threads,
+            simd: simd_available(),
+            profiling: false,
+            profile: Profile::default(),
+            jbuf: vec![],
             model,
         }
     }
@@ -105,10 +164,12 @@ impl World {
     /// Replace the positions (a driver, a reset); the round counter is kept.
     pub fn set_positions(&mut self, pos: &[Vec3]) {
         self.pos.copy_from_slice(pos);
+        self.neigh.invalidate();
     }
     /// Replace the velocities; the round counter is kept.
     pub fn set_velocities(&mut self, vel: &[Vec3]) {
         self.vel.copy_from_slice(vel);
+        self.neigh.invalidate();
     }
     /// Set the round counter (restoring a saved state).
     pub fn set_round(&mut self, round: u64) {
@@ -118,8 +179,43 @@ impl World {
     pub fn reset(&mut self) {
         self.pos.copy_from_slice(&self.model.initial_pos);
         self.vel.copy_from_slice(&self.model.initial_vel);
+        self.neigh.invalidate();
         self.clear_impulses();
         self.round = 0;
+    }
+
+    /// The Verlet skin (atom radii): the collision list holds the pairs closer than `2 + skin` and
+    /// is rebuilt once an atom has moved `skin / 2`. Results do not depend on it beyond rounding.
+    pub fn skin(&self) -> f64 {
+        self.neigh.skin()
+    }
+    /// Change the skin (tuning); see [`World::skin`].
+    pub fn set_skin(&mut self, skin: f64) {
+        self.neigh.set_skin(skin);
+    }
+    /// Use the AVX2 build of the round where the CPU has it (the default), or the portable one.
+    /// Both give bit-identical results (no fused multiply-adds either way).
+    pub fn set_simd(&mut self, on: bool) {
+        self.simd = on && simd_available();
+    }
+    /// The collision neighbour list (for tests and diagnostics).
+    pub fn neighbours(&self) -> &Neighbours {
+        &self.neigh
+    }
+
+    /// Time the phases of the following rounds (see the module docs); clears the counters.
+    pub fn set_profiling(&mut self, on: bool) {
+        self.profiling = on;
+        self.profile = Profile::default();
+        self.jbuf = if on {
+            vec![[0.0; 3]; self.model.n_atoms()]
+        } else {
+            vec![]
+        };
+    }
+    /// The counters since profiling was switched on.
+    pub fn profile(&self) -> Profile {
+        self.profile
     }
 
     /// Replace the bonds (desired distances default to the current distances); see
@@ -158,64 +254,147 @@ impl World {
     }
 
     fn one_round(&mut self) -> Result<(), RunError> {
-        let m = &self.model;
-        self.grid.build(&self.pos, &m.collides);
-        let (pos, vel, extra, grid) = (&self.pos, &self.vel, &self.extra, &self.grid);
-        let has_extra = self.has_extra;
-        let bad = self.pool.install(|| {
-            self.pos_next
-                .par_chunks_mut(CHUNK)
-                .zip(self.vel_next.par_chunks_mut(CHUNK))
-                .enumerate()
-                .map(|(c, (pn, vn))| {
-                    let mut bad = false;
-                    for o in 0..pn.len() {
-                        let i = c * CHUNK + o;
-                        let v = if m.held[i] {
-                            vel[i]
-                        } else {
-                            let j = impulse(m, grid, pos, vel, if has_extra { Some(extra) } else { None }, i);
-                            [vel[i][0] + j[0], vel[i][1] + j[1], vel[i][2] + j[2]]
-                        };
-                        let p = [
-                            pos[i][0] + m.tau * v[0],
-                            pos[i][1] + m.tau * v[1],
-                            pos[i][2] + m.tau * v[2],
-                        ];
-                        bad |= !sound(p, v);
-                        vn[o] = v;
-                        pn[o] = p;
-                    }
-                    bad
-                })
-                .reduce(|| false, |a, b| a | b)
-        });
-        if bad {
-            let culprits: Vec<usize> = (0..m.n_atoms())
-                .filter(|&i| !sound(self.pos_next[i], self.vel_next[i]))
-                .collect();
-            let nonfinite = culprits.iter().any(|&i| {
-                self.pos_next[i]
-                    .iter()
-                    .chain(&self.vel_next[i])
-                    .any(|x| !x.is_finite())
-            });
-            return Err(RunError::Runaway {
-                round: self.round + 1,
-                n_bad: culprits.len(),
-                atoms: culprits.into_iter().take(NAMED).collect(),
-                reason: if nonfinite {
-                    "position or velocity became NaN or infinite"
-                } else {
-                    "position or velocity grew past 1e12"
-                },
-            });
+        let t0 = self.profiling.then(Instant::now);
+        if self.neigh.any() && self.neigh.stale(self.max_disp2) {
+            self.neigh
+                .rebuild(&self.model, &self.pos, &self.vel, self.pool.as_ref(), self.simd);
+            if self.profiling {
+                self.profile.rebuilds += 1;
+            }
         }
+        if let Some(t0) = t0 {
+            self.profile.search_s += t0.elapsed().as_secs_f64();
+        }
+        let inp = RoundIn {
+            m: &self.model,
+            pos: &self.pos,
+            vel: &self.vel,
+            extra: self.has_extra.then_some(&self.extra[..]),
+            blocks: if self.neigh.any() { &self.neigh.blocks } else { &[] },
+            ref_pos: &self.neigh.ref_pos,
+        };
+        let out = if self.profiling {
+            profiled_round(
+                &inp,
+                self.pool.as_ref(),
+                &mut self.jbuf,
+                &mut self.pos_next,
+                &mut self.vel_next,
+                &mut self.profile,
+            )
+        } else {
+            let simd = self.simd;
+            run_blocks(
+                self.pool.as_ref(),
+                &mut self.pos_next,
+                &mut self.vel_next,
+                |c, pn, vn| fused_block(&inp, simd, c, pn, vn),
+            )
+        };
+        if out.bad {
+            return Err(self.runaway());
+        }
+        self.max_disp2 = out.max_disp2;
         std::mem::swap(&mut self.pos, &mut self.pos_next);
         std::mem::swap(&mut self.vel, &mut self.vel_next);
         self.clear_impulses();
         self.round += 1;
         Ok(())
+    }
+
+    fn runaway(&self) -> RunError {
+        let culprits: Vec<usize> = (0..self.model.n_atoms())
+            .filter(|&i| !sound(self.pos_next[i], self.vel_next[i]))
+            .collect();
+        let nonfinite = culprits.iter().any(|&i| {
+            self.pos_next[i]
+                .iter()
+                .chain(&self.vel_next[i])
+                .any(|x| !x.is_finite())
+        });
+        RunError::Runaway {
+            round: self.round + 1,
+            n_bad: culprits.len(),
+            atoms: culprits.into_iter().take(NAMED).collect(),
+            reason: if nonfinite {
+                "position or velocity became NaN or infinite"
+            } else {
+                "position or velocity grew past 1e12"
+            },
+        }
+    }
+}
+
+/// What a round reads.
+struct RoundIn<'a> {
+    m: &'a Model,
+    pos: &'a [Vec3],
+    vel: &'a [Vec3],
+    extra: Option<&'a [Vec3]>,
+    /// The collision lists by block; empty when no collision can act.
+    blocks: &'a [BlockList],
+    ref_pos: &'a [Vec3],
+}
+
+/// What a block of a round reports: order-independent reductions only.
+#[derive(Debug, Clone, Copy, Default)]
+struct BlockOut {
+    bad: bool,
+    max_disp2: f64,
+    list_terms: u64,
+    contact_terms: u64,
+    bond_terms: u64,
+}
+
+fn merge(a: BlockOut, b: BlockOut) -> BlockOut {
+    BlockOut {
+        bad: a.bad | b.bad,
+        max_disp2: a.max_disp2.max(b.max_disp2),
+        list_terms: a.list_terms + b.list_terms,
+        contact_terms: a.contact_terms + b.contact_terms,
+        bond_terms: a.bond_terms + b.bond_terms,
+    }
+}
+
+/// Run `f(block, a_block, b_block)` over the blocks of `a` and `b`, in parallel on `pool` if given.
+fn run_blocks<F>(pool: Option<&rayon::ThreadPool>, a: &mut [Vec3], b: &mut [Vec3], f: F) -> BlockOut
+where
+    F: Fn(usize, &mut [Vec3], &mut [Vec3]) -> BlockOut + Sync,
+{
+    match pool {
+        None => a
+            .chunks_mut(CHUNK)
+            .zip(b.chunks_mut(CHUNK))
+            .enumerate()
+            .map(|(c, (x, y))| f(c, x, y))
+            .fold(BlockOut::default(), merge),
+        Some(p) => p.install(|| {
+            a.par_chunks_mut(CHUNK)
+                .zip(b.par_chunks_mut(CHUNK))
+                .enumerate()
+                .map(|(c, (x, y))| f(c, x, y))
+                .reduce(BlockOut::default, merge)
+        }),
+    }
+}
+
+/// As [`run_blocks`] over one array.
+fn run_blocks1<F>(pool: Option<&rayon::ThreadPool>, a: &mut [Vec3], f: F) -> BlockOut
+where
+    F: Fn(usize, &mut [Vec3]) -> BlockOut + Sync,
+{
+    match pool {
+        None => a
+            .chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, x)| f(c, x))
+            .fold(BlockOut::default(), merge),
+        Some(p) => p.install(|| {
+            a.par_chunks_mut(CHUNK)
+                .enumerate()
+                .map(|(c, x)| f(c, x))
+                .reduce(BlockOut::default, merge)
+        }),
     }
 }
 
@@ -225,38 +404,241 @@ fn sound(p: Vec3, v: Vec3) -> bool {
     p.iter().chain(&v).all(|x| x.abs() < RUNAWAY_COORDINATE)
 }
 
-/// The impulse `j(n)` on atom `i`: gravity, the caller's impulse, damping, bonds, collisions.
 #[inline(always)]
-fn impulse(m: &Model, grid: &Grid, pos: &[Vec3], vel: &[Vec3], extra: Option<&[Vec3]>, i: usize) -> Vec3 {
-    let ci = pos[i];
+fn add(a: Vec3, b: Vec3) -> Vec3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+/// The impulse on atom `i` that needs no partner: gravity, the caller's impulse, damping `-m v`.
+#[inline(always)]
+fn base_impulse(inp: &RoundIn<'_>, i: usize) -> Vec3 {
+    let m = inp.m;
     let mut j = m.gravity[i];
-    if let Some(e) = extra {
-        j = [j[0] + e[i][0], j[1] + e[i][1], j[2] + e[i][2]];
+    if let Some(e) = inp.extra {
+        j = add(j, e[i]);
     }
     let damp = m.damping[i];
     if damp != 0.0 {
-        j = [
-            j[0] - damp * vel[i][0],
-            j[1] - damp * vel[i][1],
-            j[2] - damp * vel[i][2],
-        ];
-    }
-    for b in m.bond_start[i] as usize..m.bond_start[i + 1] as usize {
-        let d = sub(pos[m.bond_partner[b] as usize], ci);
-        let f = bond_factor(dot(d, d), m.bond_r2[b]);
-        j = [j[0] + f * d[0], j[1] + f * d[1], j[2] + f * d[2]];
-    }
-    if m.collides[i] {
-        grid.for_each_near(ci, |k| {
-            if k != i && m.may_collide(i, k) {
-                let d = sub(pos[k], ci);
-                let s2 = dot(d, d);
-                if s2 < crate::forces::CONTACT2 {
-                    let f = collision_factor(s2);
-                    j = [j[0] + f * d[0], j[1] + f * d[1], j[2] + f * d[2]];
-                }
-            }
-        });
+        let v = inp.vel[i];
+        j = [j[0] - damp * v[0], j[1] - damp * v[1], j[2] - damp * v[2]];
     }
     j
+}
+
+/// Four partial sums `acc[l] += f d` of one pair term, combined as `(a0 + a1) + (a2 + a3)`.
+#[derive(Clone, Copy)]
+struct Lanes {
+    x: [f64; 4],
+    y: [f64; 4],
+    z: [f64; 4],
+}
+
+impl Lanes {
+    #[inline(always)]
+    fn new() -> Lanes {
+        Lanes {
+            x: [0.0; 4],
+            y: [0.0; 4],
+            z: [0.0; 4],
+        }
+    }
+    #[inline(always)]
+    fn add(&mut self, l: usize, f: f64, d: Vec3) {
+        self.x[l] += f * d[0];
+        self.y[l] += f * d[1];
+        self.z[l] += f * d[2];
+    }
+    #[inline(always)]
+    fn total(&self) -> Vec3 {
+        let s = |a: &[f64; 4]| (a[0] + a[1]) + (a[2] + a[3]);
+        [s(&self.x), s(&self.y), s(&self.z)]
+    }
+}
+
+/// `pos[k] - ci` for a partner index taken from the model's own lists.
+#[inline(always)]
+fn delta(pos: &[Vec3], k: u32, ci: Vec3) -> Vec3 {
+    debug_assert!((k as usize) < pos.len());
+    // SAFETY: bond partners and listed collision partners are atom indices of this model, checked
+    // when the model (bonds) or the list (grid members) was built, and `pos` has one row per atom.
+    sub(unsafe { *pos.get_unchecked(k as usize) }, ci)
+}
+
+/// Sum of the bond forces `d (1 - r^2 / |d|^2)` on atom `i` over its bonds `partners` with
+/// squared desired distances `r2`, in four interleaved partial sums (bond `b` into lane `b % 4`).
+#[inline(always)]
+fn bond_sum(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) -> Vec3 {
+    let mut acc = Lanes::new();
+    let (pc, pt) = (partners.chunks_exact(4), partners.len() / 4 * 4);
+    for (ks, rs) in pc.zip(r2.chunks_exact(4)) {
+        for l in 0..4 {
+            let d = delta(pos, ks[l], ci);
+            let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            acc.add(l, 1.0 - rs[l] / s2, d);
+        }
+    }
+    for (l, (&k, &r)) in partners[pt..].iter().zip(&r2[pt..]).enumerate() {
+        let d = delta(pos, k, ci);
+        let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        acc.add(l, 1.0 - r / s2, d);
+    }
+    acc.total()
+}
+
+/// Sum of the collision forces `d min(0, 1 - 4 / |d|^2)` on atom `i` over its listed partners,
+/// one running sum in the list's (ascending) order. A listed pair at `|d| >= 2` adds exactly zero,
+/// so the sum equals the sum over the pairs in contact, in index order, whatever else the list
+/// holds: results do not depend on the skin or on when the list was built. Returns the sum and
+/// how many pairs were in contact.
+#[inline(always)]
+fn collision_sum(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64) {
+    let mut j = [0.0; 3];
+    let mut touching = 0u64;
+    for &k in partners {
+        let d = delta(pos, k, ci);
+        let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let t = s2 < CONTACT2;
+        let f = if t { 1.0 - CONTACT2 / s2 } else { 0.0 };
+        j = [j[0] + f * d[0], j[1] + f * d[1], j[2] + f * d[2]];
+        touching += t as u64;
+    }
+    (j, touching)
+}
+
+#[inline(always)]
+fn bonds_of(m: &Model, i: usize) -> (&[u32], &[f64]) {
+    let (a, b) = (m.bond_start[i] as usize, m.bond_start[i + 1] as usize);
+    (&m.bond_partner[a..b], &m.bond_r2[a..b])
+}
+
+#[inline(always)]
+fn list_of(blocks: &[BlockList], c: usize, o: usize) -> &[u32] {
+    match blocks.get(c) {
+        Some(l) if !l.start.is_empty() => &l.partner[l.start[o] as usize..l.start[o + 1] as usize],
+        _ => &[],
+    }
+}
+
+/// `v(n+1)`, `c(n+1)` of atom `i` from its impulse, with the soundness and displacement checks.
+#[inline(always)]
+fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut BlockOut) -> (Vec3, Vec3) {
+    let m = inp.m;
+    let (pi, vi) = (inp.pos[i], inp.vel[i]);
+    let v = match j {
+        Some(j) => add(vi, j),
+        None => vi,
+    };
+    let p = [pi[0] + m.tau * v[0], pi[1] + m.tau * v[1], pi[2] + m.tau * v[2]];
+    out.bad |= !sound(p, v);
+    if m.collides[i] && !inp.ref_pos.is_empty() {
+        let d = sub(p, inp.ref_pos[i]);
+        out.max_disp2 = out.max_disp2.max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    }
+    (p, v)
+}
+
+/// One block of a round, all phases fused.
+#[inline(always)]
+fn block_body(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
+    let m = inp.m;
+    let mut out = BlockOut::default();
+    let base = c * CHUNK;
+    for o in 0..pn.len() {
+        let i = base + o;
+        let j = if m.held[i] {
+            None
+        } else {
+            let ci = inp.pos[i];
+            let (bp, br) = bonds_of(m, i);
+            let mut j = add(base_impulse(inp, i), bond_sum(ci, inp.pos, bp, br));
+            let list = list_of(inp.blocks, c, o);
+            if !list.is_empty() {
+                j = add(j, collision_sum(ci, inp.pos, list).0);
+            }
+            Some(j)
+        };
+        let (p, v) = integrate(inp, i, j, &mut out);
+        pn[o] = p;
+        vn[o] = v;
+    }
+    out
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn block_body_avx2(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
+    block_body(inp, c, pn, vn)
+}
+
+fn fused_block(inp: &RoundIn<'_>, simd: bool, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
+    #[cfg(target_arch = "x86_64")]
+    if simd {
+        // SAFETY: `simd` is only set where the CPU reports AVX2.
+        return unsafe { block_body_avx2(inp, c, pn, vn) };
+    }
+    let _ = simd;
+    block_body(inp, c, pn, vn)
+}
+
+/// One round as four timed passes through `jbuf`: the same sums as [`block_body`] in the same
+/// order, so the same results.
+fn profiled_round(
+    inp: &RoundIn<'_>,
+    pool: Option<&rayon::ThreadPool>,
+    jbuf: &mut [Vec3],
+    pos_next: &mut [Vec3],
+    vel_next: &mut [Vec3],
+    prof: &mut Profile,
+) -> BlockOut {
+    let m = inp.m;
+    let t = Instant::now();
+    let ob = run_blocks1(pool, jbuf, |c, jb| {
+        let mut out = BlockOut::default();
+        for o in 0..jb.len() {
+            let i = c * CHUNK + o;
+            if !m.held[i] {
+                let (bp, br) = bonds_of(m, i);
+                jb[o] = add(base_impulse(inp, i), bond_sum(inp.pos[i], inp.pos, bp, br));
+                out.bond_terms += bp.len() as u64;
+            }
+        }
+        out
+    });
+    let t1 = Instant::now();
+    let oc = run_blocks1(pool, jbuf, |c, jb| {
+        let mut out = BlockOut::default();
+        for o in 0..jb.len() {
+            let i = c * CHUNK + o;
+            let list = list_of(inp.blocks, c, o);
+            if !m.held[i] && !list.is_empty() {
+                let (s, touching) = collision_sum(inp.pos[i], inp.pos, list);
+                jb[o] = add(jb[o], s);
+                out.list_terms += list.len() as u64;
+                out.contact_terms += touching;
+            }
+        }
+        out
+    });
+    let t2 = Instant::now();
+    let jb: &[Vec3] = jbuf;
+    let oi = run_blocks(pool, pos_next, vel_next, |c, pn, vn| {
+        let mut out = BlockOut::default();
+        for o in 0..pn.len() {
+            let i = c * CHUNK + o;
+            let j = (!m.held[i]).then(|| jb[i]);
+            let (p, v) = integrate(inp, i, j, &mut out);
+            pn[o] = p;
+            vn[o] = v;
+        }
+        out
+    });
+    let t3 = Instant::now();
+    prof.rounds += 1;
+    prof.bonds_s += (t1 - t).as_secs_f64();
+    prof.collisions_s += (t2 - t1).as_secs_f64();
+    prof.integration_s += (t3 - t2).as_secs_f64();
+    prof.bond_terms += ob.bond_terms;
+    prof.list_terms += oc.list_terms;
+    prof.contact_terms += oc.contact_terms;
+    oi
 }

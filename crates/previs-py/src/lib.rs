@@ -357,6 +357,43 @@ impl PyWorld {
             .to_vec()
             .into_pyarray(py)
     }
+    /// Profiling hooks for the benchmarks (not part of the public API): time the phases of the
+    /// following rounds; see `profile`.
+    fn set_profiling(&mut self, on: bool) {
+        self.inner.set_profiling(on);
+    }
+    /// dict of the phase counters since `set_profiling(True)`: seconds for search, bonds,
+    /// collisions, integration; rounds, rebuilds and terms evaluated.
+    fn profile<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let p = self.inner.profile();
+        let d = PyDict::new(py);
+        d.set_item("rounds", p.rounds)?;
+        d.set_item("search_s", p.search_s)?;
+        d.set_item("bonds_s", p.bonds_s)?;
+        d.set_item("collisions_s", p.collisions_s)?;
+        d.set_item("integration_s", p.integration_s)?;
+        d.set_item("rebuilds", p.rebuilds)?;
+        d.set_item("bond_terms", p.bond_terms)?;
+        d.set_item("list_terms", p.list_terms)?;
+        d.set_item("contact_pairs", p.contact_terms)?;
+        Ok(d)
+    }
+    /// The Verlet skin of the collision list (tuning hook).
+    #[getter]
+    fn skin(&self) -> f64 {
+        self.inner.skin()
+    }
+    fn set_skin(&mut self, skin: f64) -> PyResult<()> {
+        if !(skin.is_finite() && skin >= 0.0) {
+            return Err(PyValueError::new_err("skin must be finite and >= 0"));
+        }
+        self.inner.set_skin(skin);
+        Ok(())
+    }
+    /// Use the AVX2 build of the round where available (default) or the portable one.
+    fn set_simd(&mut self, on: bool) {
+        self.inner.set_simd(on);
+    }
     /// (P, 2) colliding pairs at the current round.
     fn contacts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<i64>> {
         let w = &self.inner;

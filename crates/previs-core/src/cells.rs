@@ -1,0 +1,366 @@
+//! A cell grid over a given set of atoms, for building neighbour lists: cells of a chosen size
+//! (at least the list's cutoff), so that every atom within the cutoff of a point lies in the 27
+//! cells around it.
+//!
+//! Two layouts, chosen per build. **Dense** when the members' bounding box holds few enough cells
+//! (at most `4 members + 64`): cells numbered `(z ny + y) nx + x`, so a query reads 9 contiguous
+//! runs of 3 cells. **Hashed** otherwise (atoms far apart, huge coordinates): the spatial hash of
+//! [`crate::grid`], O(members) whatever the extent. Members are counting-sorted by cell (or bucket)
+//! in the order given, so the visiting order depends on positions only, never on threads.
+//! Nothing here knows of collision rules: the caller filters the candidates.
+
+use crate::forces::Vec3;
+
+/// Dense layouts may use at most this many cells per member (plus [`DENSE_SLACK`]).
+const DENSE_CELLS_PER_MEMBER: usize = 8;
+/// Dense layouts use cells of a half cutoff where they fit (a query then scans 5 x 5 x 5 cells,
+/// about 0.58 of the volume of 3 x 3 x 3 cells of a whole cutoff), else a whole cutoff.
+const DENSE_REACH: i64 = 2;
+const DENSE_SLACK: usize = 64;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+enum Layout {
+    #[default]
+    Empty,
+    Dense,
+    Hashed,
+}
+
+/// A cell grid of some atoms. Buffers are kept between builds.
+#[derive(Debug, Clone, Default)]
+pub struct CellGrid {
+    layout: Layout,
+    inv: f64,
+    /// Bounding box of the members.
+    lo: Vec3,
+    hi: Vec3,
+    /// Dense: cells per axis, and how many cells along an axis a query reaches (the cell size is
+    /// the cutoff divided by it).
+    dims: [i64; 3],
+    reach: i64,
+    /// Hashed: bucket mask.
+    mask: u64,
+    /// `(cells or buckets + 1,)`: members of cell `q` are `items[start[q]..start[q + 1]]`.
+    start: Vec<u32>,
+    /// `(members,)`: atom indices sorted by cell, and their positions at the build.
+    items: Vec<u32>,
+    item_pos: Vec<Vec3>,
+    /// Hashed only, `(members,)`: the cell of `items[t]`.
+    item_cell: Vec<[i64; 3]>,
+    /// `(members,)`: scratch, the cell (dense) or bucket (hashed) of the t-th member as given.
+    key: Vec<u32>,
+}
+
+#[inline(always)]
+fn hash(c: [i64; 3], mask: u64) -> usize {
+    let h = (c[0] as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (c[1] as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ (c[2] as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
+    ((h ^ (h >> 29)) & mask) as usize
+}
+
+impl CellGrid {
+    /// Rebuild over the atoms `members` (indices into `pos`) for queries within `cell` (the
+    /// cutoff) of a point.
+    pub fn build(&mut self, pos: &[Vec3], members: &[u32], cell: f64) {
+        self.items.clear();
+        self.item_pos.clear();
+        self.item_cell.clear();
+        if members.is_empty() {
+            self.layout = Layout::Empty;
+            return;
+        }
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for &i in members {
+            let p = pos[i as usize];
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        self.lo = lo;
+        self.hi = hi;
+        let m = members.len();
+        let cap = (DENSE_CELLS_PER_MEMBER * m + DENSE_SLACK) as f64;
+        let mut dense = false;
+        let mut ext = [0.0; 3];
+        for reach in [DENSE_REACH, 1] {
+            self.reach = reach;
+            self.inv = reach as f64 / cell;
+            ext = [0, 1, 2].map(|a| ((hi[a] - lo[a]) * self.inv).floor() + 1.0);
+            dense = ext.iter().all(|e| e.is_finite()) && ext[0] * ext[1] * ext[2] <= cap;
+            if dense {
+                break;
+            }
+        }
+        if !dense {
+            self.inv = 1.0 / cell;
+        }
+        self.key.resize(m, 0);
+        let buckets;
+        if dense {
+            self.layout = Layout::Dense;
+            self.dims = [ext[0] as i64, ext[1] as i64, ext[2] as i64];
+            buckets = (self.dims[0] * self.dims[1] * self.dims[2]) as usize;
+            for (t, &i) in members.iter().enumerate() {
+                let c = self.dense_cell(pos[i as usize]);
+                self.key[t] = ((c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]) as u32;
+            }
+        } else {
+            self.layout = Layout::Hashed;
+            buckets = (2 * m).next_power_of_two();
+            self.mask = (buckets - 1) as u64;
+            for (t, &i) in members.iter().enumerate() {
+                self.key[t] = hash(self.hashed_cell(pos[i as usize]), self.mask) as u32;
+            }
+        }
+        self.start.clear();
+        self.start.resize(buckets + 1, 0);
+        for &q in &self.key {
+            self.start[q as usize + 1] += 1;
+        }
+        for q in 0..buckets {
+            self.start[q + 1] += self.start[q];
+        }
+        self.items.resize(m, 0);
+        for (t, &i) in members.iter().enumerate() {
+            let q = self.key[t] as usize;
+            self.items[self.start[q] as usize] = i;
+            self.start[q] += 1;
+        }
+        for q in (1..=buckets).rev() {
+            self.start[q] = self.start[q - 1];
+        }
+        self.start[0] = 0;
+        let item_pos: Vec<Vec3> = self.items.iter().map(|&i| pos[i as usize]).collect();
+        self.item_pos = item_pos;
+        if self.layout == Layout::Hashed {
+            let cells: Vec<[i64; 3]> = self
+                .items
+                .iter()
+                .map(|&i| self.hashed_cell(pos[i as usize]))
+                .collect();
+            self.item_cell = cells;
+        }
+    }
+
+    /// Cell of `p` in the dense layout, clamped to the grid (atoms outside the box see its edge).
+    #[inline(always)]
+    fn dense_cell(&self, p: Vec3) -> [i64; 3] {
+        let mut c = [0i64; 3];
+        for a in 0..3 {
+            c[a] = (((p[a] - self.lo[a]) * self.inv).floor() as i64).clamp(0, self.dims[a] - 1);
+        }
+        c
+    }
+
+    #[inline(always)]
+    fn hashed_cell(&self, p: Vec3) -> [i64; 3] {
+        [
+            (p[0] * self.inv).floor() as i64,
+            (p[1] * self.inv).floor() as i64,
+            (p[2] * self.inv).floor() as i64,
+        ]
+    }
+
+    /// Is `p` farther than `r` from the members' bounding box along some axis (so no member is
+    /// within `r` of it)?
+    #[inline(always)]
+    pub fn out_of_reach(&self, p: Vec3, r: f64) -> bool {
+        self.layout == Layout::Empty || (0..3).any(|a| p[a] < self.lo[a] - r || p[a] > self.hi[a] + r)
+    }
+
+    /// Dense layout only: the runs `items[lo..hi]` that hold every member in the cells around
+    /// `p` (3 x 3 x 3 or 5 x 5 x 5), as `(lo, hi)` into [`CellGrid::items`]; `None` for the hashed layout (use
+    /// [`CellGrid::for_each_run`]). An empty grid or a point out of the box gives no runs.
+    #[inline(always)]
+    pub fn dense_runs(&self, p: Vec3, runs: &mut [(u32, u32); 25]) -> Option<usize> {
+        match self.layout {
+            Layout::Empty => Some(0),
+            Layout::Hashed => None,
+            Layout::Dense => {
+                let mut c = [0i64; 3];
+                for a in 0..3 {
+                    c[a] = ((p[a] - self.lo[a]) * self.inv).floor() as i64;
+                }
+                let [nx, ny, nz] = self.dims;
+                let r = self.reach;
+                let x0 = (c[0] - r).clamp(0, nx);
+                let x1 = (c[0] + r + 1).clamp(0, nx);
+                let mut n = 0;
+                if x0 < x1 {
+                    for z in (c[2] - r).max(0)..(c[2] + r + 1).min(nz) {
+                        for y in (c[1] - r).max(0)..(c[1] + r + 1).min(ny) {
+                            let row = (z * ny + y) * nx;
+                            runs[n] = (self.start[(row + x0) as usize], self.start[(row + x1) as usize]);
+                            n += 1;
+                        }
+                    }
+                }
+                Some(n)
+            }
+        }
+    }
+
+    /// `(members,)`: the members sorted by cell, and their positions at the build.
+    #[inline(always)]
+    pub fn items(&self) -> (&[u32], &[Vec3]) {
+        (&self.items, &self.item_pos)
+    }
+
+    /// Call `f(atoms, positions)` for runs of members that together hold every member in the
+    /// cells around `p` (each once): a superset of the members within the cutoff of `p`, in an
+    /// order that depends on positions only. `positions` are the members' positions at the build.
+    #[inline(always)]
+    pub fn for_each_run(&self, p: Vec3, mut f: impl FnMut(&[u32], &[Vec3])) {
+        match self.layout {
+            Layout::Empty => {}
+            Layout::Dense => {
+                let mut runs = [(0u32, 0u32); 25];
+                let n = self.dense_runs(p, &mut runs).unwrap_or(0);
+                for &(lo, hi) in &runs[..n] {
+                    let (lo, hi) = (lo as usize, hi as usize);
+                    f(&self.items[lo..hi], &self.item_pos[lo..hi]);
+                }
+            }
+            Layout::Hashed => {
+                let c = self.hashed_cell(p);
+                for dz in -1i64..=1 {
+                    for dy in -1i64..=1 {
+                        for dx in -1i64..=1 {
+                            let q = [
+                                c[0].wrapping_add(dx),
+                                c[1].wrapping_add(dy),
+                                c[2].wrapping_add(dz),
+                            ];
+                            let b = hash(q, self.mask);
+                            for t in self.start[b] as usize..self.start[b + 1] as usize {
+                                if self.item_cell[t] == q {
+                                    f(&self.items[t..t + 1], &self.item_pos[t..t + 1]);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Call `f(k)` for every member `k` in the cells around `p`: a superset of the members
+    /// within the cutoff of `p`, each once, in an order that depends on positions only.
+    #[inline]
+    pub fn for_each_near(&self, p: Vec3, mut f: impl FnMut(usize)) {
+        match self.layout {
+            Layout::Empty => {}
+            Layout::Dense => {
+                let mut runs = [(0u32, 0u32); 25];
+                let n = self.dense_runs(p, &mut runs).unwrap_or(0);
+                for &(lo, hi) in &runs[..n] {
+                    for &k in &self.items[lo as usize..hi as usize] {
+                        f(k as usize);
+                    }
+                }
+            }
+            Layout::Hashed => {
+                let c = self.hashed_cell(p);
+                for dz in -1i64..=1 {
+                    for dy in -1i64..=1 {
+                        for dx in -1i64..=1 {
+                            let q = [
+                                c[0].wrapping_add(dx),
+                                c[1].wrapping_add(dy),
+                                c[2].wrapping_add(dz),
+                            ];
+                            let b = hash(q, self.mask);
+                            let (lo, hi) = (self.start[b] as usize, self.start[b + 1] as usize);
+                            for t in lo..hi {
+                                if self.item_cell[t] == q {
+                                    f(self.items[t] as usize);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Is the current build dense (for tests and profiles)?
+    pub fn is_dense(&self) -> bool {
+        self.layout == Layout::Dense
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::forces::{dot, sub};
+
+    fn scatter(n: usize, seed: u64, scale: f64) -> Vec<Vec3> {
+        let mut s = seed;
+        let mut r = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..n)
+            .map(|_| [r() * scale - scale / 2.0, r() * scale - scale / 2.0, r() * 4.0])
+            .collect()
+    }
+
+    fn pairs(g: &CellGrid, pos: &[Vec3], members: &[u32], rc: f64) -> Vec<(usize, usize)> {
+        let mut v = vec![];
+        for i in 0..pos.len() {
+            if g.out_of_reach(pos[i], rc) {
+                continue;
+            }
+            g.for_each_near(pos[i], |k| {
+                let d = sub(pos[k], pos[i]);
+                if k != i && dot(d, d) < rc * rc {
+                    v.push((i, k));
+                }
+            });
+        }
+        let _ = members;
+        v.sort();
+        v
+    }
+
+    fn brute(pos: &[Vec3], members: &[u32], rc: f64) -> Vec<(usize, usize)> {
+        let mut v = vec![];
+        for i in 0..pos.len() {
+            for &k in members {
+                let k = k as usize;
+                let d = sub(pos[k], pos[i]);
+                if k != i && dot(d, d) < rc * rc {
+                    v.push((i, k));
+                }
+            }
+        }
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn dense_and_hashed_layouts_find_exactly_the_brute_force_pairs() {
+        for (scale, far) in [(20.0, false), (20.0, true)] {
+            let mut pos = scatter(500, 7, scale);
+            if far {
+                pos.push([1e9, -1e9, 3.0]); // one outlier forces the hashed layout
+                pos.push([1e9 + 1.0, -1e9, 3.0]);
+            }
+            // members: every other atom; queries from all atoms
+            let members: Vec<u32> = (0..pos.len() as u32)
+                .filter(|i| i % 2 == 0 || *i as usize >= 500)
+                .collect();
+            for rc in [2.0, 2.3, 3.1] {
+                let mut g = CellGrid::default();
+                g.build(&pos, &members, rc);
+                assert_eq!(g.is_dense(), !far);
+                assert_eq!(pairs(&g, &pos, &members, rc), brute(&pos, &members, rc));
+            }
+        }
+    }
+}

@@ -1,0 +1,299 @@
+//! The collision neighbour list (a Verlet list with a skin): for every atom that may feel a
+//! collision impulse, the atoms it may collide with that were closer than `2 + skin` at the last
+//! build, sorted by index. While no atom has moved more than `skin / 2` since the build, every pair
+//! closer than 2 is in the list (two atoms close in by at most `skin` together), so a round only
+//! evaluates the listed pairs, with the force law's own `|d| < 2` test. The list is rebuilt when an
+//! atom has moved farther, or its positions were set from outside.
+//!
+//! Built from one [`CellGrid`] per component (cells of size `2 + skin`); an atom queries only the
+//! grids of components it may collide with, and only if it is within reach of their bounding box.
+//! Held atoms get no list: their impulse is cancelled anyway. Lists are stored per block of
+//! [`CHUNK`] atoms, so that a parallel build writes each block's list on its own and a round reads
+//! it back block by block; a list's content depends on positions only, never on threads.
+
+use rayon::prelude::*;
+
+use crate::cells::CellGrid;
+use crate::forces::{dot, sub, Vec3, CONTACT};
+use crate::model::Model;
+
+/// Atoms per block, for rounds and list builds alike. Fixed, so that nothing depends on threads.
+pub const CHUNK: usize = 512;
+
+/// The default skin (atom radii): measured on the benchmark workloads (docs/performance.md).
+pub const DEFAULT_SKIN: f64 = 0.4;
+
+/// The list of one block of atoms: atom `base + o`'s partners are
+/// `partner[start[o]..start[o + 1]]`, ascending.
+#[derive(Debug, Clone, Default)]
+pub struct BlockList {
+    pub(crate) start: Vec<u32>,
+    pub(crate) partner: Vec<u32>,
+}
+
+/// The Verlet list of a model and what it needs to rebuild itself.
+#[derive(Debug, Clone)]
+pub struct Neighbours {
+    skin: f64,
+    valid: bool,
+    /// Does any atom need a list at all?
+    any: bool,
+    /// `(n_atoms, 3)`: positions at the last build.
+    pub(crate) ref_pos: Vec<Vec3>,
+    /// Per component: its atoms (ascending), whether some listed atom may collide with it, and
+    /// its grid.
+    members: Vec<Vec<u32>>,
+    used: Vec<bool>,
+    grids: Vec<CellGrid>,
+    /// Per component: is its grid current for every later build (all its atoms held and at rest
+    /// when it was built, so they cannot move until the state is set from outside)?
+    frozen: Vec<bool>,
+    /// Per component `g`: the components its atoms may collide with (`g` itself if it has a
+    /// self-collision rule).
+    targets: Vec<Vec<usize>>,
+    /// `(ceil(n_atoms / CHUNK),)`: the lists, block by block.
+    pub(crate) blocks: Vec<BlockList>,
+    /// Builds since the world was made.
+    pub rebuilds: u64,
+}
+
+/// Does atom `i` get a list: it may collide and is not held.
+#[inline(always)]
+pub(crate) fn listed(m: &Model, i: usize) -> bool {
+    m.collides[i] && !m.held[i]
+}
+
+impl Neighbours {
+    /// An empty (invalid) list for `m` with the given skin.
+    pub fn new(m: &Model, skin: f64) -> Neighbours {
+        let n = m.n_atoms();
+        let g = m.n_groups;
+        let mut members = vec![vec![]; g];
+        for i in 0..n {
+            members[m.group[i] as usize].push(i as u32);
+        }
+        let targets: Vec<Vec<usize>> = (0..g)
+            .map(|a| {
+                (0..g)
+                    .filter(|&b| {
+                        if a == b {
+                            m.self_gap[a] > 0
+                        } else {
+                            m.allow[a * g + b] && !members[b].is_empty()
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut used = vec![false; g];
+        let mut any = false;
+        for i in 0..n {
+            if listed(m, i) {
+                any = true;
+                for &h in &targets[m.group[i] as usize] {
+                    used[h] = true;
+                }
+            }
+        }
+        Neighbours {
+            skin,
+            valid: false,
+            any,
+            ref_pos: if any { vec![[0.0; 3]; n] } else { vec![] },
+            members,
+            used,
+            grids: vec![CellGrid::default(); g],
+            frozen: vec![false; g],
+            targets,
+            blocks: vec![BlockList::default(); n.div_ceil(CHUNK)],
+            rebuilds: 0,
+        }
+    }
+
+    /// The skin, in atom radii.
+    pub fn skin(&self) -> f64 {
+        self.skin
+    }
+
+    /// Change the skin; the list is rebuilt before the next round.
+    pub fn set_skin(&mut self, skin: f64) {
+        assert!(skin.is_finite() && skin >= 0.0, "skin must be finite and >= 0");
+        self.skin = skin;
+        self.invalidate();
+    }
+
+    /// Does any atom of the model have a list (some collision can act)?
+    pub fn any(&self) -> bool {
+        self.any
+    }
+
+    /// Forget the list and every grid (state set from outside): rebuilt before the next round.
+    pub fn invalidate(&mut self) {
+        self.valid = false;
+        self.frozen.iter_mut().for_each(|f| *f = false);
+    }
+
+    /// Must the list be rebuilt before a round at positions whose largest squared displacement
+    /// since the build is `max_disp2`?
+    #[inline]
+    pub fn stale(&self, max_disp2: f64) -> bool {
+        // 0.999: a margin far above rounding, so that a pair can never reach contact unlisted.
+        let half = 0.5 * self.skin;
+        !self.valid || max_disp2 >= 0.999 * half * half
+    }
+
+    /// The list's cutoff, `2 + skin`.
+    pub fn cutoff(&self) -> f64 {
+        CONTACT + self.skin
+    }
+
+    /// Rebuild at `pos` (velocities `vel`), on `pool` if given (the blocks in parallel) or on this thread, with the
+    /// AVX2 build if `simd` (the CPU must have it).
+    pub fn rebuild(
+        &mut self,
+        m: &Model,
+        pos: &[Vec3],
+        vel: &[Vec3],
+        pool: Option<&rayon::ThreadPool>,
+        simd: bool,
+    ) {
+        let rc = self.cutoff();
+        for h in 0..self.grids.len() {
+            if self.used[h] && !self.frozen[h] {
+                self.grids[h].build(pos, &self.members[h], rc);
+                // Held atoms keep their velocity, so held atoms at rest stay where they are until
+                // positions or velocities are set from outside (which calls `invalidate`).
+                self.frozen[h] = self.members[h]
+                    .iter()
+                    .all(|&i| m.held[i as usize] && vel[i as usize] == [0.0; 3]);
+            }
+        }
+        self.ref_pos.copy_from_slice(pos);
+        let (grids, targets) = (&self.grids, &self.targets);
+        let fill = |c: usize, list: &mut BlockList| fill_block(m, pos, grids, targets, rc, c, list, simd);
+        match pool {
+            None => self.blocks.iter_mut().enumerate().for_each(|(c, l)| fill(c, l)),
+            Some(p) => p.install(|| {
+                self.blocks
+                    .par_iter_mut()
+                    .enumerate()
+                    .for_each(|(c, l)| fill(c, l))
+            }),
+        }
+        self.valid = true;
+        self.rebuilds += 1;
+    }
+
+    /// The listed partners of atom `i` (for tests).
+    pub fn partners(&self, i: usize) -> &[u32] {
+        let l = &self.blocks[i / CHUNK];
+        let o = i % CHUNK;
+        if l.start.is_empty() {
+            return &[];
+        }
+        &l.partner[l.start[o] as usize..l.start[o + 1] as usize]
+    }
+}
+
+/// Append to `out` the members `k` of `atoms`/`at` closer than `sqrt(rc2)` to `p` that pass
+/// `keep(k)`, without a branch per candidate.
+#[inline(always)]
+fn gather_run(out: &mut Vec<u32>, p: Vec3, rc2: f64, atoms: &[u32], at: &[Vec3], keep: impl Fn(u32) -> bool) {
+    out.reserve(atoms.len());
+    let mut len = out.len();
+    let dst = out.as_mut_ptr();
+    for (&k, &q) in atoms.iter().zip(at) {
+        let d = sub(q, p);
+        let ok = (dot(d, d) < rc2) & keep(k);
+        // SAFETY: capacity for `atoms.len()` more entries was reserved above, and `len` grows by
+        // at most one per candidate.
+        unsafe { *dst.add(len) = k };
+        len += ok as usize;
+    }
+    // SAFETY: the first `len` entries are initialised (the old ones, and the ones written above).
+    unsafe { out.set_len(len) };
+}
+
+#[inline(always)]
+fn fill_block_body(
+    m: &Model,
+    pos: &[Vec3],
+    grids: &[CellGrid],
+    targets: &[Vec<usize>],
+    rc: f64,
+    c: usize,
+    list: &mut BlockList,
+) {
+    let rc2 = rc * rc;
+    let base = c * CHUNK;
+    let end = (base + CHUNK).min(pos.len());
+    list.start.clear();
+    list.partner.clear();
+    list.start.push(0);
+    let mut runs = [(0u32, 0u32); 25];
+    for i in base..end {
+        if listed(m, i) {
+            let from = list.partner.len();
+            let p = pos[i];
+            let gi = m.group[i] as usize;
+            for &h in &targets[gi] {
+                let grid = &grids[h];
+                if grid.out_of_reach(p, rc) {
+                    continue;
+                }
+                // Within a component with a gap rule above 1, the rule decides; otherwise every
+                // member other than `i` may collide with `i`.
+                let gap_rule = h == gi && m.self_gap[gi] > 1;
+                let keep = |k: u32| k as usize != i && (!gap_rule || m.may_collide(i, k as usize));
+                match grid.dense_runs(p, &mut runs) {
+                    Some(n) => {
+                        let (atoms, at) = grid.items();
+                        for &(lo, hi) in &runs[..n] {
+                            let (lo, hi) = (lo as usize, hi as usize);
+                            gather_run(&mut list.partner, p, rc2, &atoms[lo..hi], &at[lo..hi], keep);
+                        }
+                    }
+                    None => grid.for_each_run(p, |atoms, at| {
+                        gather_run(&mut list.partner, p, rc2, atoms, at, keep)
+                    }),
+                }
+            }
+            list.partner[from..].sort_unstable();
+        }
+        list.start.push(list.partner.len() as u32);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn fill_block_avx2(
+    m: &Model,
+    pos: &[Vec3],
+    grids: &[CellGrid],
+    targets: &[Vec<usize>],
+    rc: f64,
+    c: usize,
+    list: &mut BlockList,
+) {
+    fill_block_body(m, pos, grids, targets, rc, c, list)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn fill_block(
+    m: &Model,
+    pos: &[Vec3],
+    grids: &[CellGrid],
+    targets: &[Vec<usize>],
+    rc: f64,
+    c: usize,
+    list: &mut BlockList,
+    simd: bool,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if simd {
+        // SAFETY: `simd` is only set where the CPU reports AVX2.
+        return unsafe { fill_block_avx2(m, pos, grids, targets, rc, c, list) };
+    }
+    let _ = simd;
+    fill_block_body(m, pos, grids, targets, rc, c, list)
+}

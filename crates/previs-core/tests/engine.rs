@@ -1,0 +1,249 @@
+//! The fast round against a brute-force one written here from MODEL.md: O(n^2) collision search,
+//! the same sums in the same order. The engine's results must be bit-identical to it for every
+//! skin, thread count, SIMD choice and with profiling on, and its neighbour lists must hold exactly
+//! the pairs a brute-force search finds.
+
+use previs_core::{Model, ModelSpec, Neighbours, Vec3, World};
+
+fn rng(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// A busy model: a loose cloud in two components (one with a gap rule), bonds within each, a
+/// held floor component at rest, damping, gravity, velocities that make the list rebuild often.
+fn busy_model() -> Model {
+    let mut r = rng(7);
+    let mut pos = vec![];
+    let mut vel = vec![];
+    let mut groups = vec![];
+    for i in 0..300 {
+        pos.push([r() * 14.0, r() * 14.0, r() * 6.0 + 1.0]);
+        vel.push([r() * 0.6 - 0.3, r() * 0.6 - 0.3, r() * 0.6 - 0.3]);
+        groups.push(if i < 150 { 0 } else { 1 });
+    }
+    for y in 0..8 {
+        for x in 0..8 {
+            pos.push([2.0 * x as f64, 2.0 * y as f64, -1.0]);
+            vel.push([0.0; 3]);
+            groups.push(2);
+        }
+    }
+    let n = pos.len();
+    let mut bonds = vec![];
+    for i in 0..300usize {
+        for k in i + 1..300 {
+            let same = (i < 150) == (k < 150);
+            let d: f64 = (0..3).map(|a| (pos[k][a] - pos[i][a]).powi(2)).sum();
+            if same && d < 2.5 * 2.5 && r() < 0.5 {
+                bonds.push([i as i64, k as i64]);
+            }
+        }
+    }
+    let held = (0..n).map(|i| i >= 300).collect();
+    let damping = (0..n).map(|i| if i % 3 == 0 { 0.02 } else { 0.0 }).collect();
+    let gravity = (0..n)
+        .map(|i| if i < 300 { [0.0, 0.0, -0.003] } else { [0.0; 3] })
+        .collect();
+    let spec = ModelSpec {
+        positions: pos,
+        velocities: vel,
+        tau: 0.05,
+        bonds,
+        groups,
+        collide: vec![[0, 0], [0, 1], [0, 2], [1, 2]],
+        self_collide: vec![(1, 3)],
+        damping,
+        gravity,
+        held,
+        ..Default::default()
+    };
+    Model::new(&spec).unwrap()
+}
+
+fn sub(a: Vec3, b: Vec3) -> Vec3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// One round by brute force, in the engine's documented summation order.
+fn brute_round(m: &Model, pos: &[Vec3], vel: &[Vec3]) -> (Vec<Vec3>, Vec<Vec3>) {
+    let n = pos.len();
+    let mut partners: Vec<Vec<(usize, f64)>> = vec![vec![]; n];
+    for (&[i, k], &r) in m.bonds().iter().zip(m.desired()) {
+        partners[i as usize].push((k as usize, r * r));
+        partners[k as usize].push((i as usize, r * r));
+    }
+    let (mut pn, mut vn) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
+    for i in 0..n {
+        let v = if m.held()[i] {
+            vel[i]
+        } else {
+            let g = m.gravity()[i];
+            let damp = m.damping()[i];
+            let mut j = g;
+            if damp != 0.0 {
+                j = [
+                    j[0] - damp * vel[i][0],
+                    j[1] - damp * vel[i][1],
+                    j[2] - damp * vel[i][2],
+                ];
+            }
+            let mut p = partners[i].clone();
+            p.sort_by_key(|e| e.0);
+            let (mut ax, mut ay, mut az) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
+            let full = p.len() / 4 * 4;
+            for (b, &(k, r2)) in p.iter().enumerate() {
+                let l = if b < full { b % 4 } else { b - full };
+                let d = sub(pos[k], pos[i]);
+                let f = 1.0 - r2 / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+                ax[l] += f * d[0];
+                ay[l] += f * d[1];
+                az[l] += f * d[2];
+            }
+            let s = |a: [f64; 4]| (a[0] + a[1]) + (a[2] + a[3]);
+            j = [j[0] + s(ax), j[1] + s(ay), j[2] + s(az)];
+            let mut c = [0.0; 3];
+            for k in 0..n {
+                if k != i && m.may_collide(i, k) {
+                    let d = sub(pos[k], pos[i]);
+                    let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    if s2 < 4.0 {
+                        let f = 1.0 - 4.0 / s2;
+                        c = [c[0] + f * d[0], c[1] + f * d[1], c[2] + f * d[2]];
+                    }
+                }
+            }
+            j = [j[0] + c[0], j[1] + c[1], j[2] + c[2]];
+            [vel[i][0] + j[0], vel[i][1] + j[1], vel[i][2] + j[2]]
+        };
+        vn[i] = v;
+        pn[i] = [
+            pos[i][0] + m.tau() * v[0],
+            pos[i][1] + m.tau() * v[1],
+            pos[i][2] + m.tau() * v[2],
+        ];
+    }
+    (pn, vn)
+}
+
+fn brute_run(m: &Model, rounds: usize) -> Vec<Vec3> {
+    let (mut p, mut v) = (m.initial_positions().to_vec(), m.initial_velocities().to_vec());
+    for _ in 0..rounds {
+        (p, v) = brute_round(m, &p, &v);
+    }
+    p
+}
+
+/// Equal as numbers (a sum may end in -0.0 on one side and +0.0 on the other).
+fn assert_same(a: &[Vec3], b: &[Vec3], what: &str) {
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!(x == y, "{what}: atom {i} differs: {x:?} vs {y:?}");
+    }
+}
+
+const ROUNDS: usize = 60;
+
+#[test]
+fn rounds_equal_brute_force_bit_for_bit_for_any_skin_threads_simd_profiling() {
+    let m = busy_model();
+    let want = brute_run(&m, ROUNDS);
+    let moved = want
+        .iter()
+        .zip(m.initial_positions())
+        .map(|(a, b)| sub(*a, *b).iter().map(|x| x * x).sum::<f64>())
+        .fold(0.0, f64::max);
+    assert!(
+        moved > 1.0,
+        "the test model should move (max displacement^2 {moved})"
+    );
+    for skin in [0.0, 0.05, 0.4, 1.5] {
+        for threads in [1, 2, 8] {
+            for simd in [true, false] {
+                for profiling in [false, true] {
+                    let mut w = World::new(m.clone(), Some(threads));
+                    w.set_skin(skin);
+                    w.set_simd(simd);
+                    w.set_profiling(profiling);
+                    w.step(ROUNDS as u64).unwrap();
+                    let what = format!("skin {skin} threads {threads} simd {simd} profiling {profiling}");
+                    assert_same(w.positions(), &want, &what);
+                    if skin == 0.05 && profiling {
+                        assert!(
+                            w.profile().rebuilds > 2,
+                            "{what}: rebuilt {}",
+                            w.profile().rebuilds
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn neighbour_lists_hold_exactly_the_brute_force_pairs() {
+    let m = busy_model();
+    let mut w = World::new(m.clone(), Some(1));
+    w.step(20).unwrap();
+    let (pos, vel) = (w.positions().to_vec(), w.velocities().to_vec());
+    for skin in [0.0, 0.3, 1.0] {
+        for threads in [None, Some(2)] {
+            let pool = threads.map(|t| rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap());
+            let mut nb = Neighbours::new(&m, skin);
+            nb.rebuild(&m, &pos, &vel, pool.as_ref(), true);
+            let rc2 = (2.0 + skin) * (2.0 + skin);
+            for i in 0..m.n_atoms() {
+                let want: Vec<u32> = if m.held()[i] {
+                    vec![]
+                } else {
+                    (0..m.n_atoms())
+                        .filter(|&k| {
+                            let d = sub(pos[k], pos[i]);
+                            k != i && m.may_collide(i, k) && d.iter().map(|x| x * x).sum::<f64>() < rc2
+                        })
+                        .map(|k| k as u32)
+                        .collect()
+                };
+                assert_eq!(nb.partners(i), &want[..], "atom {i}, skin {skin}");
+            }
+        }
+    }
+}
+
+#[test]
+fn setting_the_state_rebuilds_the_lists_and_frozen_grids() {
+    // A held, resting floor (a frozen grid) and one falling atom; then the floor is moved up
+    // under the atom from outside: the collision must be found at once.
+    let mut pos: Vec<Vec3> = (0..25)
+        .map(|i| [(i % 5) as f64 * 2.0, (i / 5) as f64 * 2.0, 0.0])
+        .collect();
+    pos.push([4.0, 4.0, 6.0]);
+    let n = pos.len();
+    let spec = ModelSpec {
+        positions: pos.clone(),
+        tau: 0.05,
+        groups: (0..n).map(|i| if i < 25 { 0 } else { 1 }).collect(),
+        collide: vec![[0, 1]],
+        held: (0..n).map(|i| i < 25).collect(),
+        ..Default::default()
+    };
+    let m = Model::new(&spec).unwrap();
+    let mut w = World::new(m.clone(), Some(1));
+    w.step(3).unwrap();
+    let mut lifted = w.positions().to_vec();
+    for p in lifted.iter_mut().take(25) {
+        p[2] = 4.5;
+    }
+    w.set_positions(&lifted);
+    w.step(1).unwrap();
+    // The atom at z = 6 is now 1.5 above a floor atom: it must have been pushed up.
+    assert!(
+        w.velocities()[25][2] > 0.0,
+        "no collision found after set_positions"
+    );
+}
