@@ -133,7 +133,7 @@ impl World {
             max_disp2: 0.0,
             pool,
             threads,
-            simd: simd_available(),
+            simd: simd_available() && 3 * n <= i32::MAX as usize,
             profiling: false,
             profile: Profile::default(),
             jbuf: vec![],
@@ -196,7 +196,7 @@ impl World {
     /// Use the AVX2 build of the round where the CPU has it (the default), or the portable one.
     /// Both give bit-identical results (no fused multiply-adds either way).
     pub fn set_simd(&mut self, on: bool) {
-        self.simd = on && simd_available();
+        self.simd = on && simd_available() && 3 * self.model.n_atoms() <= i32::MAX as usize;
     }
     /// The collision neighbour list (for tests and diagnostics).
     pub fn neighbours(&self) -> &Neighbours {
@@ -276,6 +276,7 @@ impl World {
         let out = if self.profiling {
             profiled_round(
                 &inp,
+                self.simd,
                 self.pool.as_ref(),
                 &mut self.jbuf,
                 &mut self.pos_next,
@@ -485,6 +486,55 @@ fn bond_sum(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) -> Vec3 {
     acc.total()
 }
 
+/// [`bond_sum`] with explicit AVX2: the same four lanes, the same operations in the same order
+/// (no fused multiply-add), so bit-identical results; partners' coordinates are gathered.
+/// Needs `3 * pos.len() <= i32::MAX` (the gather's offsets).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) -> Vec3 {
+    use std::arch::x86_64::*;
+    debug_assert!(3 * pos.len() <= i32::MAX as usize && partners.len() == r2.len());
+    let base = pos.as_ptr() as *const f64;
+    let (cx, cy, cz) = (
+        _mm256_set1_pd(ci[0]),
+        _mm256_set1_pd(ci[1]),
+        _mm256_set1_pd(ci[2]),
+    );
+    let one = _mm256_set1_pd(1.0);
+    let (mut ax, mut ay, mut az) = (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
+    let full = partners.len() / 4 * 4;
+    let mut b = 0;
+    while b < full {
+        // SAFETY: `b + 4 <= partners.len() == r2.len()`; partners index rows of `pos` (see
+        // `delta`), and `3 k + 2 < 3 pos.len()` fits the i32 offsets.
+        let k = _mm_loadu_si128(partners.as_ptr().add(b) as *const __m128i);
+        let k3 = _mm_add_epi32(_mm_add_epi32(k, k), k);
+        let x = _mm256_i32gather_pd::<8>(base, k3);
+        let y = _mm256_i32gather_pd::<8>(base.add(1), k3);
+        let z = _mm256_i32gather_pd::<8>(base.add(2), k3);
+        let (dx, dy, dz) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy), _mm256_sub_pd(z, cz));
+        let s2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+            _mm256_mul_pd(dz, dz),
+        );
+        let f = _mm256_sub_pd(one, _mm256_div_pd(_mm256_loadu_pd(r2.as_ptr().add(b)), s2));
+        ax = _mm256_add_pd(ax, _mm256_mul_pd(f, dx));
+        ay = _mm256_add_pd(ay, _mm256_mul_pd(f, dy));
+        az = _mm256_add_pd(az, _mm256_mul_pd(f, dz));
+        b += 4;
+    }
+    let mut acc = Lanes::new();
+    _mm256_storeu_pd(acc.x.as_mut_ptr(), ax);
+    _mm256_storeu_pd(acc.y.as_mut_ptr(), ay);
+    _mm256_storeu_pd(acc.z.as_mut_ptr(), az);
+    for (l, (&k, &r)) in partners[full..].iter().zip(&r2[full..]).enumerate() {
+        let d = delta(pos, k, ci);
+        let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        acc.add(l, 1.0 - r / s2, d);
+    }
+    acc.total()
+}
+
 /// Sum of the collision forces `d min(0, 1 - 4 / |d|^2)` on atom `i` over its listed partners,
 /// one running sum in the list's (ascending) order. A listed pair at `|d| >= 2` adds exactly zero,
 /// so the sum equals the sum over the pairs in contact, in index order, whatever else the list
@@ -537,9 +587,22 @@ fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut BlockOut) -
     (p, v)
 }
 
+/// The bond sum of atom `i`: the AVX2 kernel if `SIMD` (the caller checked the CPU and the size).
+#[inline(always)]
+fn bonds_impulse<const SIMD: bool>(m: &Model, pos: &[Vec3], i: usize) -> Vec3 {
+    let (bp, br) = bonds_of(m, i);
+    #[cfg(target_arch = "x86_64")]
+    if SIMD {
+        // SAFETY: only instantiated with `SIMD` from the AVX2 builds, which the dispatch in
+        // `fused_block` enters only where the CPU has AVX2 and `3 n_atoms` fits an i32.
+        return unsafe { bond_sum_avx2(pos[i], pos, bp, br) };
+    }
+    bond_sum(pos[i], pos, bp, br)
+}
+
 /// One block of a round, all phases fused.
 #[inline(always)]
-fn block_body(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
+fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
     let m = inp.m;
     let mut out = BlockOut::default();
     let base = c * CHUNK;
@@ -549,8 +612,7 @@ fn block_body(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> 
             None
         } else {
             let ci = inp.pos[i];
-            let (bp, br) = bonds_of(m, i);
-            let mut j = add(base_impulse(inp, i), bond_sum(ci, inp.pos, bp, br));
+            let mut j = add(base_impulse(inp, i), bonds_impulse::<SIMD>(m, inp.pos, i));
             let list = list_of(inp.blocks, c, o);
             if !list.is_empty() {
                 j = add(j, collision_sum(ci, inp.pos, list).0);
@@ -567,7 +629,7 @@ fn block_body(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn block_body_avx2(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
-    block_body(inp, c, pn, vn)
+    block_body::<true>(inp, c, pn, vn)
 }
 
 fn fused_block(inp: &RoundIn<'_>, simd: bool, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
@@ -577,13 +639,14 @@ fn fused_block(inp: &RoundIn<'_>, simd: bool, c: usize, pn: &mut [Vec3], vn: &mu
         return unsafe { block_body_avx2(inp, c, pn, vn) };
     }
     let _ = simd;
-    block_body(inp, c, pn, vn)
+    block_body::<false>(inp, c, pn, vn)
 }
 
 /// One round as four timed passes through `jbuf`: the same sums as [`block_body`] in the same
 /// order, so the same results.
 fn profiled_round(
     inp: &RoundIn<'_>,
+    simd: bool,
     pool: Option<&rayon::ThreadPool>,
     jbuf: &mut [Vec3],
     pos_next: &mut [Vec3],
@@ -598,7 +661,16 @@ fn profiled_round(
             let i = c * CHUNK + o;
             if !m.held[i] {
                 let (bp, br) = bonds_of(m, i);
-                jb[o] = add(base_impulse(inp, i), bond_sum(inp.pos[i], inp.pos, bp, br));
+                #[cfg(target_arch = "x86_64")]
+                let sum = if simd {
+                    // SAFETY: `simd` is only set where the CPU has AVX2 and `3 n_atoms` fits an i32.
+                    unsafe { bond_sum_avx2(inp.pos[i], inp.pos, bp, br) }
+                } else {
+                    bond_sum(inp.pos[i], inp.pos, bp, br)
+                };
+                #[cfg(not(target_arch = "x86_64"))]
+                let sum = bond_sum(inp.pos[i], inp.pos, bp, br);
+                jb[o] = add(base_impulse(inp, i), sum);
                 out.bond_terms += bp.len() as u64;
             }
         }
