@@ -5,7 +5,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.deps-installed
 
-.PHONY: demo test build setup lint rust-test py-test clean
+.PHONY: demo test build setup lint rust-test py-test bench clean
 
 # The main job: build, then simulate a shipped scene and show it.
 demo: build
@@ -36,6 +36,11 @@ rust-test:
 
 py-test: build
 	$(VENV)/bin/pytest -q
+
+# The workloads of BENCHMARKS.md; the peers' folder from PREVIS_PEERS_DIR (default ../shared/peers).
+# BENCH_ARGS, e.g. "--peers --workloads paper --json out.json".
+bench: build
+	$(PY) bench/run.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) target

@@ -221,12 +221,12 @@ def check_for(name: str) -> str:
 # ----------------------------------------------------------------------------------------- peers
 
 
-def run_peer(pdir: str, peer: str, name: str, atoms: int, reps: int, timeout: int) -> dict:
+def run_peer(pdir: str, peer: str, name: str, atoms: int, reps: int, timeout: int, budget: float) -> dict:
     venv, script, env2, env1 = PEERS[peer]
     py = os.path.join(pdir, venv, "bin", "python")
     if not os.path.exists(py):
         return {"peer": peer, "error": f"no {venv} in the peers' folder (run its setup.sh)"}
-    env = dict(os.environ)
+    env = dict(os.environ, PEER_BUDGET_S=str(budget))
     env.update({k: v.format(peers=pdir) for k, v in env2.items()})
     if atoms < SMALL:
         env.update(env1)
@@ -322,7 +322,8 @@ def table(rows: list[dict], peer_names: list[str]) -> str:
             if not pr or "error" in pr:
                 cells += ["err" if pr else "-", "-"]
             else:
-                cells += [fmt_s(pr["median_s"]), f"{pr['median_s'] / s:.2f}"]
+                star = "*" if pr.get("rounds_timed", r["rounds"]) < r["rounds"] else ""
+                cells += [fmt_s(pr["median_s"]) + star, f"{pr['median_s'] / s:.2f}"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -336,6 +337,13 @@ def main() -> None:
     ap.add_argument("--peer-list", default="numba,taichi,lammps")
     ap.add_argument("--peer-reps", type=int, default=2)
     ap.add_argument("--peer-timeout", type=int, default=600)
+    ap.add_argument(
+        "--peer-budget",
+        type=float,
+        default=90.0,
+        help="seconds for one timed peer run; past it the peer times fewer rounds and scales them "
+        "to the full count (their harness's rule)",
+    )
     ap.add_argument("--peers-dir", default=None)
     ap.add_argument("--json", default=None, help="write every record here")
     ap.add_argument("--md", default=None, help="write the table (markdown) here")
@@ -374,7 +382,7 @@ def main() -> None:
                 r["peers"] = {}
                 for p in peer_names:
                     r["peers"][p] = run_peer(
-                        args.pdir, p, name, r["atoms"], args.peer_reps, args.peer_timeout
+                        args.pdir, p, name, r["atoms"], args.peer_reps, args.peer_timeout, args.peer_budget
                     )
             rows.append(r)
             msg = r.get("error", "")[-300:] or (

@@ -21,7 +21,7 @@ use crate::model::Model;
 pub const CHUNK: usize = 512;
 
 /// The default skin (atom radii): measured on the benchmark workloads (docs/performance.md).
-pub const DEFAULT_SKIN: f64 = 0.4;
+pub const DEFAULT_SKIN: f64 = 0.6;
 
 /// The list of one block of atoms: atom `base + o`'s partners are
 /// `partner[start[o]..start[o + 1]]`, ascending.

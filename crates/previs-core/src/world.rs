@@ -21,6 +21,7 @@
 //! (neighbour search, bonds, collisions, integration) through a per-atom impulse buffer; the same
 //! sums in the same order, so the same results, at the cost of the extra passes.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -66,7 +67,8 @@ pub struct Profile {
 /// The state of a model and its round counter.
 #[derive(Debug)]
 pub struct World {
-    model: Model,
+    /// Shared with whoever built the world (the bindings keep one copy of a large model, not two).
+    model: Arc<Model>,
     /// `(n_atoms, 3)`: state of round `round`.
     pos: Vec<Vec3>,
     vel: Vec<Vec3>,
@@ -113,6 +115,11 @@ pub(crate) fn simd_available() -> bool {
 impl World {
     /// A world at round 0 of `model`, running on `threads` threads (`None`: [`default_threads`]).
     pub fn new(model: Model, threads: Option<usize>) -> World {
+        World::with_shared(Arc::new(model), threads)
+    }
+
+    /// As [`World::new`], sharing `model` rather than taking it.
+    pub fn with_shared(model: Arc<Model>, threads: Option<usize>) -> World {
         let n = model.n_atoms();
         let threads = threads.unwrap_or_else(|| default_threads(n)).max(1);
         let pool = (threads > 1).then(|| {
@@ -225,7 +232,7 @@ impl World {
         bonds: &[[i64; 2]],
         desired: Option<&[f64]>,
     ) -> Result<(), crate::ModelError> {
-        self.model = self.model.with_bonds(bonds, desired, &self.pos)?;
+        self.model = Arc::new(self.model.with_bonds(bonds, desired, &self.pos)?);
         Ok(())
     }
 

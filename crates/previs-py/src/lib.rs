@@ -2,6 +2,7 @@
 //! mapping of core errors onto `previs.errors`; the user-facing API, with its documentation and
 //! input checking, is the Python package `previs`.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use numpy::ndarray::Array2;
@@ -77,7 +78,7 @@ fn pairs_array<'py>(py: Python<'py>, v: &[[u32; 2]]) -> Bound<'py, PyArray2<i64>
 /// The validated, immutable model (see `previs.Model`).
 #[pyclass(name = "Model", module = "previs._core", frozen)]
 struct PyModel {
-    inner: Model,
+    inner: Arc<Model>,
 }
 
 #[pymethods]
@@ -122,7 +123,9 @@ impl PyModel {
             py.detach(|| inner.check_stability())
                 .map_err(|e| model_err(py, e))?;
         }
-        Ok(PyModel { inner })
+        Ok(PyModel {
+            inner: Arc::new(inner),
+        })
     }
 
     #[getter]
@@ -236,7 +239,7 @@ impl PyWorld {
     #[pyo3(signature = (model, threads=None))]
     fn new(model: &Bound<'_, PyModel>, threads: Option<usize>) -> Self {
         PyWorld {
-            inner: World::new(model.get().inner.clone(), threads),
+            inner: World::with_shared(model.get().inner.clone(), threads),
         }
     }
 
