@@ -185,6 +185,18 @@ fn rounds_equal_brute_force_bit_for_bit_for_any_skin_threads_simd_profiling() {
     }
 }
 
+/// The lists' AVX2 build may only run where the CPU has it.
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 #[test]
 fn neighbour_lists_hold_exactly_the_brute_force_pairs() {
     let m = busy_model();
@@ -192,10 +204,11 @@ fn neighbour_lists_hold_exactly_the_brute_force_pairs() {
     w.step(20).unwrap();
     let (pos, vel) = (w.positions().to_vec(), w.velocities().to_vec());
     for skin in [0.0, 0.3, 1.0] {
-        for threads in [None, Some(2)] {
+        for (threads, simd) in [(None, true), (Some(2), true), (None, false)] {
             let pool = threads.map(|t| rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap());
             let mut nb = Neighbours::new(&m, skin);
-            nb.rebuild(&m, &pos, &vel, pool.as_ref(), true);
+            let simd = simd && has_avx2();
+            nb.rebuild(&m, &pos, &vel, pool.as_ref(), simd);
             let rc2 = (2.0 + skin) * (2.0 + skin);
             for i in 0..m.n_atoms() {
                 let want: Vec<u32> = if m.held()[i] {
