@@ -328,6 +328,21 @@ def table(rows: list[dict], peer_names: list[str]) -> str:
     return "\n".join(lines)
 
 
+def scaling(rows: list[dict]) -> dict:
+    """Fitted exponent a of seconds per round ~ N^a per family (fluid, block), over the sizes run."""
+    out = {}
+    for fam in ("fluid", "block"):
+        pts = [
+            (r["atoms"], r["median_s"] / r["rounds"])
+            for r in rows
+            if "error" not in r and r["workload"].startswith(fam + "-")
+        ]
+        if len({n for n, _ in pts}) >= 2:
+            x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+            out[fam] = float(np.polyfit(x, y, 1)[0])
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--workloads", default="all", help="comma list, 'all', 'paper' or 'scale'")
@@ -403,6 +418,9 @@ def main() -> None:
         "Phases: share of the profiled run."
     )
     print(tab)
+    fit = scaling(rows)
+    if fit:
+        print("Cost per round ~ N^a, fitted: " + ", ".join(f"{k} a = {v:.2f}" for k, v in fit.items()))
     meta = {
         "started": started,
         "host": platform.node(),
@@ -414,10 +432,16 @@ def main() -> None:
     }
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"meta": meta, "gate": gate_res, "rows": rows}, f, indent=1)
+            json.dump({"meta": meta, "gate": gate_res, "rows": rows, "scaling": fit}, f, indent=1)
     if args.md:
         with open(args.md, "w") as f:
+            load = meta["load_avg_at_start"][0]
+            f.write(f"`{meta['command']}` ({started}, load average at start {load:.1f})\n\n")
             f.write(tab + "\n")
+            if fit:
+                f.write(
+                    "\nCost per round ~ N^a: " + ", ".join(f"{k} a = {v:.2f}" for k, v in fit.items()) + "\n"
+                )
 
 
 if __name__ == "__main__":
