@@ -51,6 +51,15 @@ pub struct CellGrid {
     key: Vec<u32>,
 }
 
+/// `floor(x)` as an integer, without a call into libm where the target lacks a rounding
+/// instruction: exact for |x| < 2^53 (beyond, `as` saturates as `floor` then `as` would; dense
+/// grids only see small coordinates).
+#[inline(always)]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t.saturating_sub(((t as f64) > x) as i64)
+}
+
 #[inline(always)]
 fn hash(c: [i64; 3], mask: u64) -> usize {
     let h = (c[0] as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
@@ -133,15 +142,13 @@ impl CellGrid {
             self.start[q] = self.start[q - 1];
         }
         self.start[0] = 0;
-        let item_pos: Vec<Vec3> = self.items.iter().map(|&i| pos[i as usize]).collect();
-        self.item_pos = item_pos;
+        // Reused buffers: a build allocates nothing once the grid has seen as many members.
+        self.item_pos.extend(self.items.iter().map(|&i| pos[i as usize]));
         if self.layout == Layout::Hashed {
-            let cells: Vec<[i64; 3]> = self
-                .items
-                .iter()
-                .map(|&i| self.hashed_cell(pos[i as usize]))
-                .collect();
-            self.item_cell = cells;
+            for t in 0..m {
+                let c = self.hashed_cell(self.item_pos[t]);
+                self.item_cell.push(c);
+            }
         }
     }
 
@@ -150,7 +157,7 @@ impl CellGrid {
     fn dense_cell(&self, p: Vec3) -> [i64; 3] {
         let mut c = [0i64; 3];
         for a in 0..3 {
-            c[a] = (((p[a] - self.lo[a]) * self.inv).floor() as i64).clamp(0, self.dims[a] - 1);
+            c[a] = floor_i64((p[a] - self.lo[a]) * self.inv).clamp(0, self.dims[a] - 1);
         }
         c
     }
@@ -182,7 +189,7 @@ impl CellGrid {
             Layout::Dense => {
                 let mut c = [0i64; 3];
                 for a in 0..3 {
-                    c[a] = ((p[a] - self.lo[a]) * self.inv).floor() as i64;
+                    c[a] = floor_i64((p[a] - self.lo[a]) * self.inv);
                 }
                 let [nx, ny, nz] = self.dims;
                 let r = self.reach;
