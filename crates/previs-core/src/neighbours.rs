@@ -214,6 +214,28 @@ fn gather_run(out: &mut Vec<u32>, p: Vec3, rc2: f64, atoms: &[u32], at: &[Vec3],
     unsafe { out.set_len(len) };
 }
 
+/// Append the members of `grid` closer than `sqrt(rc2)` to `p` that pass `keep`.
+#[inline(always)]
+fn gather_near(
+    grid: &CellGrid,
+    p: Vec3,
+    rc2: f64,
+    runs: &mut [(u32, u32); 25],
+    out: &mut Vec<u32>,
+    keep: impl Fn(u32) -> bool + Copy,
+) {
+    match grid.dense_runs(p, runs) {
+        Some(n) => {
+            let (atoms, at) = grid.items();
+            for &(lo, hi) in &runs[..n] {
+                let (lo, hi) = (lo as usize, hi as usize);
+                gather_run(out, p, rc2, &atoms[lo..hi], &at[lo..hi], keep);
+            }
+        }
+        None => grid.for_each_run(p, |atoms, at| gather_run(out, p, rc2, atoms, at, keep)),
+    }
+}
+
 #[inline(always)]
 fn fill_block_body(
     m: &Model,
@@ -241,21 +263,23 @@ fn fill_block_body(
                 if grid.out_of_reach(p, rc) {
                     continue;
                 }
-                // Within a component with a gap rule above 1, the rule decides; otherwise every
-                // member other than `i` may collide with `i`.
-                let gap_rule = h == gi && m.self_gap[gi] > 1;
-                let keep = |k: u32| k as usize != i && (!gap_rule || m.may_collide(i, k as usize));
-                match grid.dense_runs(p, &mut runs) {
-                    Some(n) => {
-                        let (atoms, at) = grid.items();
-                        for &(lo, hi) in &runs[..n] {
-                            let (lo, hi) = (lo as usize, hi as usize);
-                            gather_run(&mut list.partner, p, rc2, &atoms[lo..hi], &at[lo..hi], keep);
+                let at_start = list.partner.len();
+                if h == gi && m.self_gap[gi] > 1 {
+                    // Within a component with a gap rule above 1, the rule decides.
+                    let keep = |k: u32| k as usize != i && m.may_collide(i, k as usize);
+                    gather_near(grid, p, rc2, &mut runs, &mut list.partner, keep);
+                } else {
+                    // Every member may collide with `i`; `i` itself (in its own component's grid,
+                    // at distance 0) is taken out afterwards rather than tested per candidate.
+                    gather_near(grid, p, rc2, &mut runs, &mut list.partner, |_| true);
+                    if h == gi {
+                        let got = &mut list.partner[at_start..];
+                        if let Some(t) = got.iter().position(|&k| k as usize == i) {
+                            let last = got.len() - 1;
+                            got.swap(t, last);
+                            list.partner.pop();
                         }
                     }
-                    None => grid.for_each_run(p, |atoms, at| {
-                        gather_run(&mut list.partner, p, rc2, atoms, at, keep)
-                    }),
                 }
             }
             list.partner[from..].sort_unstable();
