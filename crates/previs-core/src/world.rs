@@ -530,15 +530,37 @@ unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) ->
         az = _mm256_add_pd(az, _mm256_mul_pd(f, dz));
         b += 4;
     }
+    let rest = partners.len() - full;
+    if rest > 0 {
+        // The last 1-3 bonds in lanes 0..rest, as the portable sum does; the other lanes add an
+        // exact zero (their f and d are forced to 0, whatever the masked loads gave).
+        let lane = _mm_set_epi32(3, 2, 1, 0);
+        let m32 = _mm_cmplt_epi32(lane, _mm_set1_epi32(rest as i32));
+        let m64 = _mm256_castsi256_pd(_mm256_cvtepi32_epi64(m32));
+        // SAFETY: only the first `rest` lanes are read (masked loads and gathers), all in bounds.
+        let k = _mm_maskload_epi32(partners.as_ptr().add(full) as *const i32, m32);
+        let k3 = _mm_add_epi32(_mm_add_epi32(k, k), k);
+        let zero = _mm256_setzero_pd();
+        let x = _mm256_mask_i32gather_pd::<8>(zero, base, k3, m64);
+        let y = _mm256_mask_i32gather_pd::<8>(zero, base.add(1), k3, m64);
+        let z = _mm256_mask_i32gather_pd::<8>(zero, base.add(2), k3, m64);
+        let dx = _mm256_and_pd(_mm256_sub_pd(x, cx), m64);
+        let dy = _mm256_and_pd(_mm256_sub_pd(y, cy), m64);
+        let dz = _mm256_and_pd(_mm256_sub_pd(z, cz), m64);
+        let s2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+            _mm256_mul_pd(dz, dz),
+        );
+        let r = _mm256_maskload_pd(r2.as_ptr().add(full), _mm256_castpd_si256(m64));
+        let f = _mm256_and_pd(_mm256_sub_pd(one, _mm256_div_pd(r, s2)), m64);
+        ax = _mm256_add_pd(ax, _mm256_mul_pd(f, dx));
+        ay = _mm256_add_pd(ay, _mm256_mul_pd(f, dy));
+        az = _mm256_add_pd(az, _mm256_mul_pd(f, dz));
+    }
     let mut acc = Lanes::new();
     _mm256_storeu_pd(acc.x.as_mut_ptr(), ax);
     _mm256_storeu_pd(acc.y.as_mut_ptr(), ay);
     _mm256_storeu_pd(acc.z.as_mut_ptr(), az);
-    for (l, (&k, &r)) in partners[full..].iter().zip(&r2[full..]).enumerate() {
-        let d = delta(pos, k, ci);
-        let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        acc.add(l, 1.0 - r / s2, d);
-    }
     acc.total()
 }
 
