@@ -5,7 +5,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.deps-installed
 
-.PHONY: demo test build setup lint rust-test py-test browsers figures clean
+.PHONY: demo test build setup lint rust-test py-test browsers figures bench clean
 
 # The main job: build, simulate a shipped scene (the paper's colliding rods: trajectory in
 # runs/rod-rod.gsd, summary printed), then show it live in the browser view (Ctrl-C to stop).
@@ -54,6 +54,11 @@ py-test: build browsers
 # The paper's Figures 1-3, reproduced in docs/figures/ (ray-traced; about a minute each here).
 figures: build
 	$(VENV)/bin/python docs/figures/make_figures.py
+
+# The workloads of BENCHMARKS.md; the peers' folder from PREVIS_PEERS_DIR (default ../shared/peers).
+# BENCH_ARGS, e.g. "--peers --workloads paper --json out.json".
+bench: build
+	$(PY) bench/run.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) target

@@ -2,6 +2,7 @@
 //! mapping of core errors onto `previs.errors`; the user-facing API, with its documentation and
 //! input checking, is the Python package `previs`.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use numpy::ndarray::Array2;
@@ -77,7 +78,7 @@ fn pairs_array<'py>(py: Python<'py>, v: &[[u32; 2]]) -> Bound<'py, PyArray2<i64>
 /// The validated, immutable model (see `previs.Model`).
 #[pyclass(name = "Model", module = "previs._core", frozen)]
 struct PyModel {
-    inner: Model,
+    inner: Arc<Model>,
 }
 
 #[pymethods]
@@ -122,7 +123,9 @@ impl PyModel {
             py.detach(|| inner.check_stability())
                 .map_err(|e| model_err(py, e))?;
         }
-        Ok(PyModel { inner })
+        Ok(PyModel {
+            inner: Arc::new(inner),
+        })
     }
 
     #[getter]
@@ -236,7 +239,7 @@ impl PyWorld {
     #[pyo3(signature = (model, threads=None))]
     fn new(model: &Bound<'_, PyModel>, threads: Option<usize>) -> Self {
         PyWorld {
-            inner: World::new(model.get().inner.clone(), threads),
+            inner: World::with_shared(model.get().inner.clone(), threads),
         }
     }
 
@@ -356,6 +359,43 @@ impl PyWorld {
         previs_core::momentum(self.inner.velocities())
             .to_vec()
             .into_pyarray(py)
+    }
+    /// Profiling hooks for the benchmarks (not part of the public API): time the phases of the
+    /// following rounds; see `profile`.
+    fn set_profiling(&mut self, on: bool) {
+        self.inner.set_profiling(on);
+    }
+    /// dict of the phase counters since `set_profiling(True)`: seconds for search, bonds,
+    /// collisions, integration; rounds, rebuilds and terms evaluated.
+    fn profile<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let p = self.inner.profile();
+        let d = PyDict::new(py);
+        d.set_item("rounds", p.rounds)?;
+        d.set_item("search_s", p.search_s)?;
+        d.set_item("bonds_s", p.bonds_s)?;
+        d.set_item("collisions_s", p.collisions_s)?;
+        d.set_item("integration_s", p.integration_s)?;
+        d.set_item("rebuilds", p.rebuilds)?;
+        d.set_item("bond_terms", p.bond_terms)?;
+        d.set_item("list_terms", p.list_terms)?;
+        d.set_item("contact_pairs", p.contact_terms)?;
+        Ok(d)
+    }
+    /// The Verlet skin of the collision list (tuning hook).
+    #[getter]
+    fn skin(&self) -> f64 {
+        self.inner.skin()
+    }
+    fn set_skin(&mut self, skin: f64) -> PyResult<()> {
+        if !(skin.is_finite() && skin >= 0.0) {
+            return Err(PyValueError::new_err("skin must be finite and >= 0"));
+        }
+        self.inner.set_skin(skin);
+        Ok(())
+    }
+    /// Use the AVX2 build of the round where available (default) or the portable one.
+    fn set_simd(&mut self, on: bool) {
+        self.inner.set_simd(on);
     }
     /// (P, 2) colliding pairs at the current round.
     fn contacts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<i64>> {
