@@ -42,8 +42,8 @@ browsers:
 lint: setup
 	cargo fmt --all --check
 	cargo clippy --all-targets --release -- -D warnings
-	$(VENV)/bin/ruff check python tests examples scripts docs
-	$(VENV)/bin/ruff format --check python tests examples scripts docs
+	$(VENV)/bin/ruff check python tests examples scripts docs bench
+	$(VENV)/bin/ruff format --check python tests examples scripts docs bench
 
 rust-test:
 	cargo test --release -p previs-core
