@@ -18,8 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ModelError
-from .controller import Senses
-from .robots import WheelMotor, _wrap, heading
+from .robots import GoalSeeking
 
 __all__ = ["MLP", "MLPSteering", "mlp_steering", "random_search"]
 
@@ -109,7 +108,7 @@ def _as_numpy_net(net: Any) -> Callable[[np.ndarray], np.ndarray]:
     return run
 
 
-class MLPSteering(WheelMotor):
+class MLPSteering(GoalSeeking):
     """The wheeled robot steered to ``goal`` by a net: inputs ``(sin e, cos e, min(dist / 20, 1),
     100 x yaw rate)`` (e: heading error, radians; yaw rate in radians per round), outputs
     ``(drive, turn)`` in (-1, 1) mapped to wheel spins ``speed * (1 + drive -+ turn)`` (left, right);
@@ -120,33 +119,12 @@ class MLPSteering(WheelMotor):
     inputs, outputs = 4, 2
 
     def __init__(self, net: Any, goal: Any, speed: float = 0.15, reach: float = 5.0, **kw: Any) -> None:
-        super().__init__(speed, speed, **kw)
+        super().__init__(goal, speed, reach, **kw)
         self.net = _as_numpy_net(net)
-        self.goal = np.asarray(goal, float)[:2]
-        self.speed, self.reach = speed, reach
-        self.arrived: int | None = None
-        self.closest = np.inf
 
-    def reset(self, s: Senses) -> None:
-        self.arrived, self._last, self.closest = None, None, np.inf
-
-    def command(self, s: Senses) -> None:
-        d = self.goal - s.com[:2]
-        dist = float(np.hypot(*d))
-        self.closest = min(self.closest, dist)
-        if self.arrived is None and dist < self.reach:
-            self.arrived = s.round
-        if self.arrived is not None:
-            self.target = (0.0, 0.0)
-            return
-        h = heading(s.R)
-        rate = 0.0
-        if self._last is not None and s.round > self._last[0]:
-            rate = _wrap(h - self._last[1]) / (s.round - self._last[0])
-        self._last = (s.round, h)
-        e = _wrap(np.arctan2(d[1], d[0]) - h)
+    def steer(self, e: float, dist: float, rate: float) -> tuple[float, float]:
         out = np.asarray(self.net(np.array([np.sin(e), np.cos(e), min(dist / 20, 1.0), 100 * rate])))
-        self.target = (self.speed * (1 + out[0] - out[1]), self.speed * (1 + out[0] + out[1]))
+        return (self.speed * (1 + out[0] - out[1]), self.speed * (1 + out[0] + out[1]))
 
 
 def random_search(score: Callable[[np.ndarray], float], x0: Any, *, sigma: float = 0.3,

@@ -208,29 +208,36 @@ class WheelMotor:
         return np.vstack([ul * tl, ur * tr])
 
 
-class GoalSteering(WheelMotor):
-    """Drives to ``goal`` (x, y): cruise spin ``speed``, steering by a difference between the wheels
-    of ``turn`` x the heading error (radians) minus ``damp`` x the yaw rate (radians per round):
-    without the damping the robot, once turning, overshoots (its yaw has inertia and only the
-    tyres' grip to stop it). Stops (targets 0) within ``reach`` of the goal.
+class GoalSeeking(WheelMotor):
+    """Base of the controllers that drive the wheeled robot to ``goal`` (x, y) and stop (target
+    spins 0) within ``reach`` of it. Each time it runs it measures the distance to the goal, the
+    heading error ``e`` (radians) and the yaw rate (radians per round) and asks :meth:`steer` for
+    the wheels' target spins.
 
-    ``arrived``: the round it first came within ``reach`` (None until then).
+    ``arrived``: the round it first came within ``reach`` (None until then); ``closest``: the
+    nearest it has been.
     """
 
-    def __init__(self, goal: Any, speed: float = 0.15, turn: float = 0.25, damp: float = 100.0,
-                 reach: float = 5.0, **kw: Any) -> None:  # fmt: skip
+    def __init__(self, goal: Any, speed: float = 0.15, reach: float = 5.0, **kw: Any) -> None:
         super().__init__(speed, speed, **kw)
         self.goal = np.asarray(goal, float)[:2]
-        self.speed, self.turn, self.damp, self.reach = speed, turn, damp, reach
+        self.speed, self.reach = speed, reach
         self.arrived: int | None = None
+        self.closest = np.inf
         self._last: tuple[int, float] | None = None
 
     def reset(self, s: Senses) -> None:
-        self.arrived, self._last = None, None
+        self.arrived, self._last, self.closest = None, None, np.inf
+
+    def steer(self, e: float, dist: float, rate: float) -> tuple[float, float]:
+        """(left, right) target spins for heading error ``e``, distance ``dist``, yaw ``rate``."""
+        raise NotImplementedError
 
     def command(self, s: Senses) -> None:
         d = self.goal - s.com[:2]
-        if self.arrived is None and np.hypot(*d) < self.reach:
+        dist = float(np.hypot(*d))
+        self.closest = min(self.closest, dist)
+        if self.arrived is None and dist < self.reach:
             self.arrived = s.round
         if self.arrived is not None:
             self.target = (0.0, 0.0)
@@ -240,9 +247,24 @@ class GoalSteering(WheelMotor):
         if self._last is not None and s.round > self._last[0]:
             rate = _wrap(h - self._last[1]) / (s.round - self._last[0])
         self._last = (s.round, h)
-        err = _wrap(np.arctan2(d[1], d[0]) - h)
-        u = np.clip(self.turn * err - self.damp * rate, -self.speed, self.speed)
-        self.target = (self.speed - u, self.speed + u)
+        self.target = self.steer(_wrap(np.arctan2(d[1], d[0]) - h), dist, rate)
+
+
+class GoalSteering(GoalSeeking):
+    """Drives to ``goal`` (x, y): cruise spin ``speed``, steering by a difference between the wheels
+    of ``turn`` x the heading error (radians) minus ``damp`` x the yaw rate (radians per round):
+    without the damping the robot, once turning, overshoots (its yaw has inertia and only the
+    tyres' grip to stop it). Stops (targets 0) within ``reach`` of the goal.
+    """
+
+    def __init__(self, goal: Any, speed: float = 0.15, turn: float = 0.25, damp: float = 100.0,
+                 reach: float = 5.0, **kw: Any) -> None:  # fmt: skip
+        super().__init__(goal, speed, reach, **kw)
+        self.turn, self.damp = turn, damp
+
+    def steer(self, e: float, dist: float, rate: float) -> tuple[float, float]:
+        u = float(np.clip(self.turn * e - self.damp * rate, -self.speed, self.speed))
+        return (self.speed - u, self.speed + u)
 
 
 def gripper_scene(*, gravity: float = 0.002, tau: float = 0.05, thread: int = 24,
