@@ -1,9 +1,10 @@
 //! The collision neighbour list (a Verlet list with a skin): for every atom that may feel a
 //! collision impulse, the atoms it may collide with that were closer than `2 + skin` at the last
-//! build, sorted by index. While no atom has moved more than `skin / 2` since the build, every pair
-//! closer than 2 is in the list (two atoms close in by at most `skin` together), so a round only
-//! evaluates the listed pairs, with the force law's own `|d| < 2` test. The list is rebuilt when an
-//! atom has moved farther, or its positions were set from outside.
+//! build, sorted by index. While the two largest displacements since the build (of two different
+//! atoms) add up to less than `skin`, every pair closer than 2 is in the list (two atoms close in
+//! by at most the sum of their displacements), so a round only evaluates the listed pairs, with the
+//! force law's own `|d| < 2` test. The list is rebuilt when they add up to more, or the positions
+//! were set from outside.
 //!
 //! Built from one [`CellGrid`] per component (cells of size `2 + skin`); an atom queries only the
 //! grids of components it may collide with, and only if it is within reach of their bounding box.
@@ -21,7 +22,7 @@ use crate::model::Model;
 pub const CHUNK: usize = 512;
 
 /// The default skin (atom radii): measured on the benchmark workloads (docs/performance.md).
-pub const DEFAULT_SKIN: f64 = 0.6;
+pub const DEFAULT_SKIN: f64 = 1.0;
 
 /// The list of one block of atoms: atom `base + o`'s partners are
 /// `partner[start[o]..start[o + 1]]`, ascending.
@@ -133,13 +134,14 @@ impl Neighbours {
         self.frozen.iter_mut().for_each(|f| *f = false);
     }
 
-    /// Must the list be rebuilt before a round at positions whose largest squared displacement
-    /// since the build is `max_disp2`?
+    /// Must the list be rebuilt before a round at positions whose largest and second-largest
+    /// squared displacements since the build (of two different atoms) are `max_disp2` and
+    /// `second_disp2`? A pair at `2 + skin` or farther at the build is now at least
+    /// `2 + skin - d_i - d_k >= 2 + skin - (d1 + d2)` apart: not in contact while `d1 + d2 < skin`.
     #[inline]
-    pub fn stale(&self, max_disp2: f64) -> bool {
+    pub fn stale(&self, max_disp2: f64, second_disp2: f64) -> bool {
         // 0.999: a margin far above rounding, so that a pair can never reach contact unlisted.
-        let half = 0.5 * self.skin;
-        !self.valid || max_disp2 >= 0.999 * half * half
+        !self.valid || max_disp2.sqrt() + second_disp2.sqrt() >= 0.999 * self.skin
     }
 
     /// The list's cutoff, `2 + skin`.

@@ -80,8 +80,10 @@ pub struct World {
     has_extra: bool,
     round: u64,
     neigh: Neighbours,
-    /// Largest squared displacement of a colliding atom since the list's build.
+    /// Largest and second-largest squared displacements of colliding atoms (two different
+    /// atoms) since the list's build.
     max_disp2: f64,
+    second_disp2: f64,
     pool: Option<rayon::ThreadPool>,
     threads: usize,
     simd: bool,
@@ -138,6 +140,7 @@ impl World {
             round: 0,
             neigh: Neighbours::new(&model, DEFAULT_SKIN),
             max_disp2: 0.0,
+            second_disp2: 0.0,
             pool,
             threads,
             simd: simd_available() && 3 * n <= i32::MAX as usize,
@@ -192,7 +195,8 @@ impl World {
     }
 
     /// The Verlet skin (atom radii): the collision list holds the pairs closer than `2 + skin` and
-    /// is rebuilt once an atom has moved `skin / 2`. Results do not depend on it beyond rounding.
+    /// is rebuilt once the two largest displacements since the build add up to `skin`. Results
+    /// do not depend on it beyond rounding.
     pub fn skin(&self) -> f64 {
         self.neigh.skin()
     }
@@ -262,7 +266,7 @@ impl World {
 
     fn one_round(&mut self) -> Result<(), RunError> {
         let t0 = self.profiling.then(Instant::now);
-        if self.neigh.any() && self.neigh.stale(self.max_disp2) {
+        if self.neigh.any() && self.neigh.stale(self.max_disp2, self.second_disp2) {
             self.neigh
                 .rebuild(&self.model, &self.pos, &self.vel, self.pool.as_ref(), self.simd);
             if self.profiling {
@@ -303,6 +307,7 @@ impl World {
             return Err(self.runaway());
         }
         self.max_disp2 = out.max_disp2;
+        self.second_disp2 = out.second_disp2;
         std::mem::swap(&mut self.pos, &mut self.pos_next);
         std::mem::swap(&mut self.vel, &mut self.vel_next);
         self.clear_impulses();
@@ -348,7 +353,9 @@ struct RoundIn<'a> {
 #[derive(Debug, Clone, Copy, Default)]
 struct BlockOut {
     bad: bool,
+    /// The two largest squared displacements, of two different atoms.
     max_disp2: f64,
+    second_disp2: f64,
     list_terms: u64,
     contact_terms: u64,
     bond_terms: u64,
@@ -358,6 +365,10 @@ fn merge(a: BlockOut, b: BlockOut) -> BlockOut {
     BlockOut {
         bad: a.bad | b.bad,
         max_disp2: a.max_disp2.max(b.max_disp2),
+        second_disp2: a
+            .max_disp2
+            .min(b.max_disp2)
+            .max(a.second_disp2.max(b.second_disp2)),
         list_terms: a.list_terms + b.list_terms,
         contact_terms: a.contact_terms + b.contact_terms,
         bond_terms: a.bond_terms + b.bond_terms,
@@ -611,7 +622,9 @@ fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut BlockOut) -
     out.bad |= !sound(p, v);
     if m.collides[i] && !inp.ref_pos.is_empty() {
         let d = sub(p, inp.ref_pos[i]);
-        out.max_disp2 = out.max_disp2.max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        out.second_disp2 = out.second_disp2.max(out.max_disp2.min(d2));
+        out.max_disp2 = out.max_disp2.max(d2);
     }
     (p, v)
 }
