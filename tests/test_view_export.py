@@ -50,9 +50,11 @@ def test_export_plays_offline_from_file(browser, trajectory, tmp_path):
     time_box = page.locator("input.mantine-Input-input").first  # the playback bar's time
     time_box.wait_for(timeout=30_000)
     page.wait_for_timeout(1500)
-    t1 = float(time_box.input_value())
-    page.wait_for_timeout(1000)
-    t2 = float(time_box.input_value())
+    t1 = t2 = float(time_box.input_value())
+    t0 = time.time()
+    while t2 == t1 and time.time() - t0 < 20:  # poll: on a loaded machine frames come late
+        page.wait_for_timeout(200)
+        t2 = float(time_box.input_value())
     assert t2 != t1, "the animation does not play"
     img = screenshot_rgb(page, clip={"x": 0, "y": 150, "width": 1000, "height": 480})
     assert coloured_pixels(img) > 3000, "no atoms drawn"

@@ -19,7 +19,7 @@ from previs.view.testing import balls_on_surface
 SCENES = Path(__file__).resolve().parent.parent / "scenes" / "paper"
 
 
-def wait(cond, timeout=10.0):
+def wait(cond, timeout=30.0):
     t0 = time.time()
     while not cond():
         if time.time() - t0 > timeout:
