@@ -194,8 +194,10 @@ class Runner:
         rate = self._rate.add(now, self.world.round)
         self._snap = self._take(rate, force)
 
-    def _advance(self, rounds: int, force: bool = False) -> None:
+    def _advance(self, rounds: int, force: bool = False, frame: bool = False) -> None:
         with self.lock:
+            if frame and not self._playing.is_set():
+                return  # paused while this frame waited for the lock: once pause() returns, no more
             p = self._poke
             if p is None:
                 self.sim.run(rounds)
@@ -222,7 +224,7 @@ class Runner:
                     self._wake.clear()
                     nxt = time.perf_counter()
                     continue
-                self._advance(self.speed)
+                self._advance(self.speed, frame=True)
                 if not self.max_speed:
                     nxt += period
                     delay = nxt - time.perf_counter()
