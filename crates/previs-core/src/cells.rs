@@ -4,8 +4,9 @@
 //!
 //! Two layouts, chosen per build. **Dense** when the members' bounding box holds few enough cells
 //! (at most `4 members + 64`): cells numbered `(z ny + y) nx + x`, so a query reads 9 contiguous
-//! runs of 3 cells. **Hashed** otherwise (atoms far apart, huge coordinates): the spatial hash of
-//! [`crate::grid`], O(members) whatever the extent. Members are counting-sorted by cell (or bucket)
+//! runs of 3 cells. **Hashed** otherwise (atoms far apart, huge coordinates): a spatial hash
+//! (cells hashed into 2^k >= 2 members buckets, filtered by exact cell), O(members) whatever the
+//! extent. Members are counting-sorted by cell (or bucket)
 //! in the order given, so the visiting order depends on positions only, never on threads.
 //! Nothing here knows of collision rules: the caller filters the candidates.
 
@@ -258,39 +259,7 @@ impl CellGrid {
     /// within the cutoff of `p`, each once, in an order that depends on positions only.
     #[inline]
     pub fn for_each_near(&self, p: Vec3, mut f: impl FnMut(usize)) {
-        match self.layout {
-            Layout::Empty => {}
-            Layout::Dense => {
-                let mut runs = [(0u32, 0u32); 25];
-                let n = self.dense_runs(p, &mut runs).unwrap_or(0);
-                for &(lo, hi) in &runs[..n] {
-                    for &k in &self.items[lo as usize..hi as usize] {
-                        f(k as usize);
-                    }
-                }
-            }
-            Layout::Hashed => {
-                let c = self.hashed_cell(p);
-                for dz in -1i64..=1 {
-                    for dy in -1i64..=1 {
-                        for dx in -1i64..=1 {
-                            let q = [
-                                c[0].wrapping_add(dx),
-                                c[1].wrapping_add(dy),
-                                c[2].wrapping_add(dz),
-                            ];
-                            let b = hash(q, self.mask);
-                            let (lo, hi) = (self.start[b] as usize, self.start[b + 1] as usize);
-                            for t in lo..hi {
-                                if self.item_cell[t] == q {
-                                    f(self.items[t] as usize);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
+        self.for_each_run(p, |atoms, _| atoms.iter().for_each(|&k| f(k as usize)));
     }
 
     /// Is the current build dense (for tests and profiles)?
@@ -368,6 +337,24 @@ mod tests {
                 assert_eq!(g.is_dense(), !far);
                 assert_eq!(pairs(&g, &pos, &members, rc), brute(&pos, &members, rc));
             }
+        }
+    }
+
+    #[test]
+    fn huge_coordinates_and_one_cell_stay_correct() {
+        // 1e300 saturates the hashed cell coordinates; the distance test still decides.
+        let huge = vec![
+            [1e300, 0.0, 0.0],
+            [1e300, 1.0, 0.0],
+            [-1e300, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+        ];
+        let one_cell: Vec<Vec3> = (0..40).map(|i| [0.5 + 0.01 * i as f64, 0.5, 0.5]).collect();
+        for pos in [huge, one_cell] {
+            let members: Vec<u32> = (0..pos.len() as u32).collect();
+            let mut g = CellGrid::default();
+            g.build(&pos, &members, 2.0);
+            assert_eq!(pairs(&g, &pos, &members, 2.0), brute(&pos, &members, 2.0));
         }
     }
 }

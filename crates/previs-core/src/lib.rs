@@ -13,7 +13,6 @@ pub mod cells;
 pub mod diagnostics;
 pub mod error;
 pub mod forces;
-pub mod grid;
 pub mod model;
 pub mod neighbours;
 pub mod stability;

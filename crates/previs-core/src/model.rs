@@ -4,9 +4,9 @@
 
 use std::collections::HashMap;
 
+use crate::cells::CellGrid;
 use crate::error::ModelError;
-use crate::forces::{dot, sub, Vec3, CONTACT2};
-use crate::grid::Grid;
+use crate::forces::{dot, sub, Vec3, CONTACT, CONTACT2};
 
 /// Everything a user states about a model, as plain arrays. Indices are `i64` so that negative or
 /// out-of-range values can be reported rather than wrapped.
@@ -236,8 +236,7 @@ impl Model {
                 });
             }
         }
-        let mut grid = Grid::default();
-        grid.build(p, &self.collides);
+        let grid = self.contact_grid(p);
         for i in 0..self.n_atoms() {
             if !self.collides[i] {
                 continue;
@@ -353,10 +352,20 @@ impl Model {
         &self.held
     }
 
+    /// A grid of the atoms that take part in collisions, for one-off queries within the contact
+    /// distance (the rounds use the neighbour list instead).
+    fn contact_grid(&self, pos: &[Vec3]) -> CellGrid {
+        let members: Vec<u32> = (0..pos.len() as u32)
+            .filter(|&i| self.collides[i as usize])
+            .collect();
+        let mut grid = CellGrid::default();
+        grid.build(pos, &members, CONTACT);
+        grid
+    }
+
     /// All pairs `(i, k)`, `i < k`, that may collide and are closer than 2 at `pos`.
     pub fn contacts(&self, pos: &[Vec3]) -> Vec<[u32; 2]> {
-        let mut grid = Grid::default();
-        grid.build(pos, &self.collides);
+        let grid = self.contact_grid(pos);
         let mut out = vec![];
         for i in 0..pos.len() {
             if self.collides[i] {
