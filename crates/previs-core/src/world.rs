@@ -91,6 +91,9 @@ pub struct World {
     profile: Profile,
     /// `(n_atoms, 3)` while profiling: the impulse between the passes.
     jbuf: Vec<Vec3>,
+    /// Do both buffers hold the same state for every held atom at rest, so that a round may
+    /// skip those? Not after the state was set from outside, until one round has written all.
+    synced: bool,
 }
 
 /// The thread count chosen when none is given: small models run on one thread, since on a busy
@@ -147,6 +150,7 @@ impl World {
             profiling: false,
             profile: Profile::default(),
             jbuf: vec![],
+            synced: false,
             model,
         }
     }
@@ -175,11 +179,13 @@ impl World {
     pub fn set_positions(&mut self, pos: &[Vec3]) {
         self.pos.copy_from_slice(pos);
         self.neigh.invalidate();
+        self.synced = false;
     }
     /// Replace the velocities; the round counter is kept.
     pub fn set_velocities(&mut self, vel: &[Vec3]) {
         self.vel.copy_from_slice(vel);
         self.neigh.invalidate();
+        self.synced = false;
     }
     /// Set the round counter (restoring a saved state).
     pub fn set_round(&mut self, round: u64) {
@@ -190,6 +196,7 @@ impl World {
         self.pos.copy_from_slice(&self.model.initial_pos);
         self.vel.copy_from_slice(&self.model.initial_vel);
         self.neigh.invalidate();
+        self.synced = false;
         self.clear_impulses();
         self.round = 0;
     }
@@ -283,6 +290,7 @@ impl World {
             extra: self.has_extra.then_some(&self.extra[..]),
             blocks: if self.neigh.any() { &self.neigh.blocks } else { &[] },
             ref_pos: &self.neigh.ref_pos,
+            skip_resting: self.synced,
         };
         let out = if self.profiling {
             profiled_round(
@@ -308,6 +316,7 @@ impl World {
         }
         self.max_disp2 = out.max_disp2;
         self.second_disp2 = out.second_disp2;
+        self.synced = true;
         std::mem::swap(&mut self.pos, &mut self.pos_next);
         std::mem::swap(&mut self.vel, &mut self.vel_next);
         self.clear_impulses();
@@ -347,6 +356,9 @@ struct RoundIn<'a> {
     /// The collision lists by block; empty when no collision can act.
     blocks: &'a [BlockList],
     ref_pos: &'a [Vec3],
+    /// May held atoms at rest be skipped (both buffers already hold their state: a held atom
+    /// keeps its velocity, so at rest it stays where it is)?
+    skip_resting: bool,
 }
 
 /// What a block of a round reports: order-independent reductions only.
@@ -651,6 +663,9 @@ fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn
     for o in 0..pn.len() {
         let i = base + o;
         let j = if m.held[i] {
+            if inp.skip_resting && inp.vel[i] == [0.0; 3] {
+                continue;
+            }
             None
         } else {
             let ci = inp.pos[i];
@@ -739,6 +754,9 @@ fn profiled_round(
         let mut out = BlockOut::default();
         for o in 0..pn.len() {
             let i = c * CHUNK + o;
+            if m.held[i] && inp.skip_resting && inp.vel[i] == [0.0; 3] {
+                continue;
+            }
             let j = (!m.held[i]).then(|| jb[i]);
             let (p, v) = integrate(inp, i, j, &mut out);
             pn[o] = p;
