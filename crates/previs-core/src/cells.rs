@@ -15,7 +15,8 @@ use crate::forces::Vec3;
 /// Dense layouts may use at most this many cells per member (plus [`DENSE_SLACK`]).
 const DENSE_CELLS_PER_MEMBER: usize = 8;
 /// Dense layouts use cells of a half cutoff where they fit (a query then scans 5 x 5 x 5 cells,
-/// about 0.58 of the volume of 3 x 3 x 3 cells of a whole cutoff), else a whole cutoff.
+/// about 0.58 of the volume of 3 x 3 x 3 cells of a whole cutoff), else a whole cutoff; unless
+/// the caller asks for whole cells ([`CellGrid::build_with`]): fewer, longer runs suit a SIMD scan.
 const DENSE_REACH: i64 = 2;
 const DENSE_SLACK: usize = 64;
 
@@ -46,6 +47,10 @@ pub struct CellGrid {
     /// `(members,)`: atom indices sorted by cell, and their positions at the build.
     items: Vec<u32>,
     item_pos: Vec<Vec3>,
+    /// `(members,)` each: the same positions by axis, for SIMD distance tests.
+    item_x: Vec<f64>,
+    item_y: Vec<f64>,
+    item_z: Vec<f64>,
     /// Hashed only, `(members,)`: the cell of `items[t]`.
     item_cell: Vec<[i64; 3]>,
     /// `(members,)`: scratch, the cell (dense) or bucket (hashed) of the t-th member as given.
@@ -73,8 +78,17 @@ impl CellGrid {
     /// Rebuild over the atoms `members` (indices into `pos`) for queries within `cell` (the
     /// cutoff) of a point.
     pub fn build(&mut self, pos: &[Vec3], members: &[u32], cell: f64) {
+        self.build_with(pos, members, cell, DENSE_REACH)
+    }
+
+    /// [`CellGrid::build`] with dense cells of at least `cell / reach` (`reach` 1 or 2).
+    pub fn build_with(&mut self, pos: &[Vec3], members: &[u32], cell: f64, reach: i64) {
+        debug_assert!(reach == 1 || reach == 2);
         self.items.clear();
         self.item_pos.clear();
+        self.item_x.clear();
+        self.item_y.clear();
+        self.item_z.clear();
         self.item_cell.clear();
         if members.is_empty() {
             self.layout = Layout::Empty;
@@ -95,7 +109,7 @@ impl CellGrid {
         let cap = (DENSE_CELLS_PER_MEMBER * m + DENSE_SLACK) as f64;
         let mut dense = false;
         let mut ext = [0.0; 3];
-        for reach in [DENSE_REACH, 1] {
+        for reach in [reach, 1] {
             self.reach = reach;
             self.inv = reach as f64 / cell;
             ext = [0, 1, 2].map(|a| ((hi[a] - lo[a]) * self.inv).floor() + 1.0);
@@ -145,6 +159,9 @@ impl CellGrid {
         self.start[0] = 0;
         // Reused buffers: a build allocates nothing once the grid has seen as many members.
         self.item_pos.extend(self.items.iter().map(|&i| pos[i as usize]));
+        self.item_x.extend(self.item_pos.iter().map(|p| p[0]));
+        self.item_y.extend(self.item_pos.iter().map(|p| p[1]));
+        self.item_z.extend(self.item_pos.iter().map(|p| p[2]));
         if self.layout == Layout::Hashed {
             for t in 0..m {
                 let c = self.hashed_cell(self.item_pos[t]);
@@ -215,6 +232,12 @@ impl CellGrid {
     #[inline(always)]
     pub fn items(&self) -> (&[u32], &[Vec3]) {
         (&self.items, &self.item_pos)
+    }
+
+    /// `(members,)` each: the members' positions at the build by axis, in [`CellGrid::items`] order.
+    #[inline(always)]
+    pub fn items_by_axis(&self) -> (&[f64], &[f64], &[f64]) {
+        (&self.item_x, &self.item_y, &self.item_z)
     }
 
     /// Call `f(atoms, positions)` for runs of members that together hold every member in the

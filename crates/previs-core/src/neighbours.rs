@@ -150,7 +150,7 @@ impl Neighbours {
     }
 
     /// Rebuild at `pos` (velocities `vel`), on `pool` if given (the blocks in parallel) or on this thread, with the
-    /// AVX2 build if `simd` (the CPU must have it).
+    /// SIMD build if `simd` (the CPU must have AVX2; AVX-512 is used where it has that too).
     pub fn rebuild(
         &mut self,
         m: &Model,
@@ -160,9 +160,13 @@ impl Neighbours {
         simd: bool,
     ) {
         let rc = self.cutoff();
+        // The AVX-512 scan tests eight candidates at a time: whole-cutoff cells (9 runs of about
+        // 12 candidates in a fluid) beat half cells (25 runs of about 2.5) there, and lose in the
+        // scalar scan (docs/performance.md).
+        let reach = if simd && wide_available() { 1 } else { 2 };
         for h in 0..self.grids.len() {
             if self.used[h] && !self.frozen[h] {
-                self.grids[h].build(pos, &self.members[h], rc);
+                self.grids[h].build_with(pos, &self.members[h], rc, reach);
                 // Held atoms keep their velocity, so held atoms at rest stay where they are until
                 // positions or velocities are set from outside (which calls `invalidate`).
                 self.frozen[h] = self.members[h]
@@ -216,9 +220,62 @@ fn gather_run(out: &mut Vec<u32>, p: Vec3, rc2: f64, atoms: &[u32], at: &[Vec3],
     unsafe { out.set_len(len) };
 }
 
-/// Append the members of `grid` closer than `sqrt(rc2)` to `p` that pass `keep`.
+/// [`gather_run`] for every member (no `keep`), eight candidates at a time with AVX-512: the same
+/// products and sums as `dot`, in the same order (no fused multiply-add), so the same members.
+/// `x`, `y`, `z` are the run's positions by axis.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,popcnt")]
+unsafe fn gather_run_avx512(
+    out: &mut Vec<u32>,
+    p: Vec3,
+    rc2: f64,
+    atoms: &[u32],
+    x: &[f64],
+    y: &[f64],
+    z: &[f64],
+) {
+    use std::arch::x86_64::*;
+    let n = atoms.len();
+    debug_assert!(x.len() == n && y.len() == n && z.len() == n);
+    // Each step stores eight indices, of which the first `count` are kept.
+    out.reserve(n + 8);
+    let mut len = out.len();
+    let dst = out.as_mut_ptr();
+    let (px, py, pz, r2) = (
+        _mm512_set1_pd(p[0]),
+        _mm512_set1_pd(p[1]),
+        _mm512_set1_pd(p[2]),
+        _mm512_set1_pd(rc2),
+    );
+    let mut t = 0;
+    while t < n {
+        let m: __mmask8 = if n - t >= 8 { 0xff } else { (1u8 << (n - t)) - 1 };
+        // SAFETY: masked loads read only lanes `t..n` of the run; the store below writes eight
+        // entries at `len`, within the capacity reserved above (`len` grows by at most `n`).
+        let dx = _mm512_sub_pd(_mm512_maskz_loadu_pd(m, x.as_ptr().add(t)), px);
+        let dy = _mm512_sub_pd(_mm512_maskz_loadu_pd(m, y.as_ptr().add(t)), py);
+        let dz = _mm512_sub_pd(_mm512_maskz_loadu_pd(m, z.as_ptr().add(t)), pz);
+        let s2 = _mm512_add_pd(
+            _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
+            _mm512_mul_pd(dz, dz),
+        );
+        let hit = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(m, s2, r2);
+        let idx = _mm256_maskz_loadu_epi32(m, atoms.as_ptr().add(t) as *const i32);
+        _mm256_storeu_si256(
+            dst.add(len) as *mut __m256i,
+            _mm256_maskz_compress_epi32(hit, idx),
+        );
+        len += hit.count_ones() as usize;
+        t += 8;
+    }
+    // SAFETY: the first `len` entries are initialised (the old ones, and the kept ones above).
+    out.set_len(len);
+}
+
+/// Append the members of `grid` closer than `sqrt(rc2)` to `p` that pass `keep`; with `WIDE` (the
+/// CPU has AVX-512) and `ALL` (`keep` passes every member), eight candidates at a time.
 #[inline(always)]
-fn gather_near(
+fn gather_near<const WIDE: bool, const ALL: bool>(
     grid: &CellGrid,
     p: Vec3,
     rc2: f64,
@@ -229,6 +286,26 @@ fn gather_near(
     match grid.dense_runs(p, runs) {
         Some(n) => {
             let (atoms, at) = grid.items();
+            #[cfg(target_arch = "x86_64")]
+            if WIDE && ALL {
+                let (x, y, z) = grid.items_by_axis();
+                for &(lo, hi) in &runs[..n] {
+                    let r = lo as usize..hi as usize;
+                    // SAFETY: `WIDE` is only set in builds entered where the CPU has AVX-512.
+                    unsafe {
+                        gather_run_avx512(
+                            out,
+                            p,
+                            rc2,
+                            &atoms[r.clone()],
+                            &x[r.clone()],
+                            &y[r.clone()],
+                            &z[r],
+                        )
+                    };
+                }
+                return;
+            }
             for &(lo, hi) in &runs[..n] {
                 let (lo, hi) = (lo as usize, hi as usize);
                 gather_run(out, p, rc2, &atoms[lo..hi], &at[lo..hi], keep);
@@ -239,7 +316,7 @@ fn gather_near(
 }
 
 #[inline(always)]
-fn fill_block_body(
+fn fill_block_body<const WIDE: bool>(
     m: &Model,
     pos: &[Vec3],
     grids: &[CellGrid],
@@ -269,11 +346,11 @@ fn fill_block_body(
                 if h == gi && m.self_gap[gi] > 1 {
                     // Within a component with a gap rule above 1, the rule decides.
                     let keep = |k: u32| k as usize != i && m.may_collide(i, k as usize);
-                    gather_near(grid, p, rc2, &mut runs, &mut list.partner, keep);
+                    gather_near::<WIDE, false>(grid, p, rc2, &mut runs, &mut list.partner, keep);
                 } else {
                     // Every member may collide with `i`; `i` itself (in its own component's grid,
                     // at distance 0) is taken out afterwards rather than tested per candidate.
-                    gather_near(grid, p, rc2, &mut runs, &mut list.partner, |_| true);
+                    gather_near::<WIDE, true>(grid, p, rc2, &mut runs, &mut list.partner, |_| true);
                     if h == gi {
                         let got = &mut list.partner[at_start..];
                         if let Some(t) = got.iter().position(|&k| k as usize == i) {
@@ -301,7 +378,33 @@ unsafe fn fill_block_avx2(
     c: usize,
     list: &mut BlockList,
 ) {
-    fill_block_body(m, pos, grids, targets, rc, c, list)
+    fill_block_body::<false>(m, pos, grids, targets, rc, c, list)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl,popcnt")]
+unsafe fn fill_block_avx512(
+    m: &Model,
+    pos: &[Vec3],
+    grids: &[CellGrid],
+    targets: &[Vec<usize>],
+    rc: f64,
+    c: usize,
+    list: &mut BlockList,
+) {
+    fill_block_body::<true>(m, pos, grids, targets, rc, c, list)
+}
+
+/// Does the CPU have the AVX-512 the wide list build needs?
+pub(crate) fn wide_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512vl")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -317,9 +420,13 @@ fn fill_block(
 ) {
     #[cfg(target_arch = "x86_64")]
     if simd {
+        if wide_available() {
+            // SAFETY: the CPU reports AVX-512 F and VL (and so AVX2).
+            return unsafe { fill_block_avx512(m, pos, grids, targets, rc, c, list) };
+        }
         // SAFETY: `simd` is only set where the CPU reports AVX2.
         return unsafe { fill_block_avx2(m, pos, grids, targets, rc, c, list) };
     }
     let _ = simd;
-    fill_block_body(m, pos, grids, targets, rc, c, list)
+    fill_block_body::<false>(m, pos, grids, targets, rc, c, list)
 }
