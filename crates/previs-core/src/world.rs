@@ -29,7 +29,7 @@ use rayon::prelude::*;
 use crate::error::RunError;
 use crate::forces::{sub, Vec3, CONTACT2};
 use crate::model::Model;
-use crate::neighbours::{BlockList, Neighbours, CHUNK, DEFAULT_SKIN};
+use crate::neighbours::{wide_available, BlockList, Neighbours, CHUNK, DEFAULT_SKIN};
 
 /// Past this coordinate (in atom radii) a state counts as runaway: f64 then resolves positions
 /// only to about 1e-4 radii, and no model of unit balls means it.
@@ -607,6 +607,77 @@ fn collision_sum(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64) {
     (j, touching)
 }
 
+/// [`collision_sum`] eight listed partners at a time with AVX-512: the same products, sums and
+/// division for every pair in contact, added in list order (the others add exactly zero in the
+/// portable sum, so skipping them changes no bit). Needs `3 * pos.len() <= i32::MAX`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl,popcnt")]
+unsafe fn collision_sum_avx512(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64) {
+    use std::arch::x86_64::*;
+    debug_assert!(3 * pos.len() <= i32::MAX as usize);
+    let n = partners.len();
+    let base = pos.as_ptr() as *const f64;
+    let (cx, cy, cz) = (
+        _mm512_set1_pd(ci[0]),
+        _mm512_set1_pd(ci[1]),
+        _mm512_set1_pd(ci[2]),
+    );
+    let (four, one, zero) = (_mm512_set1_pd(CONTACT2), _mm512_set1_pd(1.0), _mm512_setzero_pd());
+    let mut j = [0.0; 3];
+    let mut touching = 0u64;
+    let (mut tx, mut ty, mut tz) = ([0.0f64; 8], [0.0f64; 8], [0.0f64; 8]);
+    let mut t = 0;
+    while t < n {
+        let m: __mmask8 = if n - t >= 8 { 0xff } else { (1u8 << (n - t)) - 1 };
+        // SAFETY: masked loads and gathers read only the partners `t..n`, rows of `pos` (see
+        // `delta`), whose offsets `3 k + 2` fit an i32.
+        let k = _mm256_maskz_loadu_epi32(m, partners.as_ptr().add(t) as *const i32);
+        let k3 = _mm256_add_epi32(_mm256_add_epi32(k, k), k);
+        let dx = _mm512_sub_pd(_mm512_mask_i32gather_pd::<8>(zero, m, k3, base), cx);
+        let dy = _mm512_sub_pd(_mm512_mask_i32gather_pd::<8>(zero, m, k3, base.add(1)), cy);
+        let dz = _mm512_sub_pd(_mm512_mask_i32gather_pd::<8>(zero, m, k3, base.add(2)), cz);
+        let s2 = _mm512_add_pd(
+            _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
+            _mm512_mul_pd(dz, dz),
+        );
+        let hit = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(m, s2, four);
+        if hit != 0 {
+            let f = _mm512_sub_pd(one, _mm512_maskz_div_pd(hit, four, s2));
+            _mm512_storeu_pd(
+                tx.as_mut_ptr(),
+                _mm512_maskz_compress_pd(hit, _mm512_mul_pd(f, dx)),
+            );
+            _mm512_storeu_pd(
+                ty.as_mut_ptr(),
+                _mm512_maskz_compress_pd(hit, _mm512_mul_pd(f, dy)),
+            );
+            _mm512_storeu_pd(
+                tz.as_mut_ptr(),
+                _mm512_maskz_compress_pd(hit, _mm512_mul_pd(f, dz)),
+            );
+            let c = hit.count_ones() as usize;
+            for l in 0..c {
+                j = [j[0] + tx[l], j[1] + ty[l], j[2] + tz[l]];
+            }
+            touching += c as u64;
+        }
+        t += 8;
+    }
+    (j, touching)
+}
+
+/// [`collision_sum`], with AVX-512 if `WIDE` (the caller checked the CPU and the size).
+#[inline(always)]
+fn collisions_impulse<const WIDE: bool>(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64) {
+    #[cfg(target_arch = "x86_64")]
+    if WIDE {
+        // SAFETY: only instantiated with `WIDE` from the AVX-512 build, which the dispatch in
+        // `fused_block` enters only where the CPU has AVX-512 and `3 n_atoms` fits an i32.
+        return unsafe { collision_sum_avx512(ci, pos, partners) };
+    }
+    collision_sum(ci, pos, partners)
+}
+
 #[inline(always)]
 fn bonds_of(m: &Model, i: usize) -> (&[u32], &[f64]) {
     let (a, b) = (m.bond_start[i] as usize, m.bond_start[i + 1] as usize);
@@ -656,7 +727,12 @@ fn bonds_impulse<const SIMD: bool>(m: &Model, pos: &[Vec3], i: usize) -> Vec3 {
 
 /// One block of a round, all phases fused.
 #[inline(always)]
-fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
+fn block_body<const SIMD: bool, const WIDE: bool>(
+    inp: &RoundIn<'_>,
+    c: usize,
+    pn: &mut [Vec3],
+    vn: &mut [Vec3],
+) -> BlockOut {
     let m = inp.m;
     let mut out = BlockOut::default();
     let base = c * CHUNK;
@@ -672,7 +748,7 @@ fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn
             let mut j = add(base_impulse(inp, i), bonds_impulse::<SIMD>(m, inp.pos, i));
             let list = list_of(inp.blocks, c, o);
             if !list.is_empty() {
-                j = add(j, collision_sum(ci, inp.pos, list).0);
+                j = add(j, collisions_impulse::<WIDE>(ci, inp.pos, list).0);
             }
             Some(j)
         };
@@ -686,17 +762,27 @@ fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn block_body_avx2(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
-    block_body::<true>(inp, c, pn, vn)
+    block_body::<true, false>(inp, c, pn, vn)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl,popcnt")]
+unsafe fn block_body_avx512(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
+    block_body::<true, true>(inp, c, pn, vn)
 }
 
 fn fused_block(inp: &RoundIn<'_>, simd: bool, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
     #[cfg(target_arch = "x86_64")]
     if simd {
         // SAFETY: `simd` is only set where the CPU reports AVX2.
+        if wide_available() {
+            // SAFETY: the CPU reports AVX-512 F and VL.
+            return unsafe { block_body_avx512(inp, c, pn, vn) };
+        }
         return unsafe { block_body_avx2(inp, c, pn, vn) };
     }
     let _ = simd;
-    block_body::<false>(inp, c, pn, vn)
+    block_body::<false, false>(inp, c, pn, vn)
 }
 
 /// One round as four timed passes through `jbuf`: the same sums as [`block_body`] in the same
@@ -740,6 +826,14 @@ fn profiled_round(
             let i = c * CHUNK + o;
             let list = list_of(inp.blocks, c, o);
             if !m.held[i] && !list.is_empty() {
+                #[cfg(target_arch = "x86_64")]
+                let (s, touching) = if simd && wide_available() {
+                    // SAFETY: the CPU reports AVX-512 F and VL, and `3 n_atoms` fits an i32.
+                    unsafe { collision_sum_avx512(inp.pos[i], inp.pos, list) }
+                } else {
+                    collision_sum(inp.pos[i], inp.pos, list)
+                };
+                #[cfg(not(target_arch = "x86_64"))]
                 let (s, touching) = collision_sum(inp.pos[i], inp.pos, list);
                 jb[o] = add(jb[o], s);
                 out.list_terms += list.len() as u64;
