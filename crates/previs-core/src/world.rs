@@ -29,7 +29,7 @@ use rayon::prelude::*;
 use crate::error::RunError;
 use crate::forces::{sub, Vec3, CONTACT2};
 use crate::model::Model;
-use crate::neighbours::{wide_available, BlockList, Neighbours, CHUNK, DEFAULT_SKIN};
+use crate::neighbours::{BlockList, Neighbours, CHUNK, DEFAULT_SKIN};
 
 /// Past this coordinate (in atom radii) a state counts as runaway: f64 then resolves positions
 /// only to about 1e-4 radii, and no model of unit balls means it.
@@ -94,6 +94,9 @@ pub struct World {
     /// Do both buffers hold the same state for every held atom at rest, so that a round may
     /// skip those? Not after the state was set from outside, until one round has written all.
     synced: bool,
+    /// While `synced`: per block, the runs `(lo, hi)` of offsets of the atoms a round computes
+    /// (all but the held atoms at rest, which keep their state).
+    moving: Vec<Vec<(u32, u32)>>,
 }
 
 /// The thread count chosen when none is given: small models run on one thread, since on a busy
@@ -151,6 +154,7 @@ impl World {
             profile: Profile::default(),
             jbuf: vec![],
             synced: false,
+            moving: vec![],
             model,
         }
     }
@@ -290,7 +294,7 @@ impl World {
             extra: self.has_extra.then_some(&self.extra[..]),
             blocks: if self.neigh.any() { &self.neigh.blocks } else { &[] },
             ref_pos: &self.neigh.ref_pos,
-            skip_resting: self.synced,
+            moving: self.synced.then_some(&self.moving[..]),
         };
         let out = if self.profiling {
             profiled_round(
@@ -316,7 +320,10 @@ impl World {
         }
         self.max_disp2 = out.max_disp2;
         self.second_disp2 = out.second_disp2;
-        self.synced = true;
+        if !self.synced {
+            self.moving = moving_runs(&self.model, &self.vel_next);
+            self.synced = true;
+        }
         std::mem::swap(&mut self.pos, &mut self.pos_next);
         std::mem::swap(&mut self.vel, &mut self.vel_next);
         self.clear_impulses();
@@ -356,9 +363,42 @@ struct RoundIn<'a> {
     /// The collision lists by block; empty when no collision can act.
     blocks: &'a [BlockList],
     ref_pos: &'a [Vec3],
-    /// May held atoms at rest be skipped (both buffers already hold their state: a held atom
-    /// keeps its velocity, so at rest it stays where it is)?
-    skip_resting: bool,
+    /// Per block, the runs of atoms to compute, if held atoms at rest may be skipped (both
+    /// buffers already hold their state: a held atom keeps its velocity, so at rest it stays).
+    moving: Option<&'a [Vec<(u32, u32)>]>,
+}
+
+/// Per block of [`CHUNK`] atoms, the runs of offsets of the atoms that are not held at rest.
+fn moving_runs(m: &Model, vel: &[Vec3]) -> Vec<Vec<(u32, u32)>> {
+    (0..vel.len().div_ceil(CHUNK))
+        .map(|c| {
+            let (base, end) = (c * CHUNK, (c * CHUNK + CHUNK).min(vel.len()));
+            let mut runs: Vec<(u32, u32)> = vec![];
+            for i in base..end {
+                if m.held[i] && vel[i] == [0.0; 3] {
+                    continue;
+                }
+                let o = (i - base) as u32;
+                match runs.last_mut() {
+                    Some(r) if r.1 == o => r.1 = o + 1,
+                    _ => runs.push((o, o + 1)),
+                }
+            }
+            runs
+        })
+        .collect()
+}
+
+/// The runs of block `c` a round computes: [`RoundIn::moving`]'s, or the whole block.
+#[inline(always)]
+fn runs_of<'a>(inp: &RoundIn<'a>, c: usize, len: usize, whole: &'a mut [(u32, u32); 1]) -> &'a [(u32, u32)] {
+    match inp.moving {
+        Some(mv) => &mv[c],
+        None => {
+            whole[0] = (0, len as u32);
+            &whole[..]
+        }
+    }
 }
 
 /// What a block of a round reports: order-independent reductions only.
@@ -607,77 +647,6 @@ fn collision_sum(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64) {
     (j, touching)
 }
 
-/// [`collision_sum`] eight listed partners at a time with AVX-512: the same products, sums and
-/// division for every pair in contact, added in list order (the others add exactly zero in the
-/// portable sum, so skipping them changes no bit). Needs `3 * pos.len() <= i32::MAX`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f,avx512vl,popcnt")]
-unsafe fn collision_sum_avx512(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64) {
-    use std::arch::x86_64::*;
-    debug_assert!(3 * pos.len() <= i32::MAX as usize);
-    let n = partners.len();
-    let base = pos.as_ptr() as *const f64;
-    let (cx, cy, cz) = (
-        _mm512_set1_pd(ci[0]),
-        _mm512_set1_pd(ci[1]),
-        _mm512_set1_pd(ci[2]),
-    );
-    let (four, one, zero) = (_mm512_set1_pd(CONTACT2), _mm512_set1_pd(1.0), _mm512_setzero_pd());
-    let mut j = [0.0; 3];
-    let mut touching = 0u64;
-    let (mut tx, mut ty, mut tz) = ([0.0f64; 8], [0.0f64; 8], [0.0f64; 8]);
-    let mut t = 0;
-    while t < n {
-        let m: __mmask8 = if n - t >= 8 { 0xff } else { (1u8 << (n - t)) - 1 };
-        // SAFETY: masked loads and gathers read only the partners `t..n`, rows of `pos` (see
-        // `delta`), whose offsets `3 k + 2` fit an i32.
-        let k = _mm256_maskz_loadu_epi32(m, partners.as_ptr().add(t) as *const i32);
-        let k3 = _mm256_add_epi32(_mm256_add_epi32(k, k), k);
-        let dx = _mm512_sub_pd(_mm512_mask_i32gather_pd::<8>(zero, m, k3, base), cx);
-        let dy = _mm512_sub_pd(_mm512_mask_i32gather_pd::<8>(zero, m, k3, base.add(1)), cy);
-        let dz = _mm512_sub_pd(_mm512_mask_i32gather_pd::<8>(zero, m, k3, base.add(2)), cz);
-        let s2 = _mm512_add_pd(
-            _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
-            _mm512_mul_pd(dz, dz),
-        );
-        let hit = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(m, s2, four);
-        if hit != 0 {
-            let f = _mm512_sub_pd(one, _mm512_maskz_div_pd(hit, four, s2));
-            _mm512_storeu_pd(
-                tx.as_mut_ptr(),
-                _mm512_maskz_compress_pd(hit, _mm512_mul_pd(f, dx)),
-            );
-            _mm512_storeu_pd(
-                ty.as_mut_ptr(),
-                _mm512_maskz_compress_pd(hit, _mm512_mul_pd(f, dy)),
-            );
-            _mm512_storeu_pd(
-                tz.as_mut_ptr(),
-                _mm512_maskz_compress_pd(hit, _mm512_mul_pd(f, dz)),
-            );
-            let c = hit.count_ones() as usize;
-            for l in 0..c {
-                j = [j[0] + tx[l], j[1] + ty[l], j[2] + tz[l]];
-            }
-            touching += c as u64;
-        }
-        t += 8;
-    }
-    (j, touching)
-}
-
-/// [`collision_sum`], with AVX-512 if `WIDE` (the caller checked the CPU and the size).
-#[inline(always)]
-fn collisions_impulse<const WIDE: bool>(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64) {
-    #[cfg(target_arch = "x86_64")]
-    if WIDE {
-        // SAFETY: only instantiated with `WIDE` from the AVX-512 build, which the dispatch in
-        // `fused_block` enters only where the CPU has AVX-512 and `3 n_atoms` fits an i32.
-        return unsafe { collision_sum_avx512(ci, pos, partners) };
-    }
-    collision_sum(ci, pos, partners)
-}
-
 #[inline(always)]
 fn bonds_of(m: &Model, i: usize) -> (&[u32], &[f64]) {
     let (a, b) = (m.bond_start[i] as usize, m.bond_start[i + 1] as usize);
@@ -727,34 +696,29 @@ fn bonds_impulse<const SIMD: bool>(m: &Model, pos: &[Vec3], i: usize) -> Vec3 {
 
 /// One block of a round, all phases fused.
 #[inline(always)]
-fn block_body<const SIMD: bool, const WIDE: bool>(
-    inp: &RoundIn<'_>,
-    c: usize,
-    pn: &mut [Vec3],
-    vn: &mut [Vec3],
-) -> BlockOut {
+fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
     let m = inp.m;
     let mut out = BlockOut::default();
     let base = c * CHUNK;
-    for o in 0..pn.len() {
-        let i = base + o;
-        let j = if m.held[i] {
-            if inp.skip_resting && inp.vel[i] == [0.0; 3] {
-                continue;
-            }
-            None
-        } else {
-            let ci = inp.pos[i];
-            let mut j = add(base_impulse(inp, i), bonds_impulse::<SIMD>(m, inp.pos, i));
-            let list = list_of(inp.blocks, c, o);
-            if !list.is_empty() {
-                j = add(j, collisions_impulse::<WIDE>(ci, inp.pos, list).0);
-            }
-            Some(j)
-        };
-        let (p, v) = integrate(inp, i, j, &mut out);
-        pn[o] = p;
-        vn[o] = v;
+    let mut whole = [(0, 0)];
+    for &(lo, hi) in runs_of(inp, c, pn.len(), &mut whole) {
+        for o in lo as usize..hi as usize {
+            let i = base + o;
+            let j = if m.held[i] {
+                None
+            } else {
+                let ci = inp.pos[i];
+                let mut j = add(base_impulse(inp, i), bonds_impulse::<SIMD>(m, inp.pos, i));
+                let list = list_of(inp.blocks, c, o);
+                if !list.is_empty() {
+                    j = add(j, collision_sum(ci, inp.pos, list).0);
+                }
+                Some(j)
+            };
+            let (p, v) = integrate(inp, i, j, &mut out);
+            pn[o] = p;
+            vn[o] = v;
+        }
     }
     out
 }
@@ -762,27 +726,17 @@ fn block_body<const SIMD: bool, const WIDE: bool>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn block_body_avx2(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
-    block_body::<true, false>(inp, c, pn, vn)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f,avx512vl,popcnt")]
-unsafe fn block_body_avx512(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
-    block_body::<true, true>(inp, c, pn, vn)
+    block_body::<true>(inp, c, pn, vn)
 }
 
 fn fused_block(inp: &RoundIn<'_>, simd: bool, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
     #[cfg(target_arch = "x86_64")]
     if simd {
         // SAFETY: `simd` is only set where the CPU reports AVX2.
-        if wide_available() {
-            // SAFETY: the CPU reports AVX-512 F and VL.
-            return unsafe { block_body_avx512(inp, c, pn, vn) };
-        }
         return unsafe { block_body_avx2(inp, c, pn, vn) };
     }
     let _ = simd;
-    block_body::<false, false>(inp, c, pn, vn)
+    block_body::<false>(inp, c, pn, vn)
 }
 
 /// One round as four timed passes through `jbuf`: the same sums as [`block_body`] in the same
@@ -826,14 +780,6 @@ fn profiled_round(
             let i = c * CHUNK + o;
             let list = list_of(inp.blocks, c, o);
             if !m.held[i] && !list.is_empty() {
-                #[cfg(target_arch = "x86_64")]
-                let (s, touching) = if simd && wide_available() {
-                    // SAFETY: the CPU reports AVX-512 F and VL, and `3 n_atoms` fits an i32.
-                    unsafe { collision_sum_avx512(inp.pos[i], inp.pos, list) }
-                } else {
-                    collision_sum(inp.pos[i], inp.pos, list)
-                };
-                #[cfg(not(target_arch = "x86_64"))]
                 let (s, touching) = collision_sum(inp.pos[i], inp.pos, list);
                 jb[o] = add(jb[o], s);
                 out.list_terms += list.len() as u64;
@@ -846,11 +792,12 @@ fn profiled_round(
     let jb: &[Vec3] = jbuf;
     let oi = run_blocks(pool, pos_next, vel_next, |c, pn, vn| {
         let mut out = BlockOut::default();
-        for o in 0..pn.len() {
+        let mut whole = [(0, 0)];
+        for o in runs_of(inp, c, pn.len(), &mut whole)
+            .iter()
+            .flat_map(|&(lo, hi)| lo as usize..hi as usize)
+        {
             let i = c * CHUNK + o;
-            if m.held[i] && inp.skip_resting && inp.vel[i] == [0.0; 3] {
-                continue;
-            }
             let j = (!m.held[i]).then(|| jb[i]);
             let (p, v) = integrate(inp, i, j, &mut out);
             pn[o] = p;
