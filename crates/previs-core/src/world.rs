@@ -556,15 +556,41 @@ fn bond_sum(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) -> Vec3 {
     acc.total()
 }
 
+/// The coordinates of the four atoms `ks[0..4]` by axis, as `(x, y, z)` vectors: each atom's
+/// `(x, y)` and `z` loaded and shuffled into place, which measured faster than three gathers here.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn load4(
+    pos: &[Vec3],
+    ks: *const u32,
+) -> (
+    std::arch::x86_64::__m256d,
+    std::arch::x86_64::__m256d,
+    std::arch::x86_64::__m256d,
+) {
+    use std::arch::x86_64::*;
+    // SAFETY (caller): `ks[0..4]` are rows of `pos`.
+    let row = |l: usize| pos.as_ptr().add(*ks.add(l) as usize) as *const f64;
+    let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+    let a02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(_mm_loadu_pd(r0)), _mm_loadu_pd(r2));
+    let a13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(_mm_loadu_pd(r1)), _mm_loadu_pd(r3));
+    let z01 = _mm_loadh_pd(_mm_load_sd(r0.add(2)), r1.add(2));
+    let z23 = _mm_loadh_pd(_mm_load_sd(r2.add(2)), r3.add(2));
+    (
+        _mm256_unpacklo_pd(a02, a13),
+        _mm256_unpackhi_pd(a02, a13),
+        _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(z01), z23),
+    )
+}
+
 /// [`bond_sum`] with explicit AVX2: the same four lanes, the same operations in the same order
-/// (no fused multiply-add), so bit-identical results; partners' coordinates are gathered.
-/// Needs `3 * pos.len() <= i32::MAX` (the gather's offsets).
+/// (no fused multiply-add), so bit-identical results; partners' coordinates come from [`load4`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) -> Vec3 {
     use std::arch::x86_64::*;
-    debug_assert!(3 * pos.len() <= i32::MAX as usize && partners.len() == r2.len());
-    let base = pos.as_ptr() as *const f64;
+    debug_assert!(partners.len() == r2.len());
     let (cx, cy, cz) = (
         _mm256_set1_pd(ci[0]),
         _mm256_set1_pd(ci[1]),
@@ -576,12 +602,8 @@ unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) ->
     let mut b = 0;
     while b < full {
         // SAFETY: `b + 4 <= partners.len() == r2.len()`; partners index rows of `pos` (see
-        // `delta`), and `3 k + 2 < 3 pos.len()` fits the i32 offsets.
-        let k = _mm_loadu_si128(partners.as_ptr().add(b) as *const __m128i);
-        let k3 = _mm_add_epi32(_mm_add_epi32(k, k), k);
-        let x = _mm256_i32gather_pd::<8>(base, k3);
-        let y = _mm256_i32gather_pd::<8>(base.add(1), k3);
-        let z = _mm256_i32gather_pd::<8>(base.add(2), k3);
+        // `delta`).
+        let (x, y, z) = load4(pos, partners.as_ptr().add(b));
         let (dx, dy, dz) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy), _mm256_sub_pd(z, cz));
         let s2 = _mm256_add_pd(
             _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
@@ -600,13 +622,11 @@ unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) ->
         let lane = _mm_set_epi32(3, 2, 1, 0);
         let m32 = _mm_cmplt_epi32(lane, _mm_set1_epi32(rest as i32));
         let m64 = _mm256_castsi256_pd(_mm256_cvtepi32_epi64(m32));
-        // SAFETY: only the first `rest` lanes are read (masked loads and gathers), all in bounds.
-        let k = _mm_maskload_epi32(partners.as_ptr().add(full) as *const i32, m32);
-        let k3 = _mm_add_epi32(_mm_add_epi32(k, k), k);
-        let zero = _mm256_setzero_pd();
-        let x = _mm256_mask_i32gather_pd::<8>(zero, base, k3, m64);
-        let y = _mm256_mask_i32gather_pd::<8>(zero, base.add(1), k3, m64);
-        let z = _mm256_mask_i32gather_pd::<8>(zero, base.add(2), k3, m64);
+        // The lanes past `rest` load the first partner again; their d is masked to 0 below.
+        let mut ks = [partners[full]; 4];
+        ks[..rest].copy_from_slice(&partners[full..]);
+        // SAFETY: `ks` holds partners of `i`, rows of `pos`.
+        let (x, y, z) = load4(pos, ks.as_ptr());
         let dx = _mm256_and_pd(_mm256_sub_pd(x, cx), m64);
         let dy = _mm256_and_pd(_mm256_sub_pd(y, cy), m64);
         let dz = _mm256_and_pd(_mm256_sub_pd(z, cz), m64);
