@@ -220,15 +220,17 @@ fn gather_run(out: &mut Vec<u32>, p: Vec3, rc2: f64, atoms: &[u32], at: &[Vec3],
     unsafe { out.set_len(len) };
 }
 
-/// [`gather_run`] for every member (no `keep`), eight candidates at a time with AVX-512: the same
-/// products and sums as `dot`, in the same order (no fused multiply-add), so the same members.
-/// `x`, `y`, `z` are the run's positions by axis.
+/// [`gather_run`] for every member but `skip` (no `keep`), eight candidates at a time with
+/// AVX-512: the same products and sums as `dot`, in the same order (no fused multiply-add), so the
+/// same members. `x`, `y`, `z` are the run's positions by axis.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,popcnt")]
+#[allow(clippy::too_many_arguments)]
 unsafe fn gather_run_avx512(
     out: &mut Vec<u32>,
     p: Vec3,
     rc2: f64,
+    skip: u32,
     atoms: &[u32],
     x: &[f64],
     y: &[f64],
@@ -247,6 +249,7 @@ unsafe fn gather_run_avx512(
         _mm512_set1_pd(p[2]),
         _mm512_set1_pd(rc2),
     );
+    let skipv = _mm256_set1_epi32(skip as i32);
     let mut t = 0;
     while t < n {
         let m: __mmask8 = if n - t >= 8 { 0xff } else { (1u8 << (n - t)) - 1 };
@@ -261,6 +264,7 @@ unsafe fn gather_run_avx512(
         );
         let hit = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(m, s2, r2);
         let idx = _mm256_maskz_loadu_epi32(m, atoms.as_ptr().add(t) as *const i32);
+        let hit = _mm256_mask_cmpneq_epi32_mask(hit, idx, skipv);
         _mm256_storeu_si256(
             dst.add(len) as *mut __m256i,
             _mm256_maskz_compress_epi32(hit, idx),
@@ -273,12 +277,15 @@ unsafe fn gather_run_avx512(
 }
 
 /// Append the members of `grid` closer than `sqrt(rc2)` to `p` that pass `keep`; with `WIDE` (the
-/// CPU has AVX-512) and `ALL` (`keep` passes every member), eight candidates at a time.
+/// CPU has AVX-512) and `ALL` (`keep` passes every member), eight candidates at a time and
+/// without `skip`.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn gather_near<const WIDE: bool, const ALL: bool>(
     grid: &CellGrid,
     p: Vec3,
     rc2: f64,
+    skip: u32,
     runs: &mut [(u32, u32); 25],
     out: &mut Vec<u32>,
     keep: impl Fn(u32) -> bool + Copy,
@@ -297,6 +304,7 @@ fn gather_near<const WIDE: bool, const ALL: bool>(
                             out,
                             p,
                             rc2,
+                            skip,
                             &atoms[r.clone()],
                             &x[r.clone()],
                             &y[r.clone()],
@@ -311,8 +319,106 @@ fn gather_near<const WIDE: bool, const ALL: bool>(
                 gather_run(out, p, rc2, &atoms[lo..hi], &at[lo..hi], keep);
             }
         }
-        None => grid.for_each_run(p, |atoms, at| gather_run(out, p, rc2, atoms, at, keep)),
+        None => {
+            // The wide scan leaves `skip` out; so must this one then.
+            let keep = move |k: u32| keep(k) && !(WIDE && ALL && k == skip);
+            grid.for_each_run(p, |atoms, at| gather_run(out, p, rc2, atoms, at, keep))
+        }
     }
+}
+
+/// `[i ^ j for i in 0..16]`: the partner of each lane in a compare-exchange at distance `j`.
+const fn partner_lanes(j: usize) -> [i32; 16] {
+    let mut a = [0; 16];
+    let mut i = 0;
+    while i < 16 {
+        a[i] = (i ^ j) as i32;
+        i += 1;
+    }
+    a
+}
+
+/// The lanes that keep the larger value in the bitonic network's compare-exchange at distance `j`
+/// within sequences of `k`: the upper lane of a pair in an ascending sequence, the lower in a
+/// descending one.
+const fn upper_lanes(j: usize, k: usize) -> u16 {
+    let mut m = 0u16;
+    let mut i = 0;
+    while i < 16 {
+        if ((i & j) != 0) != ((i & k) != 0) {
+            m |= 1 << i;
+        }
+        i += 1;
+    }
+    m
+}
+
+/// One compare-exchange stage of a bitonic network on 16 lanes (unsigned).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn exchange<const J: usize, const K: usize>(
+    v: std::arch::x86_64::__m512i,
+) -> std::arch::x86_64::__m512i {
+    use std::arch::x86_64::*;
+    let lanes = const { partner_lanes(J) };
+    let other = _mm512_permutexvar_epi32(_mm512_loadu_epi32(lanes.as_ptr()), v);
+    let (lo, hi) = (_mm512_min_epu32(v, other), _mm512_max_epu32(v, other));
+    _mm512_mask_blend_epi32(const { upper_lanes(J, K) }, lo, hi)
+}
+
+/// Sort 16 lanes ascending (a bitonic network: 10 stages).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn sort16(v: std::arch::x86_64::__m512i) -> std::arch::x86_64::__m512i {
+    let v = exchange::<1, 2>(v);
+    let v = exchange::<1, 4>(exchange::<2, 4>(v));
+    let v = exchange::<1, 8>(exchange::<2, 8>(exchange::<4, 8>(v)));
+    merge16(v)
+}
+
+/// The last four stages of [`sort16`]: sort a bitonic sequence of 16 lanes ascending.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn merge16(v: std::arch::x86_64::__m512i) -> std::arch::x86_64::__m512i {
+    exchange::<1, 16>(exchange::<2, 16>(exchange::<4, 16>(exchange::<8, 16>(v))))
+}
+
+/// Sort up to 32 atom indices ascending with a bitonic network (lists are that short in most
+/// models; longer ones use the standard sort). Unused lanes hold `u32::MAX` and sort last.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn sort32_avx512(a: &mut [u32]) {
+    use std::arch::x86_64::*;
+    let n = a.len();
+    debug_assert!(n <= 32);
+    if n < 2 {
+        return;
+    }
+    let pad = _mm512_set1_epi32(-1);
+    let p = a.as_mut_ptr() as *mut i32;
+    let lanes = |k: usize| if k >= 16 { 0xffff } else { ((1u32 << k) - 1) as u16 };
+    // SAFETY: masked loads and stores touch only `a[..n]`.
+    if n <= 16 {
+        let m = lanes(n);
+        let v = sort16(_mm512_mask_loadu_epi32(pad, m, p));
+        _mm512_mask_storeu_epi32(p, m, v);
+        return;
+    }
+    let m = lanes(n - 16);
+    let lo = sort16(_mm512_loadu_epi32(p));
+    let hi = sort16(_mm512_mask_loadu_epi32(pad, m, p.add(16)));
+    // Reversed, the upper half makes the 32 lanes bitonic; one exchange at distance 16 splits it
+    // into two bitonic halves, every lane of the first at most every lane of the second.
+    let rev = _mm512_permutexvar_epi32(
+        _mm512_set_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+        hi,
+    );
+    let (a16, b16) = (_mm512_min_epu32(lo, rev), _mm512_max_epu32(lo, rev));
+    _mm512_storeu_epi32(p, merge16(a16));
+    _mm512_mask_storeu_epi32(p.add(16), m, merge16(b16));
 }
 
 #[inline(always)]
@@ -343,15 +449,17 @@ fn fill_block_body<const WIDE: bool>(
                     continue;
                 }
                 let at_start = list.partner.len();
+                let skip = if h == gi { i as u32 } else { u32::MAX };
                 if h == gi && m.self_gap[gi] > 1 {
                     // Within a component with a gap rule above 1, the rule decides.
                     let keep = |k: u32| k as usize != i && m.may_collide(i, k as usize);
-                    gather_near::<WIDE, false>(grid, p, rc2, &mut runs, &mut list.partner, keep);
+                    gather_near::<WIDE, false>(grid, p, rc2, skip, &mut runs, &mut list.partner, keep);
                 } else {
                     // Every member may collide with `i`; `i` itself (in its own component's grid,
-                    // at distance 0) is taken out afterwards rather than tested per candidate.
-                    gather_near::<WIDE, true>(grid, p, rc2, &mut runs, &mut list.partner, |_| true);
-                    if h == gi {
+                    // at distance 0) is left out by the wide scan, or taken out afterwards rather
+                    // than tested per candidate.
+                    gather_near::<WIDE, true>(grid, p, rc2, skip, &mut runs, &mut list.partner, |_| true);
+                    if h == gi && !WIDE {
                         let got = &mut list.partner[at_start..];
                         if let Some(t) = got.iter().position(|&k| k as usize == i) {
                             let last = got.len() - 1;
@@ -361,7 +469,16 @@ fn fill_block_body<const WIDE: bool>(
                     }
                 }
             }
-            list.partner[from..].sort_unstable();
+            let got = &mut list.partner[from..];
+            #[cfg(target_arch = "x86_64")]
+            if WIDE && got.len() <= 32 {
+                // SAFETY: `WIDE` builds run only where the CPU has AVX-512.
+                unsafe { sort32_avx512(got) };
+            } else {
+                got.sort_unstable();
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            got.sort_unstable();
         }
         list.start.push(list.partner.len() as u32);
     }
@@ -429,4 +546,32 @@ fn fill_block(
     }
     let _ = simd;
     fill_block_body::<false>(m, pos, grids, targets, rc, c, list)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_wide_sort_sorts_every_length_up_to_32() {
+        if !super::wide_available() {
+            return;
+        }
+        let mut s = 1u64;
+        for n in 0..=32 {
+            for _ in 0..50 {
+                let mut a: Vec<u32> = (0..n)
+                    .map(|_| {
+                        s = s
+                            .wrapping_mul(6364136223846793005)
+                            .wrapping_add(1442695040888963407);
+                        (s >> 40) as u32 % 1000 + if s % 7 == 0 { u32::MAX - 5 } else { 0 }
+                    })
+                    .collect();
+                let mut want = a.clone();
+                want.sort_unstable();
+                // SAFETY: the CPU has AVX-512 (checked above).
+                unsafe { super::sort32_avx512(&mut a) };
+                assert_eq!(a, want, "length {n}");
+            }
+        }
+    }
 }
