@@ -563,7 +563,7 @@ mod tests {
                         s = s
                             .wrapping_mul(6364136223846793005)
                             .wrapping_add(1442695040888963407);
-                        (s >> 40) as u32 % 1000 + if s % 7 == 0 { u32::MAX - 5 } else { 0 }
+                        (s >> 40) as u32 % 1000 + if s.is_multiple_of(7) { u32::MAX - 5 } else { 0 }
                     })
                     .collect();
                 let mut want = a.clone();
