@@ -56,6 +56,8 @@ pub struct Neighbours {
     pub(crate) blocks: Vec<BlockList>,
     /// Builds since the world was made.
     pub rebuilds: u64,
+    /// Use the AVX-512 build where `simd` builds are asked for (the CPU must have it).
+    wide: bool,
 }
 
 /// Does atom `i` get a list: it may collide and is not held.
@@ -108,12 +110,20 @@ impl Neighbours {
             targets,
             blocks: vec![BlockList::default(); n.div_ceil(CHUNK)],
             rebuilds: 0,
+            wide: wide_available(),
         }
     }
 
     /// The skin, in atom radii.
     pub fn skin(&self) -> f64 {
         self.skin
+    }
+
+    /// Use the AVX-512 list build where the CPU has it (the default), or stop at AVX2 (tests):
+    /// the lists are the same either way.
+    pub fn set_wide(&mut self, on: bool) {
+        self.wide = on && wide_available();
+        self.invalidate();
     }
 
     /// Change the skin; the list is rebuilt before the next round.
@@ -163,7 +173,8 @@ impl Neighbours {
         // The AVX-512 scan tests eight candidates at a time: whole-cutoff cells (9 runs of about
         // 12 candidates in a fluid) beat half cells (25 runs of about 2.5) there, and lose in the
         // scalar scan (docs/performance.md).
-        let reach = if simd && wide_available() { 1 } else { 2 };
+        let wide = simd && self.wide;
+        let reach = if wide { 1 } else { 2 };
         for h in 0..self.grids.len() {
             if self.used[h] && !self.frozen[h] {
                 self.grids[h].build_with(pos, &self.members[h], rc, reach);
@@ -176,7 +187,8 @@ impl Neighbours {
         }
         self.ref_pos.copy_from_slice(pos);
         let (grids, targets) = (&self.grids, &self.targets);
-        let fill = |c: usize, list: &mut BlockList| fill_block(m, pos, grids, targets, rc, c, list, simd);
+        let fill =
+            |c: usize, list: &mut BlockList| fill_block(m, pos, grids, targets, rc, c, list, simd, wide);
         match pool {
             None => self.blocks.iter_mut().enumerate().for_each(|(c, l)| fill(c, l)),
             Some(p) => p.install(|| {
@@ -534,11 +546,12 @@ fn fill_block(
     c: usize,
     list: &mut BlockList,
     simd: bool,
+    wide: bool,
 ) {
     #[cfg(target_arch = "x86_64")]
     if simd {
-        if wide_available() {
-            // SAFETY: the CPU reports AVX-512 F and VL (and so AVX2).
+        if wide {
+            // SAFETY: `wide` is only set where the CPU reports AVX-512 F and VL (and so AVX2).
             return unsafe { fill_block_avx512(m, pos, grids, targets, rc, c, list) };
         }
         // SAFETY: `simd` is only set where the CPU reports AVX2.

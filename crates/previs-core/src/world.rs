@@ -220,6 +220,12 @@ impl World {
     pub fn set_simd(&mut self, on: bool) {
         self.simd = on && simd_available() && 3 * self.model.n_atoms() <= i32::MAX as usize;
     }
+    /// Use the AVX-512 list build where the CPU has it (the default), or stop at AVX2 (tests):
+    /// the same lists, so the same results.
+    #[doc(hidden)]
+    pub fn set_wide(&mut self, on: bool) {
+        self.neigh.set_wide(on);
+    }
     /// The collision neighbour list (for tests and diagnostics).
     pub fn neighbours(&self) -> &Neighbours {
         &self.neigh

@@ -163,14 +163,17 @@ fn rounds_equal_brute_force_bit_for_bit_for_any_skin_threads_simd_profiling() {
     );
     for skin in [0.0, 0.05, 0.4, 1.5] {
         for threads in [1, 2, 8] {
-            for simd in [true, false] {
+            for (simd, wide) in [(true, true), (true, false), (false, false)] {
                 for profiling in [false, true] {
                     let mut w = World::new(m.clone(), Some(threads));
                     w.set_skin(skin);
                     w.set_simd(simd);
+                    w.set_wide(wide);
                     w.set_profiling(profiling);
                     w.step(ROUNDS as u64).unwrap();
-                    let what = format!("skin {skin} threads {threads} simd {simd} profiling {profiling}");
+                    let what = format!(
+                        "skin {skin} threads {threads} simd {simd} wide {wide} profiling {profiling}"
+                    );
                     assert_same(w.positions(), &want, &what);
                     if skin == 0.05 && profiling {
                         assert!(
@@ -204,9 +207,15 @@ fn neighbour_lists_hold_exactly_the_brute_force_pairs() {
     w.step(20).unwrap();
     let (pos, vel) = (w.positions().to_vec(), w.velocities().to_vec());
     for skin in [0.0, 0.3, 1.0] {
-        for (threads, simd) in [(None, true), (Some(2), true), (None, false)] {
+        for (threads, simd, wide) in [
+            (None, true, true),
+            (Some(2), true, true),
+            (None, true, false),
+            (None, false, false),
+        ] {
             let pool = threads.map(|t| rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap());
             let mut nb = Neighbours::new(&m, skin);
+            nb.set_wide(wide);
             let simd = simd && has_avx2();
             nb.rebuild(&m, &pos, &vel, pool.as_ref(), simd);
             let rc2 = (2.0 + skin) * (2.0 + skin);
