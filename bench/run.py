@@ -3,6 +3,7 @@
     .venv/bin/python bench/run.py                              # every workload, default threads
     .venv/bin/python bench/run.py --workloads paper-rods,fluid-1000 --threads 1,2
     .venv/bin/python bench/run.py --peers --json out.json      # numba, Taichi (and LAMMPS) too
+    .venv/bin/python bench/run.py --peers --interleave 3       # previs and the peers in turn, 3 times
 
 The workloads are built from the exact arrays of the peers' ``workloads.py`` (imported from
 ``--peers-dir``, default ``$PREVIS_PEERS_DIR`` or ``../shared/peers`` beside the repository), so
@@ -16,7 +17,9 @@ own): setup, one warm-up round, then ``--reps`` timed runs of the workload's rou
 the median is reported. A further run with the core's phase counters on gives the breakdown
 (neighbour search, bonds, collisions, integration), which costs a little more than the plain run.
 Peers run through their own harness (``peer_*.py --workload``) with their own virtual environments
-in the peers' folder, one thread below 5,000 atoms and two above, as in the peers' results.
+in the peers' folder, one thread below 5,000 atoms and two above, as in the peers' results. With
+``--interleave K`` previs and then each peer run K times in turn, and the medians are over all
+their runs (the machine these figures come from is shared, and its speed moves within minutes).
 """
 
 from __future__ import annotations
@@ -260,6 +263,31 @@ def lammps_installed(pdir: str) -> bool:
     return p.returncode == 0
 
 
+def merge_parts(parts: list[dict]) -> dict:
+    """One row from `--interleave` turns of previs and the peers: medians over every timed run,
+    the profile and memory of the first turn (the largest resident size), and per turn the
+    speed-up over each peer (`turn_speedups`), to show the spread."""
+    r = dict(parts[0])
+    if len(parts) == 1 or "error" in r:
+        return r
+    r["times_s"] = [x for q in parts for x in q["times_s"]]
+    r["median_s"] = statistics.median(r["times_s"])
+    r["max_rss_mib"] = max(q["max_rss_mib"] for q in parts)
+    r["peers"], r["turn_speedups"] = {}, {}
+    for p in parts[0]["peers"]:
+        runs = [q["peers"][p] for q in parts]
+        if any("error" in x for x in runs):
+            r["peers"][p] = next(x for x in runs if "error" in x)
+            continue
+        merged = dict(runs[0])
+        scaled = [t * x["rounds"] / x["rounds_timed"] for x in runs for t in x["times_s"]]
+        merged["median_s"] = statistics.median(scaled)
+        merged["turns"] = len(runs)
+        r["peers"][p] = merged
+        r["turn_speedups"][p] = [x["median_s"] / q["median_s"] for x, q in zip(runs, parts)]
+    return r
+
+
 # ----------------------------------------------------------------------------------------- table
 
 
@@ -328,6 +356,19 @@ def table(rows: list[dict], peer_names: list[str]) -> str:
     return "\n".join(lines)
 
 
+def turn_lines(rows: list[dict]) -> str:
+    """With `--interleave`: the speed-up over the fastest peer in each turn, per workload."""
+    out = []
+    for r in rows:
+        per = r.get("turn_speedups") or {}
+        ok = {p: v for p, v in per.items() if "error" not in r["peers"][p]}
+        if ok:
+            best = min(ok, key=lambda p: r["peers"][p]["median_s"])
+            turns = ", ".join(f"{x:.2f}" for x in ok[best])
+            out.append(f"- {r['workload']}: over {best}, turn by turn {turns}")
+    return ("Speed-up in each turn:\n" + "\n".join(out)) if out else ""
+
+
 def scaling(rows: list[dict]) -> dict:
     """Fitted exponent a of seconds per round ~ N^a per family (fluid, block), over the sizes run."""
     out = {}
@@ -358,6 +399,13 @@ def main() -> None:
         default=90.0,
         help="seconds for one timed peer run; past it the peer times fewer rounds and scales them "
         "to the full count (their harness's rule)",
+    )
+    ap.add_argument(
+        "--interleave",
+        type=int,
+        default=1,
+        help="run previs and then each peer this many times in turn, and take the medians over all "
+        "(on a shared machine, both then see the same spells of load)",
     )
     ap.add_argument("--peers-dir", default=None)
     ap.add_argument("--json", default=None, help="write every record here")
@@ -392,13 +440,19 @@ def main() -> None:
     rows = []
     for name in names:
         for t in threads:
-            r = run_child(args.pdir, name, t, args.reps)
-            if "error" not in r:
+            parts = []
+            for _ in range(args.interleave):
+                r = run_child(args.pdir, name, t, args.reps)
+                if "error" in r:
+                    parts = [r]
+                    break
                 r["peers"] = {}
                 for p in peer_names:
                     r["peers"][p] = run_peer(
                         args.pdir, p, name, r["atoms"], args.peer_reps, args.peer_timeout, args.peer_budget
                     )
+                parts.append(r)
+            r = merge_parts(parts)
             rows.append(r)
             msg = r.get("error", "")[-300:] or (
                 f"{r['median_s']:.4g} s ({1e3 * r['median_s'] / r['rounds']:.3g} ms/round, "
@@ -413,11 +467,15 @@ def main() -> None:
     tab = table(rows, peer_names)
     print()
     print(
-        f"Seconds for the rounds (median of {args.reps}; peers: median of {args.peer_reps}); "
+        f"Seconds for the rounds (median of {args.reps * args.interleave}; peers: median of "
+        f"{args.peer_reps * args.interleave}; {args.interleave} turn(s) each, in turn); "
         "<peer>/previs = peer seconds / previs seconds (the speed-up, >= 3 is the target). "
         "Phases: share of the profiled run."
     )
     print(tab)
+    turns = turn_lines(rows)
+    if turns:
+        print(turns)
     fit = scaling(rows)
     if fit:
         print("Cost per round ~ N^a, fitted: " + ", ".join(f"{k} a = {v:.2f}" for k, v in fit.items()))
@@ -438,6 +496,8 @@ def main() -> None:
             load = meta["load_avg_at_start"][0]
             f.write(f"`{meta['command']}` ({started}, load average at start {load:.1f})\n\n")
             f.write(tab + "\n")
+            if turns:
+                f.write("\n" + turns + "\n")
             if fit:
                 f.write(
                     "\nCost per round ~ N^a: " + ", ".join(f"{k} a = {v:.2f}" for k, v in fit.items()) + "\n"
