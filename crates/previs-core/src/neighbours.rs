@@ -524,11 +524,13 @@ unsafe fn fill_block_avx512(
     fill_block_body::<true>(m, pos, grids, targets, rc, c, list)
 }
 
-/// Does the CPU have the AVX-512 the wide list build needs?
+/// Does the CPU have what the wide list build is compiled for (AVX-512 F and VL, POPCNT)?
 pub(crate) fn wide_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512vl")
+        std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512vl")
+            && std::is_x86_feature_detected!("popcnt")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
