@@ -147,3 +147,18 @@ def test_grid_pairs_equal_brute_force_pairs(where):
     want = brute_contacts(m, pos)
     assert len(want) > 0
     assert np.array_equal(got, want)
+
+
+def test_bonds_change_while_running_add_and_remove_in_either_order():
+    # A designer's grip and release: bonds added, then removed by pairs given in either order;
+    # pairs that are not bonded, or name no atom, are left alone and not counted.
+    pos, bonds = cube(1.0, 3)
+    m = previs.Model(pos, tau=0.01, bonds=bonds[:10])
+    w = previs.World(m)
+    w.add_bonds(bonds[10:14])
+    assert len(w.bonds) == 14
+    assert w.remove_bonds(np.vstack([bonds[[3, 11]][:, ::-1], [[0, 26], [-1, 4], [2, 999]]])) == 2
+    left = {tuple(b) for b in w.bonds.tolist()}
+    assert len(left) == 12 and tuple(bonds[3]) not in left and tuple(bonds[11]) not in left
+    assert w.model.n_bonds == 10  # the model as built is unchanged
+    w.step(5)
