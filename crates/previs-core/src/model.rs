@@ -68,6 +68,10 @@ pub struct Model {
     pub(crate) damping: Vec<f64>,
     pub(crate) gravity: Vec<Vec3>,
     pub(crate) held: Vec<bool>,
+    /// Does any atom have damping, or gravity other than `+0.0` bit for bit (so that a round may
+    /// skip reading them)?
+    pub(crate) any_damping: bool,
+    pub(crate) any_gravity: bool,
 }
 
 fn check_len(what: &'static str, got: usize, expected: usize) -> Result<(), ModelError> {
@@ -214,6 +218,8 @@ impl Model {
             allow,
             self_gap,
             collides,
+            any_damping: damping.iter().any(|&d| d != 0.0),
+            any_gravity: gravity.iter().flatten().any(|g| g.to_bits() != 0),
             damping,
             gravity,
             held,

@@ -490,14 +490,17 @@ fn add(a: Vec3, b: Vec3) -> Vec3 {
 #[inline(always)]
 fn base_impulse(inp: &RoundIn<'_>, i: usize) -> Vec3 {
     let m = inp.m;
-    let mut j = m.gravity[i];
+    // Without gravity anywhere every entry is +0.0, so the constant is the same bits.
+    let mut j = if m.any_gravity { m.gravity[i] } else { [0.0; 3] };
     if let Some(e) = inp.extra {
         j = add(j, e[i]);
     }
-    let damp = m.damping[i];
-    if damp != 0.0 {
-        let v = inp.vel[i];
-        j = [j[0] - damp * v[0], j[1] - damp * v[1], j[2] - damp * v[2]];
+    if m.any_damping {
+        let damp = m.damping[i];
+        if damp != 0.0 {
+            let v = inp.vel[i];
+            j = [j[0] - damp * v[0], j[1] - damp * v[1], j[2] - damp * v[2]];
+        }
     }
     j
 }
@@ -734,7 +737,13 @@ fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn
                 None
             } else {
                 let ci = inp.pos[i];
-                let mut j = add(base_impulse(inp, i), bonds_impulse::<SIMD>(m, inp.pos, i));
+                // Without bonds the sum is (0 + 0) + (0 + 0) = +0.0, added all the same.
+                let b = if m.bonds.is_empty() {
+                    [0.0; 3]
+                } else {
+                    bonds_impulse::<SIMD>(m, inp.pos, i)
+                };
+                let mut j = add(base_impulse(inp, i), b);
                 let list = list_of(inp.blocks, c, o);
                 if !list.is_empty() {
                     j = add(j, collision_sum(ci, inp.pos, list).0);
