@@ -168,7 +168,12 @@ def run_child(pdir: str, name: str, threads: int | None, reps: int) -> dict:
     ]
     if threads:
         cmd += ["--threads-one", str(threads)]
-    p = subprocess.run(cmd, capture_output=True, text=True)
+    # numpy's OpenBLAS threads spin for a while after any BLAS call made while building the
+    # model, on the cores the rounds need (perf showed up to a tenth of a run's samples there);
+    # the engine itself uses no BLAS.
+    env = dict(os.environ)
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if p.returncode != 0:
         return {"workload": name, "error": (p.stdout + p.stderr)[-800:]}
     return json.loads(p.stdout.strip().splitlines()[-1])
