@@ -477,8 +477,9 @@ where
 
 #[inline(always)]
 fn sound(p: Vec3, v: Vec3) -> bool {
-    // `<` is false for NaN, so this is also the finiteness test.
-    p.iter().chain(&v).all(|x| x.abs() < RUNAWAY_COORDINATE)
+    // `<` is false for NaN, so this is also the finiteness test; `&`, not `&&`: no branches.
+    let ok = |x: f64| x.abs() < RUNAWAY_COORDINATE;
+    ok(p[0]) & ok(p[1]) & ok(p[2]) & ok(v[0]) & ok(v[1]) & ok(v[2])
 }
 
 #[inline(always)]
@@ -631,9 +632,15 @@ unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) ->
         let lane = _mm_set_epi32(3, 2, 1, 0);
         let m32 = _mm_cmplt_epi32(lane, _mm_set1_epi32(rest as i32));
         let m64 = _mm256_castsi256_pd(_mm256_cvtepi32_epi64(m32));
-        // The lanes past `rest` load the first partner again; their d is masked to 0 below.
-        let mut ks = [partners[full]; 4];
-        ks[..rest].copy_from_slice(&partners[full..]);
+        // The lanes past `rest` load the last partner again; their d is masked to 0 below. (Lane
+        // by lane: a copy of `rest` entries became a call to memcpy, with every register spilled.)
+        let last = partners.len() - 1;
+        let ks = [
+            partners[full],
+            partners[(full + 1).min(last)],
+            partners[(full + 2).min(last)],
+            partners[last],
+        ];
         // SAFETY: `ks` holds partners of `i`, rows of `pos`.
         let (x, y, z) = load4(pos, ks.as_ptr());
         let dx = _mm256_and_pd(_mm256_sub_pd(x, cx), m64);
@@ -704,8 +711,16 @@ fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut BlockOut) -
     if m.collides[i] && !inp.ref_pos.is_empty() {
         let d = sub(p, inp.ref_pos[i]);
         let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        out.second_disp2 = out.second_disp2.max(out.max_disp2.min(d2));
-        out.max_disp2 = out.max_disp2.max(d2);
+        // The running top two change rarely: a branch the CPU predicts, not a chain of
+        // NaN-aware min/max through every atom. (A NaN is caught by `sound`.)
+        if d2 > out.second_disp2 {
+            if d2 > out.max_disp2 {
+                out.second_disp2 = out.max_disp2;
+                out.max_disp2 = d2;
+            } else {
+                out.second_disp2 = d2;
+            }
+        }
     }
     (p, v)
 }
