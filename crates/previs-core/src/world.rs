@@ -149,7 +149,7 @@ impl World {
             second_disp2: 0.0,
             pool,
             threads,
-            simd: simd_available() && 3 * n <= i32::MAX as usize,
+            simd: simd_available(),
             profiling: false,
             profile: Profile::default(),
             jbuf: vec![],
@@ -218,7 +218,7 @@ impl World {
     /// Use the AVX2 build of the round where the CPU has it (the default), or the portable one.
     /// Both give bit-identical results (no fused multiply-adds either way).
     pub fn set_simd(&mut self, on: bool) {
-        self.simd = on && simd_available() && 3 * self.model.n_atoms() <= i32::MAX as usize;
+        self.simd = on && simd_available();
     }
     /// Use the AVX-512 list build where the CPU has it (the default), or stop at AVX2 (tests):
     /// the same lists, so the same results.
@@ -725,14 +725,14 @@ fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut BlockOut) -
     (p, v)
 }
 
-/// The bond sum of atom `i`: the AVX2 kernel if `SIMD` (the caller checked the CPU and the size).
+/// The bond sum of atom `i`: the AVX2 kernel if `SIMD` (the caller checked the CPU).
 #[inline(always)]
 fn bonds_impulse<const SIMD: bool>(m: &Model, pos: &[Vec3], i: usize) -> Vec3 {
     let (bp, br) = bonds_of(m, i);
     #[cfg(target_arch = "x86_64")]
     if SIMD {
         // SAFETY: only instantiated with `SIMD` from the AVX2 builds, which the dispatch in
-        // `fused_block` enters only where the CPU has AVX2 and `3 n_atoms` fits an i32.
+        // `fused_block` enters only where the CPU has AVX2.
         return unsafe { bond_sum_avx2(pos[i], pos, bp, br) };
     }
     bond_sum(pos[i], pos, bp, br)
@@ -810,7 +810,7 @@ fn profiled_round(
                 let (bp, br) = bonds_of(m, i);
                 #[cfg(target_arch = "x86_64")]
                 let sum = if simd {
-                    // SAFETY: `simd` is only set where the CPU has AVX2 and `3 n_atoms` fits an i32.
+                    // SAFETY: `simd` is only set where the CPU has AVX2.
                     unsafe { bond_sum_avx2(inp.pos[i], inp.pos, bp, br) }
                 } else {
                     bond_sum(inp.pos[i], inp.pos, bp, br)
