@@ -10,6 +10,8 @@
 //! in the order given, so the visiting order depends on positions only, never on threads.
 //! Nothing here knows of collision rules: the caller filters the candidates.
 
+use rayon::prelude::*;
+
 use crate::forces::Vec3;
 
 /// Dense layouts may use at most this many cells per member (plus [`DENSE_SLACK`]).
@@ -27,6 +29,12 @@ enum Layout {
     Dense,
     Hashed,
 }
+
+/// One chunk of the members' positions (as rows, then by axis) and their atoms, zipped.
+type ItemChunks<'a> = (
+    ((&'a mut [Vec3], &'a mut [f64]), &'a mut [f64]),
+    (&'a mut [f64], &'a [u32]),
+);
 
 /// A cell grid of some atoms. Buffers are kept between builds.
 #[derive(Debug, Clone, Default)]
@@ -78,12 +86,24 @@ impl CellGrid {
     /// Rebuild over the atoms `members` (indices into `pos`) for queries within `cell` (the
     /// cutoff) of a point.
     pub fn build(&mut self, pos: &[Vec3], members: &[u32], cell: f64) {
-        self.build_with(pos, members, cell, DENSE_REACH)
+        self.build_with(pos, members, cell, DENSE_REACH, None)
     }
 
-    /// [`CellGrid::build`] with dense cells of at least `cell / reach` (`reach` 1 or 2).
-    pub fn build_with(&mut self, pos: &[Vec3], members: &[u32], cell: f64, reach: i64) {
+    /// [`CellGrid::build`] with dense cells of at least `cell / reach` (`reach` 1 or 2), the
+    /// passes over the members that need no order (bounding box, cells, positions) on `pool` if
+    /// given. The grid is the same either way.
+    pub fn build_with(
+        &mut self,
+        pos: &[Vec3],
+        members: &[u32],
+        cell: f64,
+        reach: i64,
+        pool: Option<&rayon::ThreadPool>,
+    ) {
         debug_assert!(reach == 1 || reach == 2);
+        // Below this many members a pass is not worth a parallel region.
+        const PAR_MIN: usize = 1 << 14;
+        let pool = pool.filter(|_| members.len() >= PAR_MIN);
         self.items.clear();
         self.item_pos.clear();
         self.item_x.clear();
@@ -94,15 +114,34 @@ impl CellGrid {
             self.layout = Layout::Empty;
             return;
         }
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        for &i in members {
-            let p = pos[i as usize];
-            for a in 0..3 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
+        let bbox = |ms: &[u32]| {
+            let mut lo = [f64::INFINITY; 3];
+            let mut hi = [f64::NEG_INFINITY; 3];
+            for &i in ms {
+                let p = pos[i as usize];
+                for a in 0..3 {
+                    lo[a] = lo[a].min(p[a]);
+                    hi[a] = hi[a].max(p[a]);
+                }
             }
-        }
+            (lo, hi)
+        };
+        let merge = |(l1, h1): (Vec3, Vec3), (l2, h2): (Vec3, Vec3)| {
+            (
+                [0, 1, 2].map(|a| l1[a].min(l2[a])),
+                [0, 1, 2].map(|a| h1[a].max(h2[a])),
+            )
+        };
+        // min and max are exact in any order: the same box for any split.
+        let (lo, hi) = match pool {
+            None => bbox(members),
+            Some(pl) => pl.install(|| {
+                members
+                    .par_chunks(PAR_MIN)
+                    .map(bbox)
+                    .reduce(|| ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]), merge)
+            }),
+        };
         self.lo = lo;
         self.hi = hi;
         let m = members.len();
@@ -127,18 +166,35 @@ impl CellGrid {
             self.layout = Layout::Dense;
             self.dims = [ext[0] as i64, ext[1] as i64, ext[2] as i64];
             buckets = (self.dims[0] * self.dims[1] * self.dims[2]) as usize;
-            for (t, &i) in members.iter().enumerate() {
-                let c = self.dense_cell(pos[i as usize]);
-                self.key[t] = ((c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]) as u32;
-            }
         } else {
             self.layout = Layout::Hashed;
             buckets = (2 * m).next_power_of_two();
             self.mask = (buckets - 1) as u64;
-            for (t, &i) in members.iter().enumerate() {
-                self.key[t] = hash(self.hashed_cell(pos[i as usize]), self.mask) as u32;
+        }
+        let mut key = std::mem::take(&mut self.key);
+        {
+            let this = &*self;
+            let keys = |(ks, ms): (&mut [u32], &[u32])| {
+                for (k, &i) in ks.iter_mut().zip(ms) {
+                    let p = pos[i as usize];
+                    *k = if dense {
+                        let c = this.dense_cell(p);
+                        ((c[2] * this.dims[1] + c[1]) * this.dims[0] + c[0]) as u32
+                    } else {
+                        hash(this.hashed_cell(p), this.mask) as u32
+                    };
+                }
+            };
+            match pool {
+                None => keys((&mut key[..], members)),
+                Some(pl) => pl.install(|| {
+                    key.par_chunks_mut(PAR_MIN)
+                        .zip(members.par_chunks(PAR_MIN))
+                        .for_each(keys)
+                }),
             }
         }
+        self.key = key;
         self.start.clear();
         self.start.resize(buckets + 1, 0);
         for &q in &self.key {
@@ -158,10 +214,34 @@ impl CellGrid {
         }
         self.start[0] = 0;
         // Reused buffers: a build allocates nothing once the grid has seen as many members.
-        self.item_pos.extend(self.items.iter().map(|&i| pos[i as usize]));
-        self.item_x.extend(self.item_pos.iter().map(|p| p[0]));
-        self.item_y.extend(self.item_pos.iter().map(|p| p[1]));
-        self.item_z.extend(self.item_pos.iter().map(|p| p[2]));
+        self.item_pos.resize(m, [0.0; 3]);
+        self.item_x.resize(m, 0.0);
+        self.item_y.resize(m, 0.0);
+        self.item_z.resize(m, 0.0);
+        let fill = |(((ip, xs), ys), (zs, its)): ItemChunks<'_>| {
+            for t in 0..its.len() {
+                let p = pos[its[t] as usize];
+                ip[t] = p;
+                (xs[t], ys[t], zs[t]) = (p[0], p[1], p[2]);
+            }
+        };
+        let (ip, xs, ys, zs, its) = (
+            &mut self.item_pos[..],
+            &mut self.item_x[..],
+            &mut self.item_y[..],
+            &mut self.item_z[..],
+            &self.items[..],
+        );
+        match pool {
+            None => fill((((ip, xs), ys), (zs, its))),
+            Some(pl) => pl.install(|| {
+                ip.par_chunks_mut(PAR_MIN)
+                    .zip(xs.par_chunks_mut(PAR_MIN))
+                    .zip(ys.par_chunks_mut(PAR_MIN))
+                    .zip(zs.par_chunks_mut(PAR_MIN).zip(its.par_chunks(PAR_MIN)))
+                    .for_each(fill)
+            }),
+        }
         if self.layout == Layout::Hashed {
             for t in 0..m {
                 let c = self.hashed_cell(self.item_pos[t]);
@@ -360,6 +440,25 @@ mod tests {
                 assert_eq!(g.is_dense(), !far);
                 assert_eq!(pairs(&g, &pos, &members, rc), brute(&pos, &members, rc));
             }
+        }
+    }
+
+    #[test]
+    fn a_parallel_build_gives_the_same_grid() {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+        for far in [false, true] {
+            let mut pos = scatter(40_000, 11, 120.0);
+            if far {
+                pos.push([1e9, 0.0, 0.0]); // the hashed layout
+            }
+            let members: Vec<u32> = (0..pos.len() as u32).filter(|i| i % 5 != 1).collect();
+            let (mut a, mut b) = (CellGrid::default(), CellGrid::default());
+            a.build_with(&pos, &members, 3.0, 1, None);
+            b.build_with(&pos, &members, 3.0, 1, Some(&pool));
+            assert_eq!(a.is_dense(), !far);
+            assert_eq!(a.items(), b.items());
+            assert_eq!(a.items_by_axis(), b.items_by_axis());
+            assert_eq!((a.lo, a.hi, &a.start), (b.lo, b.hi, &b.start));
         }
     }
 

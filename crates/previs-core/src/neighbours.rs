@@ -177,7 +177,7 @@ impl Neighbours {
         let reach = if wide { 1 } else { 2 };
         for h in 0..self.grids.len() {
             if self.used[h] && !self.frozen[h] {
-                self.grids[h].build_with(pos, &self.members[h], rc, reach);
+                self.grids[h].build_with(pos, &self.members[h], rc, reach, pool);
                 // Held atoms keep their velocity, so held atoms at rest stay where they are until
                 // positions or velocities are set from outside (which calls `invalidate`).
                 self.frozen[h] = self.members[h]
