@@ -270,7 +270,7 @@ def lammps_installed(pdir: str) -> bool:
 
 def merge_parts(parts: list[dict]) -> dict:
     """One row from `--interleave` turns of previs and the peers: medians over every timed run,
-    the profile and memory of the first turn (the largest resident size), and per turn the
+    the phase profile of the first turn, the largest resident size of any turn, and per turn the
     speed-up over each peer (`turn_speedups`), to show the spread."""
     r = dict(parts[0])
     if len(parts) == 1 or "error" in r:
@@ -419,6 +419,8 @@ def main() -> None:
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--threads-one", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.interleave < 1 or args.reps < 1 or args.peer_reps < 1:
+        sys.exit("--interleave, --reps and --peer-reps must be at least 1")
     args.pdir = peers_dir(args.peers_dir)
     if args.child:
         child(args)

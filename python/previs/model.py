@@ -332,12 +332,12 @@ class World:
 
     def remove_bonds(self, bonds: Any) -> int:
         """Remove the given pairs (either order) if bonded; returns how many were removed."""
-        gone = np.sort(_ints("bonds", bonds, (None, 2)).reshape(-1, 2), axis=1)
+        gone = np.sort(_ints("bonds", bonds, (None, 2)), axis=1)  # (P, 2) int64, i <= k
         cur = self.bonds  # (B, 2), i < k
-        n = np.int64(max(self.model.n_atoms, 1))
+        n = max(self.model.n_atoms, 1)
         gone = gone[((gone >= 0) & (gone < n)).all(axis=1)]  # a pair of no atoms is not bonded
         # One key per pair, in numpy rather than a Python loop (models have millions of bonds).
-        keep = ~np.isin(cur[:, 0] * n + cur[:, 1], gone[:, 0].astype(np.int64) * n + gone[:, 1])
+        keep = ~np.isin(cur[:, 0] * n + cur[:, 1], gone[:, 0] * n + gone[:, 1])
         self.set_bonds(cur[keep], self.desired[keep])
         return int((~keep).sum())
 

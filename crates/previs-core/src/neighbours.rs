@@ -232,17 +232,15 @@ fn gather_run(out: &mut Vec<u32>, p: Vec3, rc2: f64, atoms: &[u32], at: &[Vec3],
     unsafe { out.set_len(len) };
 }
 
-/// [`gather_run`] for every member but `skip` (no `keep`), eight candidates at a time with
-/// AVX-512: the same products and sums as `dot`, in the same order (no fused multiply-add), so the
-/// same members. `x`, `y`, `z` are the run's positions by axis.
+/// [`gather_run`] for every member (no `keep`), eight candidates at a time with AVX-512: the same
+/// products and sums as `dot`, in the same order (no fused multiply-add), so the same members.
+/// `x`, `y`, `z` are the run's positions by axis.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,popcnt")]
-#[allow(clippy::too_many_arguments)]
 unsafe fn gather_run_avx512(
     out: &mut Vec<u32>,
     p: Vec3,
     rc2: f64,
-    skip: u32,
     atoms: &[u32],
     x: &[f64],
     y: &[f64],
@@ -261,7 +259,6 @@ unsafe fn gather_run_avx512(
         _mm512_set1_pd(p[2]),
         _mm512_set1_pd(rc2),
     );
-    let skipv = _mm256_set1_epi32(skip as i32);
     let mut t = 0;
     while t < n {
         let m: __mmask8 = if n - t >= 8 { 0xff } else { (1u8 << (n - t)) - 1 };
@@ -276,7 +273,6 @@ unsafe fn gather_run_avx512(
         );
         let hit = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(m, s2, r2);
         let idx = _mm256_maskz_loadu_epi32(m, atoms.as_ptr().add(t) as *const i32);
-        let hit = _mm256_mask_cmpneq_epi32_mask(hit, idx, skipv);
         _mm256_storeu_si256(
             dst.add(len) as *mut __m256i,
             _mm256_maskz_compress_epi32(hit, idx),
@@ -289,15 +285,12 @@ unsafe fn gather_run_avx512(
 }
 
 /// Append the members of `grid` closer than `sqrt(rc2)` to `p` that pass `keep`; with `WIDE` (the
-/// CPU has AVX-512) and `ALL` (`keep` passes every member), eight candidates at a time and
-/// without `skip`.
+/// CPU has AVX-512) and `ALL` (`keep` passes every member), eight candidates at a time.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn gather_near<const WIDE: bool, const ALL: bool>(
     grid: &CellGrid,
     p: Vec3,
     rc2: f64,
-    skip: u32,
     runs: &mut [(u32, u32); 25],
     out: &mut Vec<u32>,
     keep: impl Fn(u32) -> bool + Copy,
@@ -316,7 +309,6 @@ fn gather_near<const WIDE: bool, const ALL: bool>(
                             out,
                             p,
                             rc2,
-                            skip,
                             &atoms[r.clone()],
                             &x[r.clone()],
                             &y[r.clone()],
@@ -331,11 +323,7 @@ fn gather_near<const WIDE: bool, const ALL: bool>(
                 gather_run(out, p, rc2, &atoms[lo..hi], &at[lo..hi], keep);
             }
         }
-        None => {
-            // The wide scan leaves `skip` out; so must this one then.
-            let keep = move |k: u32| keep(k) && !(WIDE && ALL && k == skip);
-            grid.for_each_run(p, |atoms, at| gather_run(out, p, rc2, atoms, at, keep))
-        }
+        None => grid.for_each_run(p, |atoms, at| gather_run(out, p, rc2, atoms, at, keep)),
     }
 }
 
@@ -461,17 +449,15 @@ fn fill_block_body<const WIDE: bool>(
                     continue;
                 }
                 let at_start = list.partner.len();
-                let skip = if h == gi { i as u32 } else { u32::MAX };
                 if h == gi && m.self_gap[gi] > 1 {
                     // Within a component with a gap rule above 1, the rule decides.
                     let keep = |k: u32| k as usize != i && m.may_collide(i, k as usize);
-                    gather_near::<WIDE, false>(grid, p, rc2, skip, &mut runs, &mut list.partner, keep);
+                    gather_near::<WIDE, false>(grid, p, rc2, &mut runs, &mut list.partner, keep);
                 } else {
                     // Every member may collide with `i`; `i` itself (in its own component's grid,
-                    // at distance 0) is left out by the wide scan, or taken out afterwards rather
-                    // than tested per candidate.
-                    gather_near::<WIDE, true>(grid, p, rc2, skip, &mut runs, &mut list.partner, |_| true);
-                    if h == gi && !WIDE {
+                    // at distance 0) is taken out afterwards rather than tested per candidate.
+                    gather_near::<WIDE, true>(grid, p, rc2, &mut runs, &mut list.partner, |_| true);
+                    if h == gi {
                         let got = &mut list.partner[at_start..];
                         if let Some(t) = got.iter().position(|&k| k as usize == i) {
                             let last = got.len() - 1;

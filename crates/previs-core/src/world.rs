@@ -91,12 +91,10 @@ pub struct World {
     profile: Profile,
     /// `(n_atoms, 3)` while profiling: the impulse between the passes.
     jbuf: Vec<Vec3>,
-    /// Do both buffers hold the same state for every held atom at rest, so that a round may
-    /// skip those? Not after the state was set from outside, until one round has written all.
-    synced: bool,
-    /// While `synced`: per block, the runs `(lo, hi)` of offsets of the atoms a round computes
-    /// (all but the held atoms at rest, which keep their state).
-    moving: Vec<Vec<(u32, u32)>>,
+    /// Per block, the runs `(lo, hi)` of offsets of the atoms a round computes: all but the held
+    /// atoms at rest, whose state both buffers already hold. `None` after the state was set from
+    /// outside, until one round has written every atom.
+    moving: Option<Vec<Vec<(u32, u32)>>>,
 }
 
 /// The thread count chosen when none is given: small models run on one thread, since on a busy
@@ -153,8 +151,7 @@ impl World {
             profiling: false,
             profile: Profile::default(),
             jbuf: vec![],
-            synced: false,
-            moving: vec![],
+            moving: None,
             model,
         }
     }
@@ -183,13 +180,13 @@ impl World {
     pub fn set_positions(&mut self, pos: &[Vec3]) {
         self.pos.copy_from_slice(pos);
         self.neigh.invalidate();
-        self.synced = false;
+        self.moving = None;
     }
     /// Replace the velocities; the round counter is kept.
     pub fn set_velocities(&mut self, vel: &[Vec3]) {
         self.vel.copy_from_slice(vel);
         self.neigh.invalidate();
-        self.synced = false;
+        self.moving = None;
     }
     /// Set the round counter (restoring a saved state).
     pub fn set_round(&mut self, round: u64) {
@@ -200,7 +197,7 @@ impl World {
         self.pos.copy_from_slice(&self.model.initial_pos);
         self.vel.copy_from_slice(&self.model.initial_vel);
         self.neigh.invalidate();
-        self.synced = false;
+        self.moving = None;
         self.clear_impulses();
         self.round = 0;
     }
@@ -300,7 +297,7 @@ impl World {
             extra: self.has_extra.then_some(&self.extra[..]),
             blocks: if self.neigh.any() { &self.neigh.blocks } else { &[] },
             ref_pos: &self.neigh.ref_pos,
-            moving: self.synced.then_some(&self.moving[..]),
+            moving: self.moving.as_deref(),
         };
         let out = if self.profiling {
             profiled_round(
@@ -326,9 +323,8 @@ impl World {
         }
         self.max_disp2 = out.max_disp2;
         self.second_disp2 = out.second_disp2;
-        if !self.synced {
-            self.moving = moving_runs(&self.model, &self.vel_next);
-            self.synced = true;
+        if self.moving.is_none() {
+            self.moving = Some(moving_runs(&self.model, &self.vel_next));
         }
         std::mem::swap(&mut self.pos, &mut self.pos_next);
         std::mem::swap(&mut self.vel, &mut self.vel_next);
