@@ -30,11 +30,30 @@ enum Layout {
     Hashed,
 }
 
-/// One chunk of the members' positions (as rows, then by axis) and their atoms, zipped.
-type ItemChunks<'a> = (
-    ((&'a mut [Vec3], &'a mut [f64]), &'a mut [f64]),
-    (&'a mut [f64], &'a [u32]),
-);
+/// One chunk of the members' positions by axis and their atoms, zipped.
+type ItemChunks<'a> = (((&'a mut [f64], &'a mut [f64]), &'a mut [f64]), &'a [u32]);
+
+/// Some members of a grid, in its order: their atoms and their positions at the build by axis.
+#[derive(Debug, Clone, Copy)]
+pub struct Run<'a> {
+    pub atoms: &'a [u32],
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    pub z: &'a [f64],
+}
+
+impl<'a> Run<'a> {
+    /// The members `lo..hi` of this run.
+    #[inline(always)]
+    pub fn part(self, lo: usize, hi: usize) -> Run<'a> {
+        Run {
+            atoms: &self.atoms[lo..hi],
+            x: &self.x[lo..hi],
+            y: &self.y[lo..hi],
+            z: &self.z[lo..hi],
+        }
+    }
+}
 
 /// A cell grid of some atoms. Buffers are kept between builds.
 #[derive(Debug, Clone, Default)]
@@ -52,10 +71,9 @@ pub struct CellGrid {
     mask: u64,
     /// `(cells or buckets + 1,)`: members of cell `q` are `items[start[q]..start[q + 1]]`.
     start: Vec<u32>,
-    /// `(members,)`: atom indices sorted by cell, and their positions at the build.
+    /// `(members,)`: atom indices sorted by cell, and their positions at the build by axis (so
+    /// that a SIMD scan loads eight of a coordinate at once).
     items: Vec<u32>,
-    item_pos: Vec<Vec3>,
-    /// `(members,)` each: the same positions by axis, for SIMD distance tests.
     item_x: Vec<f64>,
     item_y: Vec<f64>,
     item_z: Vec<f64>,
@@ -105,7 +123,6 @@ impl CellGrid {
         const PAR_MIN: usize = 1 << 14;
         let pool = pool.filter(|_| members.len() >= PAR_MIN);
         self.items.clear();
-        self.item_pos.clear();
         self.item_x.clear();
         self.item_y.clear();
         self.item_z.clear();
@@ -214,37 +231,34 @@ impl CellGrid {
         }
         self.start[0] = 0;
         // Reused buffers: a build allocates nothing once the grid has seen as many members.
-        self.item_pos.resize(m, [0.0; 3]);
         self.item_x.resize(m, 0.0);
         self.item_y.resize(m, 0.0);
         self.item_z.resize(m, 0.0);
-        let fill = |(((ip, xs), ys), (zs, its)): ItemChunks<'_>| {
+        let fill = |(((xs, ys), zs), its): ItemChunks<'_>| {
             for t in 0..its.len() {
                 let p = pos[its[t] as usize];
-                ip[t] = p;
                 (xs[t], ys[t], zs[t]) = (p[0], p[1], p[2]);
             }
         };
-        let (ip, xs, ys, zs, its) = (
-            &mut self.item_pos[..],
+        let (xs, ys, zs, its) = (
             &mut self.item_x[..],
             &mut self.item_y[..],
             &mut self.item_z[..],
             &self.items[..],
         );
         match pool {
-            None => fill((((ip, xs), ys), (zs, its))),
+            None => fill((((xs, ys), zs), its)),
             Some(pl) => pl.install(|| {
-                ip.par_chunks_mut(PAR_MIN)
-                    .zip(xs.par_chunks_mut(PAR_MIN))
+                xs.par_chunks_mut(PAR_MIN)
                     .zip(ys.par_chunks_mut(PAR_MIN))
-                    .zip(zs.par_chunks_mut(PAR_MIN).zip(its.par_chunks(PAR_MIN)))
+                    .zip(zs.par_chunks_mut(PAR_MIN))
+                    .zip(its.par_chunks(PAR_MIN))
                     .for_each(fill)
             }),
         }
         if self.layout == Layout::Hashed {
             for t in 0..m {
-                let c = self.hashed_cell(self.item_pos[t]);
+                let c = self.hashed_cell([self.item_x[t], self.item_y[t], self.item_z[t]]);
                 self.item_cell.push(c);
             }
         }
@@ -308,31 +322,30 @@ impl CellGrid {
         }
     }
 
-    /// `(members,)`: the members sorted by cell, and their positions at the build.
+    /// Every member, sorted by cell, with its position at the build.
     #[inline(always)]
-    pub fn items(&self) -> (&[u32], &[Vec3]) {
-        (&self.items, &self.item_pos)
+    pub fn items(&self) -> Run<'_> {
+        Run {
+            atoms: &self.items,
+            x: &self.item_x,
+            y: &self.item_y,
+            z: &self.item_z,
+        }
     }
 
-    /// `(members,)` each: the members' positions at the build by axis, in [`CellGrid::items`] order.
+    /// Call `f(run)` for runs of members that together hold every member in the cells around
+    /// `p` (each once): a superset of the members within the cutoff of `p`, in an order that
+    /// depends on positions only.
     #[inline(always)]
-    pub fn items_by_axis(&self) -> (&[f64], &[f64], &[f64]) {
-        (&self.item_x, &self.item_y, &self.item_z)
-    }
-
-    /// Call `f(atoms, positions)` for runs of members that together hold every member in the
-    /// cells around `p` (each once): a superset of the members within the cutoff of `p`, in an
-    /// order that depends on positions only. `positions` are the members' positions at the build.
-    #[inline(always)]
-    pub fn for_each_run(&self, p: Vec3, mut f: impl FnMut(&[u32], &[Vec3])) {
+    pub fn for_each_run(&self, p: Vec3, mut f: impl FnMut(Run<'_>)) {
+        let all = self.items();
         match self.layout {
             Layout::Empty => {}
             Layout::Dense => {
                 let mut runs = [(0u32, 0u32); 25];
                 let n = self.dense_runs(p, &mut runs).unwrap_or(0);
                 for &(lo, hi) in &runs[..n] {
-                    let (lo, hi) = (lo as usize, hi as usize);
-                    f(&self.items[lo..hi], &self.item_pos[lo..hi]);
+                    f(all.part(lo as usize, hi as usize));
                 }
             }
             Layout::Hashed => {
@@ -348,7 +361,7 @@ impl CellGrid {
                             let b = hash(q, self.mask);
                             for t in self.start[b] as usize..self.start[b + 1] as usize {
                                 if self.item_cell[t] == q {
-                                    f(&self.items[t..t + 1], &self.item_pos[t..t + 1]);
+                                    f(all.part(t, t + 1));
                                 }
                             }
                         }
@@ -362,7 +375,7 @@ impl CellGrid {
     /// within the cutoff of `p`, each once, in an order that depends on positions only.
     #[inline]
     pub fn for_each_near(&self, p: Vec3, mut f: impl FnMut(usize)) {
-        self.for_each_run(p, |atoms, _| atoms.iter().for_each(|&k| f(k as usize)));
+        self.for_each_run(p, |run| run.atoms.iter().for_each(|&k| f(k as usize)));
     }
 
     /// Is the current build dense (for tests and profiles)?
@@ -456,8 +469,8 @@ mod tests {
             a.build_with(&pos, &members, 3.0, 1, None);
             b.build_with(&pos, &members, 3.0, 1, Some(&pool));
             assert_eq!(a.is_dense(), !far);
-            assert_eq!(a.items(), b.items());
-            assert_eq!(a.items_by_axis(), b.items_by_axis());
+            let (ra, rb) = (a.items(), b.items());
+            assert_eq!((ra.atoms, ra.x, ra.y, ra.z), (rb.atoms, rb.x, rb.y, rb.z));
             assert_eq!((a.lo, a.hi, &a.start), (b.lo, b.hi, &b.start));
         }
     }

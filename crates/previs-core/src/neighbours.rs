@@ -14,7 +14,7 @@
 
 use rayon::prelude::*;
 
-use crate::cells::CellGrid;
+use crate::cells::{CellGrid, Run};
 use crate::forces::{dot, sub, Vec3, CONTACT};
 use crate::model::Model;
 
@@ -213,15 +213,15 @@ impl Neighbours {
     }
 }
 
-/// Append to `out` the members `k` of `atoms`/`at` closer than `sqrt(rc2)` to `p` that pass
-/// `keep(k)`, without a branch per candidate.
+/// Append to `out` the members `k` of `run` closer than `sqrt(rc2)` to `p` that pass `keep(k)`,
+/// without a branch per candidate.
 #[inline(always)]
-fn gather_run(out: &mut Vec<u32>, p: Vec3, rc2: f64, atoms: &[u32], at: &[Vec3], keep: impl Fn(u32) -> bool) {
-    out.reserve(atoms.len());
+fn gather_run(out: &mut Vec<u32>, p: Vec3, rc2: f64, run: Run<'_>, keep: impl Fn(u32) -> bool) {
+    out.reserve(run.atoms.len());
     let mut len = out.len();
     let dst = out.as_mut_ptr();
-    for (&k, &q) in atoms.iter().zip(at) {
-        let d = sub(q, p);
+    for (t, &k) in run.atoms.iter().enumerate() {
+        let d = sub([run.x[t], run.y[t], run.z[t]], p);
         let ok = (dot(d, d) < rc2) & keep(k);
         // SAFETY: capacity for `atoms.len()` more entries was reserved above, and `len` grows by
         // at most one per candidate.
@@ -234,19 +234,11 @@ fn gather_run(out: &mut Vec<u32>, p: Vec3, rc2: f64, atoms: &[u32], at: &[Vec3],
 
 /// [`gather_run`] for every member (no `keep`), eight candidates at a time with AVX-512: the same
 /// products and sums as `dot`, in the same order (no fused multiply-add), so the same members.
-/// `x`, `y`, `z` are the run's positions by axis.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,popcnt")]
-unsafe fn gather_run_avx512(
-    out: &mut Vec<u32>,
-    p: Vec3,
-    rc2: f64,
-    atoms: &[u32],
-    x: &[f64],
-    y: &[f64],
-    z: &[f64],
-) {
+unsafe fn gather_run_avx512(out: &mut Vec<u32>, p: Vec3, rc2: f64, run: Run<'_>) {
     use std::arch::x86_64::*;
+    let Run { atoms, x, y, z } = run;
     let n = atoms.len();
     debug_assert!(x.len() == n && y.len() == n && z.len() == n);
     // Each step stores eight indices, of which the first `count` are kept.
@@ -297,33 +289,19 @@ fn gather_near<const WIDE: bool, const ALL: bool>(
 ) {
     match grid.dense_runs(p, runs) {
         Some(n) => {
-            let (atoms, at) = grid.items();
-            #[cfg(target_arch = "x86_64")]
-            if WIDE && ALL {
-                let (x, y, z) = grid.items_by_axis();
-                for &(lo, hi) in &runs[..n] {
-                    let r = lo as usize..hi as usize;
-                    // SAFETY: `WIDE` is only set in builds entered where the CPU has AVX-512.
-                    unsafe {
-                        gather_run_avx512(
-                            out,
-                            p,
-                            rc2,
-                            &atoms[r.clone()],
-                            &x[r.clone()],
-                            &y[r.clone()],
-                            &z[r],
-                        )
-                    };
-                }
-                return;
-            }
+            let all = grid.items();
             for &(lo, hi) in &runs[..n] {
-                let (lo, hi) = (lo as usize, hi as usize);
-                gather_run(out, p, rc2, &atoms[lo..hi], &at[lo..hi], keep);
+                let run = all.part(lo as usize, hi as usize);
+                #[cfg(target_arch = "x86_64")]
+                if WIDE && ALL {
+                    // SAFETY: `WIDE` is only set in builds entered where the CPU has AVX-512.
+                    unsafe { gather_run_avx512(out, p, rc2, run) };
+                    continue;
+                }
+                gather_run(out, p, rc2, run, keep);
             }
         }
-        None => grid.for_each_run(p, |atoms, at| gather_run(out, p, rc2, atoms, at, keep)),
+        None => grid.for_each_run(p, |run| gather_run(out, p, rc2, run, keep)),
     }
 }
 
