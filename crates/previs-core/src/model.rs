@@ -49,11 +49,8 @@ pub struct Model {
     /// `(n_bonds, 2)` with `i < k`, and `(n_bonds,)`: the bonds as given, for reporting.
     pub(crate) bonds: Vec<[u32; 2]>,
     pub(crate) desired: Vec<f64>,
-    /// Bonds per atom in CSR form, both ends: atom `i`'s bonds are `bond_start[i]..bond_start[i+1]`
-    /// into `bond_partner` and `bond_r2` (desired distance squared). `(n_atoms + 1,)`, `(2 n_bonds,)`.
-    pub(crate) bond_start: Vec<u32>,
-    pub(crate) bond_partner: Vec<u32>,
-    pub(crate) bond_r2: Vec<f64>,
+    /// Bonds per atom, both ends, sorted by partner, in rows of four atoms (see [`BondRows`]).
+    pub(crate) rows: BondRows,
     /// `(n_atoms,)`: component of each atom, and its index within the component.
     pub(crate) group: Vec<u32>,
     pub(crate) local: Vec<u32>,
@@ -126,7 +123,7 @@ impl Model {
         check_len("held", held.len(), n)?;
 
         let (bonds, desired) = check_bonds(&spec.bonds, spec.desired.as_deref(), &spec.positions)?;
-        let (bond_start, bond_partner, bond_r2) = csr(n, &bonds, &desired);
+        let rows = BondRows::new(n, &bonds, &desired);
 
         // Components and collision rules.
         let groups = or_default(&spec.groups, n, 0);
@@ -209,9 +206,7 @@ impl Model {
             initial_vel: vel,
             bonds,
             desired,
-            bond_start,
-            bond_partner,
-            bond_r2,
+            rows,
             group,
             local,
             n_groups,
@@ -286,13 +281,11 @@ impl Model {
                 });
             }
         }
-        let (bond_start, bond_partner, bond_r2) = csr(self.n_atoms(), &bonds, &desired);
+        let rows = BondRows::new(self.n_atoms(), &bonds, &desired);
         Ok(Model {
             bonds,
             desired,
-            bond_start,
-            bond_partner,
-            bond_r2,
+            rows,
             ..self.clone()
         })
     }
@@ -458,29 +451,85 @@ fn check_bonds(
 }
 
 /// Bonds per atom, both ends, sorted by partner index: a fixed gather order.
-fn csr(n: usize, bonds: &[[u32; 2]], desired: &[f64]) -> (Vec<u32>, Vec<u32>, Vec<f64>) {
-    let mut start = vec![0u32; n + 1];
-    for &[i, k] in bonds {
-        start[i as usize + 1] += 1;
-        start[k as usize + 1] += 1;
+/// Every atom's bonds from both ends, sorted by partner, stored in **rows of four atoms** so that
+/// a vector lane can follow one atom: row `g` holds atoms `4g .. 4g + 4`, and bond `s` of atom
+/// `i = 4g + l` is entry `4 (start[g] + s) + l` of `partner` (the other atom) and `r2` (the
+/// desired distance squared). A row has as many slots as its atom with the most bonds; the
+/// other atoms' unused slots name the atom itself with `r2 = 0`, and `count` says how many
+/// bonds each atom has. Within a row of atoms with equal bond counts (the inside of a lattice) no
+/// entry is wasted, and the row is as large as a CSR of the same bonds.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct BondRows {
+    /// `(n_rows + 1,)`: the first slot of each row.
+    pub(crate) start: Vec<u32>,
+    /// `(4 n_rows,)`: bonds of each atom (0 past the last atom).
+    pub(crate) count: Vec<u32>,
+    /// `(4 n_slots,)` each.
+    pub(crate) partner: Vec<u32>,
+    pub(crate) r2: Vec<f64>,
+}
+
+impl BondRows {
+    fn new(n: usize, bonds: &[[u32; 2]], desired: &[f64]) -> BondRows {
+        let n_rows = n.div_ceil(4);
+        let mut count = vec![0u32; 4 * n_rows];
+        for &[i, k] in bonds {
+            count[i as usize] += 1;
+            count[k as usize] += 1;
+        }
+        let mut start = vec![0u32; n_rows + 1];
+        for g in 0..n_rows {
+            let slots = count[4 * g..4 * g + 4].iter().copied().max().unwrap_or(0);
+            start[g + 1] = start[g] + slots;
+        }
+        let slots = start[n_rows] as usize;
+        // Unused slots: the lane's own atom (the row's first for lanes past the last atom).
+        let mut partner = vec![0u32; 4 * slots];
+        for g in 0..n_rows {
+            for e in 4 * start[g] as usize..4 * start[g + 1] as usize {
+                let own = 4 * g + e % 4;
+                partner[e] = if own < n { own as u32 } else { (4 * g) as u32 };
+            }
+        }
+        let mut r2 = vec![0.0f64; 4 * slots];
+        let mut fill = vec![0u32; n];
+        for (&[i, k], &r) in bonds.iter().zip(desired) {
+            for (a, b) in [(i as usize, k), (k as usize, i)] {
+                let e = 4 * (start[a / 4] + fill[a]) as usize + a % 4;
+                partner[e] = b;
+                r2[e] = r * r;
+                fill[a] += 1;
+            }
+        }
+        // Sort each atom's bonds by partner (a strided run of its row).
+        let mut one: Vec<(u32, f64)> = Vec::new();
+        for i in 0..n {
+            let (base, c) = (4 * start[i / 4] as usize + i % 4, count[i] as usize);
+            one.clear();
+            one.extend((0..c).map(|s| (partner[base + 4 * s], r2[base + 4 * s])));
+            one.sort_unstable_by_key(|e| e.0);
+            for (s, &(k, r)) in one.iter().enumerate() {
+                partner[base + 4 * s] = k;
+                r2[base + 4 * s] = r;
+            }
+        }
+        BondRows {
+            start,
+            count,
+            partner,
+            r2,
+        }
     }
-    for a in 0..n {
-        start[a + 1] += start[a];
+
+    /// Atom `i`'s bonds: `(first entry, number of bonds)`; bond `s` is entry `first + 4 s`.
+    #[inline(always)]
+    pub(crate) fn of(&self, i: usize) -> (usize, usize) {
+        (4 * self.start[i / 4] as usize + i % 4, self.count[i] as usize)
     }
-    let mut entries: Vec<(u32, f64)> = vec![(0, 0.0); 2 * bonds.len()];
-    let mut fill = start.clone();
-    for (&[i, k], &r) in bonds.iter().zip(desired) {
-        entries[fill[i as usize] as usize] = (k, r * r);
-        fill[i as usize] += 1;
-        entries[fill[k as usize] as usize] = (i, r * r);
-        fill[k as usize] += 1;
+
+    /// Atom `i`'s bonds as `(partner, r^2)`, sorted by partner.
+    pub(crate) fn iter(&self, i: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let (base, c) = self.of(i);
+        (0..c).map(move |s| (self.partner[base + 4 * s] as usize, self.r2[base + 4 * s]))
     }
-    for a in 0..n {
-        entries[start[a] as usize..start[a + 1] as usize].sort_unstable_by_key(|e| e.0);
-    }
-    (
-        start,
-        entries.iter().map(|e| e.0).collect(),
-        entries.iter().map(|e| e.1).collect(),
-    )
 }

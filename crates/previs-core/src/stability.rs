@@ -51,10 +51,9 @@ impl Model {
         let mut worst = (0.0f64, 0usize);
         for i in 0..self.n_atoms() {
             let mut row = 0.0;
-            for b in self.bond_start[i] as usize..self.bond_start[i + 1] as usize {
-                let k = self.bond_partner[b] as usize;
+            for (k, r2) in self.rows.iter(i) {
                 let d = sub(p[k], p[i]);
-                row += 2.0 * (1.0 + self.bond_r2[b] / dot(d, d));
+                row += 2.0 * (1.0 + r2 / dot(d, d));
             }
             if row > worst.0 {
                 worst = (row, i);
@@ -99,9 +98,8 @@ impl Model {
         for _ in 0..500 {
             for i in 0..n {
                 let mut acc = [0.0; 3];
-                for b in self.bond_start[i] as usize..self.bond_start[i + 1] as usize {
-                    let k = self.bond_partner[b] as usize;
-                    let (j, _) = jacobian(p[i], p[k], self.bond_r2[b]);
+                for (k, r2) in self.rows.iter(i) {
+                    let (j, _) = jacobian(p[i], p[k], r2);
                     let dx = sub(x[i], x[k]);
                     for a in 0..3 {
                         acc[a] += dot(j[a], dx);

@@ -541,43 +541,46 @@ fn delta(pos: &[Vec3], k: u32, ci: Vec3) -> Vec3 {
     sub(unsafe { *pos.get_unchecked(k as usize) }, ci)
 }
 
-/// Sum of the bond forces `d (1 - r^2 / |d|^2)` on atom `i` over its bonds `partners` with
-/// squared desired distances `r2`, in four interleaved partial sums (bond `b` into lane `b % 4`).
+/// Sum of the bond forces `d (1 - r^2 / |d|^2)` on atom `i` over its `count` bonds, bond `s`
+/// being partner `partners[4 s]` with squared desired distance `r2[4 s]` (a lane of the model's
+/// [`BondRows`](crate::model::BondRows)), in four interleaved partial sums (bond `s` into lane
+/// `s % 4`).
 #[inline(always)]
-fn bond_sum(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) -> Vec3 {
+fn bond_sum(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64], count: usize) -> Vec3 {
     let mut acc = Lanes::new();
-    let (pc, pt) = (partners.chunks_exact(4), partners.len() / 4 * 4);
-    for (ks, rs) in pc.zip(r2.chunks_exact(4)) {
+    let full = count / 4 * 4;
+    let mut term = |l: usize, s: usize| {
+        let d = delta(pos, partners[4 * s], ci);
+        let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        acc.add(l, 1.0 - r2[4 * s] / s2, d);
+    };
+    for s in (0..full).step_by(4) {
         for l in 0..4 {
-            let d = delta(pos, ks[l], ci);
-            let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            acc.add(l, 1.0 - rs[l] / s2, d);
+            term(l, s + l);
         }
     }
-    for (l, (&k, &r)) in partners[pt..].iter().zip(&r2[pt..]).enumerate() {
-        let d = delta(pos, k, ci);
-        let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        acc.add(l, 1.0 - r / s2, d);
+    for s in full..count {
+        term(s - full, s);
     }
     acc.total()
 }
 
-/// The coordinates of the four atoms `ks[0..4]` by axis, as `(x, y, z)` vectors: each atom's
-/// `(x, y)` and `z` loaded and shuffled into place, which measured faster than three gathers here.
+/// The coordinates of the four atoms `ks` by axis, as `(x, y, z)` vectors: each atom's `(x, y)`
+/// and `z` loaded and shuffled into place, which measured faster than three gathers here.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
 unsafe fn load4(
     pos: &[Vec3],
-    ks: *const u32,
+    ks: [u32; 4],
 ) -> (
     std::arch::x86_64::__m256d,
     std::arch::x86_64::__m256d,
     std::arch::x86_64::__m256d,
 ) {
     use std::arch::x86_64::*;
-    // SAFETY (caller): `ks[0..4]` are rows of `pos`.
-    let row = |l: usize| pos.as_ptr().add(*ks.add(l) as usize) as *const f64;
+    // SAFETY (caller): `ks` are rows of `pos`.
+    let row = |l: usize| pos.as_ptr().add(ks[l] as usize) as *const f64;
     let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
     let a02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(_mm_loadu_pd(r0)), _mm_loadu_pd(r2));
     let a13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(_mm_loadu_pd(r1)), _mm_loadu_pd(r3));
@@ -592,11 +595,12 @@ unsafe fn load4(
 
 /// [`bond_sum`] with explicit AVX2: the same four lanes, the same operations in the same order
 /// (no fused multiply-add), so bit-identical results; partners' coordinates come from [`load4`].
+/// For one atom alone (the rows of four go through [`row_step_avx2`]).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) -> Vec3 {
+unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64], count: usize) -> Vec3 {
     use std::arch::x86_64::*;
-    debug_assert!(partners.len() == r2.len());
+    debug_assert!(count == 0 || 4 * (count - 1) < partners.len().min(r2.len()));
     let (cx, cy, cz) = (
         _mm256_set1_pd(ci[0]),
         _mm256_set1_pd(ci[1]),
@@ -604,53 +608,43 @@ unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64]) ->
     );
     let one = _mm256_set1_pd(1.0);
     let (mut ax, mut ay, mut az) = (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
-    let full = partners.len() / 4 * 4;
     let mut b = 0;
-    while b < full {
-        // SAFETY: `b + 4 <= partners.len() == r2.len()`; partners index rows of `pos` (see
-        // `delta`).
-        let (x, y, z) = load4(pos, partners.as_ptr().add(b));
-        let (dx, dy, dz) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy), _mm256_sub_pd(z, cz));
+    while b < count {
+        // Bonds b .. b + 4 in lanes 0..4; past `count` the lanes repeat the last bond and are
+        // masked to an exact zero below (f and d forced to 0).
+        let last = count - 1;
+        let e = |l: usize| 4 * (b + l).min(last);
+        let k = |l: usize| *partners.get_unchecked(e(l));
+        let r = |l: usize| *r2.get_unchecked(e(l));
+        // SAFETY: entries `4 s` for `s < count` exist (asserted above); partners are rows of
+        // `pos` (see `delta`).
+        let (x, y, z) = load4(pos, [k(0), k(1), k(2), k(3)]);
+        let mut dx = _mm256_sub_pd(x, cx);
+        let mut dy = _mm256_sub_pd(y, cy);
+        let mut dz = _mm256_sub_pd(z, cz);
+        let live = if count - b >= 4 {
+            None
+        } else {
+            let lane = _mm256_set_epi64x(3, 2, 1, 0);
+            let m = _mm256_cmpgt_epi64(_mm256_set1_epi64x((count - b) as i64), lane);
+            let m = _mm256_castsi256_pd(m);
+            dx = _mm256_and_pd(dx, m);
+            dy = _mm256_and_pd(dy, m);
+            dz = _mm256_and_pd(dz, m);
+            Some(m)
+        };
         let s2 = _mm256_add_pd(
             _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
             _mm256_mul_pd(dz, dz),
         );
-        let f = _mm256_sub_pd(one, _mm256_div_pd(_mm256_loadu_pd(r2.as_ptr().add(b)), s2));
+        let mut f = _mm256_sub_pd(one, _mm256_div_pd(_mm256_set_pd(r(3), r(2), r(1), r(0)), s2));
+        if let Some(m) = live {
+            f = _mm256_and_pd(f, m);
+        }
         ax = _mm256_add_pd(ax, _mm256_mul_pd(f, dx));
         ay = _mm256_add_pd(ay, _mm256_mul_pd(f, dy));
         az = _mm256_add_pd(az, _mm256_mul_pd(f, dz));
         b += 4;
-    }
-    let rest = partners.len() - full;
-    if rest > 0 {
-        // The last 1-3 bonds in lanes 0..rest, as the portable sum does; the other lanes add an
-        // exact zero (their f and d are forced to 0, whatever the masked loads gave).
-        let lane = _mm_set_epi32(3, 2, 1, 0);
-        let m32 = _mm_cmplt_epi32(lane, _mm_set1_epi32(rest as i32));
-        let m64 = _mm256_castsi256_pd(_mm256_cvtepi32_epi64(m32));
-        // The lanes past `rest` load the last partner again; their d is masked to 0 below. (Lane
-        // by lane: a copy of `rest` entries became a call to memcpy, with every register spilled.)
-        let last = partners.len() - 1;
-        let ks = [
-            partners[full],
-            partners[(full + 1).min(last)],
-            partners[(full + 2).min(last)],
-            partners[last],
-        ];
-        // SAFETY: `ks` holds partners of `i`, rows of `pos`.
-        let (x, y, z) = load4(pos, ks.as_ptr());
-        let dx = _mm256_and_pd(_mm256_sub_pd(x, cx), m64);
-        let dy = _mm256_and_pd(_mm256_sub_pd(y, cy), m64);
-        let dz = _mm256_and_pd(_mm256_sub_pd(z, cz), m64);
-        let s2 = _mm256_add_pd(
-            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-            _mm256_mul_pd(dz, dz),
-        );
-        let r = _mm256_maskload_pd(r2.as_ptr().add(full), _mm256_castpd_si256(m64));
-        let f = _mm256_and_pd(_mm256_sub_pd(one, _mm256_div_pd(r, s2)), m64);
-        ax = _mm256_add_pd(ax, _mm256_mul_pd(f, dx));
-        ay = _mm256_add_pd(ay, _mm256_mul_pd(f, dy));
-        az = _mm256_add_pd(az, _mm256_mul_pd(f, dz));
     }
     let mut acc = Lanes::new();
     _mm256_storeu_pd(acc.x.as_mut_ptr(), ax);
@@ -679,10 +673,15 @@ fn collision_sum(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64) {
     (j, touching)
 }
 
+/// Atom `i`'s bonds: its lane of the model's bond rows from its first entry, and their number.
 #[inline(always)]
-fn bonds_of(m: &Model, i: usize) -> (&[u32], &[f64]) {
-    let (a, b) = (m.bond_start[i] as usize, m.bond_start[i + 1] as usize);
-    (&m.bond_partner[a..b], &m.bond_r2[a..b])
+fn bonds_of(m: &Model, i: usize) -> (&[u32], &[f64], usize) {
+    let (e, count) = m.rows.of(i);
+    (
+        &m.rows.partner[e.min(m.rows.partner.len())..],
+        &m.rows.r2[e.min(m.rows.r2.len())..],
+        count,
+    )
 }
 
 #[inline(always)]
@@ -724,49 +723,280 @@ fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut BlockOut) -
 /// The bond sum of atom `i`: the AVX2 kernel if `SIMD` (the caller checked the CPU).
 #[inline(always)]
 fn bonds_impulse<const SIMD: bool>(m: &Model, pos: &[Vec3], i: usize) -> Vec3 {
-    let (bp, br) = bonds_of(m, i);
+    let (bp, br, n) = bonds_of(m, i);
     #[cfg(target_arch = "x86_64")]
     if SIMD {
         // SAFETY: only instantiated with `SIMD` from the AVX2 builds, which the dispatch in
         // `fused_block` enters only where the CPU has AVX2.
-        return unsafe { bond_sum_avx2(pos[i], pos, bp, br) };
+        return unsafe { bond_sum_avx2(pos[i], pos, bp, br, n) };
     }
-    bond_sum(pos[i], pos, bp, br)
+    bond_sum(pos[i], pos, bp, br, n)
 }
 
-/// One block of a round, all phases fused.
+/// One atom of a round, all phases fused: its new position and velocity.
+#[inline(always)]
+fn atom_step<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, o: usize, out: &mut BlockOut) -> (Vec3, Vec3) {
+    let m = inp.m;
+    let i = c * CHUNK + o;
+    let j = if m.held[i] {
+        None
+    } else {
+        let ci = inp.pos[i];
+        // Without bonds the sum is (0 + 0) + (0 + 0) = +0.0, added all the same.
+        let b = if m.bonds.is_empty() {
+            [0.0; 3]
+        } else {
+            bonds_impulse::<SIMD>(m, inp.pos, i)
+        };
+        let mut j = add(base_impulse(inp, i), b);
+        let list = list_of(inp.blocks, c, o);
+        if !list.is_empty() {
+            j = add(j, collision_sum(ci, inp.pos, list).0);
+        }
+        Some(j)
+    };
+    integrate(inp, i, j, out)
+}
+
+/// One block of a round, all phases fused. The AVX2 build takes the atoms of a model with bonds
+/// four at a time, one per lane ([`row_step_avx2`]), where a whole row of four is to be computed
+/// and none of it is held; every other atom goes alone.
 #[inline(always)]
 fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
-    let m = inp.m;
     let mut out = BlockOut::default();
-    let base = c * CHUNK;
     let mut whole = [(0, 0)];
+    let rows = SIMD && !inp.m.bonds.is_empty();
     for &(lo, hi) in runs_of(inp, c, pn.len(), &mut whole) {
-        for o in lo as usize..hi as usize {
-            let i = base + o;
-            let j = if m.held[i] {
-                None
-            } else {
-                let ci = inp.pos[i];
-                // Without bonds the sum is (0 + 0) + (0 + 0) = +0.0, added all the same.
-                let b = if m.bonds.is_empty() {
-                    [0.0; 3]
-                } else {
-                    bonds_impulse::<SIMD>(m, inp.pos, i)
-                };
-                let mut j = add(base_impulse(inp, i), b);
-                let list = list_of(inp.blocks, c, o);
-                if !list.is_empty() {
-                    j = add(j, collision_sum(ci, inp.pos, list).0);
+        let (lo, hi) = (lo as usize, hi as usize);
+        let mut o = lo;
+        while o < hi {
+            #[cfg(target_arch = "x86_64")]
+            if rows && o % 4 == 0 && o + 4 <= hi {
+                let i = c * CHUNK + o;
+                let held = &inp.m.held[i..i + 4];
+                if !(held[0] | held[1] | held[2] | held[3]) {
+                    // SAFETY: `rows` implies `SIMD`, only instantiated from the AVX2 build (see
+                    // `bonds_impulse`); atoms `o .. o + 4` are in this block (`o + 4 <= hi`).
+                    unsafe { row_step_avx2(inp, c, o, &mut pn[o..o + 4], &mut vn[o..o + 4], &mut out) };
+                    o += 4;
+                    continue;
                 }
-                Some(j)
-            };
-            let (p, v) = integrate(inp, i, j, &mut out);
+            }
+            let (p, v) = atom_step::<SIMD>(inp, c, o, &mut out);
             pn[o] = p;
             vn[o] = v;
+            o += 1;
         }
     }
     out
+}
+
+/// `(x, y, z)` by axis of four consecutive rows `r[0..4]` (12 contiguous coordinates).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn by_axis(
+    r: &[Vec3],
+) -> (
+    std::arch::x86_64::__m256d,
+    std::arch::x86_64::__m256d,
+    std::arch::x86_64::__m256d,
+) {
+    use std::arch::x86_64::*;
+    debug_assert!(r.len() >= 4);
+    // SAFETY (caller): four rows, 12 doubles.
+    let q = r.as_ptr() as *const f64;
+    let (a, b, c) = (
+        _mm256_loadu_pd(q),
+        _mm256_loadu_pd(q.add(4)),
+        _mm256_loadu_pd(q.add(8)),
+    );
+    // a = x0 y0 z0 x1, b = y1 z1 x2 y2, c = z2 x3 y3 z3.
+    let p = _mm256_permute2f128_pd::<0x30>(a, b); // x0 y0 x2 y2
+    let t = _mm256_permute2f128_pd::<0x21>(a, c); // z0 x1 z2 x3
+    let u = _mm256_permute2f128_pd::<0x30>(b, c); // y1 z1 y3 z3
+    (
+        _mm256_blend_pd::<0b1010>(p, t),
+        _mm256_shuffle_pd::<0b0101>(p, u),
+        _mm256_blend_pd::<0b1010>(t, u),
+    )
+}
+
+/// Store `(x, y, z)` by axis into four consecutive rows: the inverse of [`by_axis`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn store_rows(
+    r: &mut [Vec3],
+    x: std::arch::x86_64::__m256d,
+    y: std::arch::x86_64::__m256d,
+    z: std::arch::x86_64::__m256d,
+) {
+    use std::arch::x86_64::*;
+    assert!(r.len() >= 4);
+    let p = _mm256_unpacklo_pd(x, y); // x0 y0 x2 y2
+    let u = _mm256_unpackhi_pd(y, z); // y1 z1 y3 z3
+    let t = _mm256_shuffle_pd::<0b1010>(z, x); // z0 x1 z2 x3
+    let q = r.as_mut_ptr() as *mut f64;
+    _mm256_storeu_pd(q, _mm256_permute2f128_pd::<0x20>(p, t));
+    _mm256_storeu_pd(q.add(4), _mm256_permute2f128_pd::<0x30>(u, p));
+    _mm256_storeu_pd(q.add(8), _mm256_permute2f128_pd::<0x31>(t, u));
+}
+
+/// Four atoms `i .. i + 4` (`i = c CHUNK + o`, a row of the model's bond rows, none held), one per
+/// lane, all phases: exactly [`atom_step`]'s operations in its order, so the same bits. Bond `s`
+/// of each atom goes into partial sum `s % 4` of its lane; an atom with fewer bonds than its row
+/// has slots adds exact zeros (`f` forced to `+0` past its count, and a partial sum that starts at
+/// `+0` is never `-0`, so adding `+-0` leaves it unchanged). Collisions are summed per atom, as
+/// alone. Writes the four new positions and velocities into `pn`, `vn`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn row_step_avx2(
+    inp: &RoundIn<'_>,
+    c: usize,
+    o: usize,
+    pn: &mut [Vec3],
+    vn: &mut [Vec3],
+    out: &mut BlockOut,
+) {
+    use std::arch::x86_64::*;
+    let m = inp.m;
+    let i = c * CHUNK + o;
+    let rows = &m.rows;
+    let g = i / 4;
+    let (s0, s1) = (rows.start[g] as usize, rows.start[g + 1] as usize);
+    let cnt = &rows.count[i..i + 4];
+    let full = cnt[0].min(cnt[1]).min(cnt[2]).min(cnt[3]) as usize;
+    let (cx, cy, cz) = by_axis(&inp.pos[i..i + 4]);
+
+    // Bonds: slot s of the row into partial sum s % 4.
+    let one = _mm256_set1_pd(1.0);
+    let zero = _mm256_setzero_pd();
+    let mut acc = [[zero; 3]; 4];
+    let counts = _mm256_cvtepu32_epi64(_mm_loadu_si128(cnt.as_ptr() as *const __m128i));
+    let pp = rows.partner.as_ptr();
+    let rp = rows.r2.as_ptr();
+    for s in 0..s1 - s0 {
+        let e = 4 * (s0 + s);
+        // SAFETY: entries `4 s0 .. 4 s1` exist; every partner (a bond's or an unused slot's own
+        // atom) is a row of `pos`.
+        let ks = [*pp.add(e), *pp.add(e + 1), *pp.add(e + 2), *pp.add(e + 3)];
+        let (x, y, z) = load4(inp.pos, ks);
+        let (dx, dy, dz) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy), _mm256_sub_pd(z, cz));
+        let s2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+            _mm256_mul_pd(dz, dz),
+        );
+        let mut f = _mm256_sub_pd(one, _mm256_div_pd(_mm256_loadu_pd(rp.add(e)), s2));
+        if s >= full {
+            let live = _mm256_cmpgt_epi64(counts, _mm256_set1_epi64x(s as i64));
+            f = _mm256_and_pd(f, _mm256_castsi256_pd(live));
+        }
+        let a = &mut acc[s % 4];
+        a[0] = _mm256_add_pd(a[0], _mm256_mul_pd(f, dx));
+        a[1] = _mm256_add_pd(a[1], _mm256_mul_pd(f, dy));
+        a[2] = _mm256_add_pd(a[2], _mm256_mul_pd(f, dz));
+    }
+    let total = |a: usize| {
+        _mm256_add_pd(
+            _mm256_add_pd(acc[0][a], acc[1][a]),
+            _mm256_add_pd(acc[2][a], acc[3][a]),
+        )
+    };
+    let (bx, by, bz) = (total(0), total(1), total(2));
+
+    // The impulse without partners, as `base_impulse`.
+    let (vx, vy, vz) = by_axis(&inp.vel[i..i + 4]);
+    let (mut jx, mut jy, mut jz) = if m.any_gravity {
+        by_axis(&m.gravity[i..i + 4])
+    } else {
+        (zero, zero, zero)
+    };
+    if let Some(e) = inp.extra {
+        let (ex, ey, ez) = by_axis(&e[i..i + 4]);
+        jx = _mm256_add_pd(jx, ex);
+        jy = _mm256_add_pd(jy, ey);
+        jz = _mm256_add_pd(jz, ez);
+    }
+    if m.any_damping {
+        let damp = _mm256_loadu_pd(m.damping[i..i + 4].as_ptr());
+        let on = _mm256_cmp_pd::<_CMP_NEQ_UQ>(damp, zero);
+        jx = _mm256_blendv_pd(jx, _mm256_sub_pd(jx, _mm256_mul_pd(damp, vx)), on);
+        jy = _mm256_blendv_pd(jy, _mm256_sub_pd(jy, _mm256_mul_pd(damp, vy)), on);
+        jz = _mm256_blendv_pd(jz, _mm256_sub_pd(jz, _mm256_mul_pd(damp, vz)), on);
+    }
+    jx = _mm256_add_pd(jx, bx);
+    jy = _mm256_add_pd(jy, by);
+    jz = _mm256_add_pd(jz, bz);
+
+    // Collisions, atom by atom.
+    let lists = [0, 1, 2, 3].map(|l| list_of(inp.blocks, c, o + l));
+    if lists.iter().any(|l| !l.is_empty()) {
+        let mut j = [[0.0f64; 4]; 3];
+        _mm256_storeu_pd(j[0].as_mut_ptr(), jx);
+        _mm256_storeu_pd(j[1].as_mut_ptr(), jy);
+        _mm256_storeu_pd(j[2].as_mut_ptr(), jz);
+        for (l, list) in lists.iter().enumerate() {
+            if !list.is_empty() {
+                let (cs, _) = collision_sum(inp.pos[i + l], inp.pos, list);
+                for a in 0..3 {
+                    j[a][l] += cs[a];
+                }
+            }
+        }
+        jx = _mm256_loadu_pd(j[0].as_ptr());
+        jy = _mm256_loadu_pd(j[1].as_ptr());
+        jz = _mm256_loadu_pd(j[2].as_ptr());
+    }
+
+    // Integration, as `integrate`.
+    let (vx, vy, vz) = (
+        _mm256_add_pd(vx, jx),
+        _mm256_add_pd(vy, jy),
+        _mm256_add_pd(vz, jz),
+    );
+    let tau = _mm256_set1_pd(m.tau);
+    let px = _mm256_add_pd(cx, _mm256_mul_pd(tau, vx));
+    let py = _mm256_add_pd(cy, _mm256_mul_pd(tau, vy));
+    let pz = _mm256_add_pd(cz, _mm256_mul_pd(tau, vz));
+    let sign = _mm256_set1_pd(-0.0);
+    let limit = _mm256_set1_pd(RUNAWAY_COORDINATE);
+    let ok = |x: __m256d| _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_andnot_pd(sign, x), limit);
+    let all = _mm256_and_pd(
+        _mm256_and_pd(_mm256_and_pd(ok(px), ok(py)), ok(pz)),
+        _mm256_and_pd(_mm256_and_pd(ok(vx), ok(vy)), ok(vz)),
+    );
+    out.bad |= _mm256_movemask_pd(all) != 0xf;
+    if !inp.ref_pos.is_empty() {
+        let (rx, ry, rz) = by_axis(&inp.ref_pos[i..i + 4]);
+        let (dx, dy, dz) = (
+            _mm256_sub_pd(px, rx),
+            _mm256_sub_pd(py, ry),
+            _mm256_sub_pd(pz, rz),
+        );
+        let d2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+            _mm256_mul_pd(dz, dz),
+        );
+        let above = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(d2, _mm256_set1_pd(out.second_disp2)));
+        if above != 0 {
+            // Rare: the running top two, lane by lane in atom order, as `integrate`.
+            let mut d = [0.0f64; 4];
+            _mm256_storeu_pd(d.as_mut_ptr(), d2);
+            for (l, &d2) in d.iter().enumerate() {
+                if m.collides[i + l] && d2 > out.second_disp2 {
+                    if d2 > out.max_disp2 {
+                        out.second_disp2 = out.max_disp2;
+                        out.max_disp2 = d2;
+                    } else {
+                        out.second_disp2 = d2;
+                    }
+                }
+            }
+        }
+    }
+    store_rows(pn, px, py, pz);
+    store_rows(vn, vx, vy, vz);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -803,18 +1033,18 @@ fn profiled_round(
         for o in 0..jb.len() {
             let i = c * CHUNK + o;
             if !m.held[i] {
-                let (bp, br) = bonds_of(m, i);
+                let (bp, br, n) = bonds_of(m, i);
                 #[cfg(target_arch = "x86_64")]
                 let sum = if simd {
                     // SAFETY: `simd` is only set where the CPU has AVX2.
-                    unsafe { bond_sum_avx2(inp.pos[i], inp.pos, bp, br) }
+                    unsafe { bond_sum_avx2(inp.pos[i], inp.pos, bp, br, n) }
                 } else {
-                    bond_sum(inp.pos[i], inp.pos, bp, br)
+                    bond_sum(inp.pos[i], inp.pos, bp, br, n)
                 };
                 #[cfg(not(target_arch = "x86_64"))]
-                let sum = bond_sum(inp.pos[i], inp.pos, bp, br);
+                let sum = bond_sum(inp.pos[i], inp.pos, bp, br, n);
                 jb[o] = add(base_impulse(inp, i), sum);
-                out.bond_terms += bp.len() as u64;
+                out.bond_terms += n as u64;
             }
         }
         out

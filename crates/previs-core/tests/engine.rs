@@ -17,15 +17,18 @@ fn rng(seed: u64) -> impl FnMut() -> f64 {
 
 /// A busy model: a loose cloud in two components (one with a gap rule), bonds within each, a
 /// held floor component at rest, damping, gravity, velocities that make the list rebuild often.
+/// `FREE` is not a multiple of 4, so one row of four atoms (see the AVX2 round) mixes free and held
+/// atoms, and the last row is not full.
 fn busy_model() -> Model {
+    const FREE: usize = 302;
     let mut r = rng(7);
     let mut pos = vec![];
     let mut vel = vec![];
     let mut groups = vec![];
-    for i in 0..300 {
+    for i in 0..FREE {
         pos.push([r() * 14.0, r() * 14.0, r() * 6.0 + 1.0]);
         vel.push([r() * 0.6 - 0.3, r() * 0.6 - 0.3, r() * 0.6 - 0.3]);
-        groups.push(if i < 150 { 0 } else { 1 });
+        groups.push(if i < FREE / 2 { 0 } else { 1 });
     }
     for y in 0..8 {
         for x in 0..8 {
@@ -36,19 +39,19 @@ fn busy_model() -> Model {
     }
     let n = pos.len();
     let mut bonds = vec![];
-    for i in 0..300usize {
-        for k in i + 1..300 {
-            let same = (i < 150) == (k < 150);
+    for i in 0..FREE {
+        for k in i + 1..FREE {
+            let same = (i < FREE / 2) == (k < FREE / 2);
             let d: f64 = (0..3).map(|a| (pos[k][a] - pos[i][a]).powi(2)).sum();
             if same && d < 2.5 * 2.5 && r() < 0.5 {
                 bonds.push([i as i64, k as i64]);
             }
         }
     }
-    let held = (0..n).map(|i| i >= 300).collect();
+    let held = (0..n).map(|i| i >= FREE).collect();
     let damping = (0..n).map(|i| if i % 3 == 0 { 0.02 } else { 0.0 }).collect();
     let gravity = (0..n)
-        .map(|i| if i < 300 { [0.0, 0.0, -0.003] } else { [0.0; 3] })
+        .map(|i| if i < FREE { [0.0, 0.0, -0.003] } else { [0.0; 3] })
         .collect();
     let spec = ModelSpec {
         positions: pos,
@@ -268,4 +271,28 @@ fn setting_the_state_rebuilds_the_lists_and_frozen_grids() {
         w.velocities()[25][2] > 0.0,
         "no collision found after set_positions"
     );
+}
+
+#[test]
+fn caller_impulses_give_the_same_bits_in_every_build() {
+    // The brute force above takes no caller impulses; the portable round, which agrees with it,
+    // is the reference here for the AVX2 rows of four (and for one atom alone).
+    let m = busy_model();
+    let run = |simd: bool| {
+        let mut w = World::new(m.clone(), Some(1));
+        w.set_simd(simd);
+        let mut r = rng(11);
+        for _ in 0..40 {
+            for _ in 0..50 {
+                let atom = (r() * m.n_atoms() as f64) as usize;
+                w.add_impulse(atom, [r() * 0.02 - 0.01, r() * 0.02 - 0.01, r() * 0.02 - 0.01]);
+            }
+            w.step(1).unwrap();
+        }
+        (w.positions().to_vec(), w.velocities().to_vec())
+    };
+    let (p0, v0) = run(false);
+    let (p1, v1) = run(true);
+    assert_same(&p1, &p0, "positions, AVX2 against portable");
+    assert_same(&v1, &v0, "velocities, AVX2 against portable");
 }
