@@ -758,14 +758,14 @@ fn atom_step<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, o: usize, out: &mut 
     integrate(inp, i, j, out)
 }
 
-/// One block of a round, all phases fused. The AVX2 build takes the atoms of a model with bonds
-/// four at a time, one per lane ([`row_step_avx2`]), where a whole row of four is to be computed
-/// and none of it is held; every other atom goes alone.
+/// One block of a round, all phases fused. The AVX2 build takes the atoms four at a time, one per
+/// lane ([`row_step_avx2`]), where a whole row of four is to be computed and none of it is held;
+/// every other atom goes alone.
 #[inline(always)]
 fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
     let mut out = BlockOut::default();
     let mut whole = [(0, 0)];
-    let rows = SIMD && !inp.m.bonds.is_empty();
+    let rows = SIMD;
     for &(lo, hi) in runs_of(inp, c, pn.len(), &mut whole) {
         let (lo, hi) = (lo as usize, hi as usize);
         let mut o = lo;
@@ -872,11 +872,12 @@ unsafe fn row_step_avx2(
     // Bonds: slot s of the row into partial sum s % 4.
     let one = _mm256_set1_pd(1.0);
     let zero = _mm256_setzero_pd();
-    let mut acc = [[zero; 3]; 4];
     let counts = _mm256_cvtepu32_epi64(_mm_loadu_si128(cnt.as_ptr() as *const __m128i));
     let pp = rows.partner.as_ptr();
     let rp = rows.r2.as_ptr();
-    for s in 0..s1 - s0 {
+    // The term of slot `s` of the row, by axis, the lanes past their atom's bonds forced to +0
+    // if `masked`.
+    let term = |s: usize, masked: bool| {
         let e = 4 * (s0 + s);
         // SAFETY: entries `4 s0 .. 4 s1` exist; every partner (a bond's or an unused slot's own
         // atom) is a row of `pos`.
@@ -888,22 +889,46 @@ unsafe fn row_step_avx2(
             _mm256_mul_pd(dz, dz),
         );
         let mut f = _mm256_sub_pd(one, _mm256_div_pd(_mm256_loadu_pd(rp.add(e)), s2));
-        if s >= full {
+        if masked {
             let live = _mm256_cmpgt_epi64(counts, _mm256_set1_epi64x(s as i64));
             f = _mm256_and_pd(f, _mm256_castsi256_pd(live));
         }
-        let a = &mut acc[s % 4];
-        a[0] = _mm256_add_pd(a[0], _mm256_mul_pd(f, dx));
-        a[1] = _mm256_add_pd(a[1], _mm256_mul_pd(f, dy));
-        a[2] = _mm256_add_pd(a[2], _mm256_mul_pd(f, dz));
-    }
-    let total = |a: usize| {
-        _mm256_add_pd(
-            _mm256_add_pd(acc[0][a], acc[1][a]),
-            _mm256_add_pd(acc[2][a], acc[3][a]),
-        )
+        [_mm256_mul_pd(f, dx), _mm256_mul_pd(f, dy), _mm256_mul_pd(f, dz)]
     };
-    let (bx, by, bz) = (total(0), total(1), total(2));
+    let add3 = |a: [__m256d; 3], t: [__m256d; 3]| {
+        [
+            _mm256_add_pd(a[0], t[0]),
+            _mm256_add_pd(a[1], t[1]),
+            _mm256_add_pd(a[2], t[2]),
+        ]
+    };
+    let (mut a0, mut a1, mut a2, mut a3) = ([zero; 3], [zero; 3], [zero; 3], [zero; 3]);
+    let slots = s1 - s0;
+    // Every lane has a bond in the slots below `full`; the rest are masked.
+    let mut s = 0;
+    while s + 4 <= full {
+        a0 = add3(a0, term(s, false));
+        a1 = add3(a1, term(s + 1, false));
+        a2 = add3(a2, term(s + 2, false));
+        a3 = add3(a3, term(s + 3, false));
+        s += 4;
+    }
+    while s < slots {
+        let masked = s + 4 > full;
+        a0 = add3(a0, term(s, masked));
+        if s + 1 < slots {
+            a1 = add3(a1, term(s + 1, masked));
+        }
+        if s + 2 < slots {
+            a2 = add3(a2, term(s + 2, masked));
+        }
+        if s + 3 < slots {
+            a3 = add3(a3, term(s + 3, masked));
+        }
+        s += 4;
+    }
+    let b = add3(add3(a0, a1), add3(a2, a3));
+    let (bx, by, bz) = (b[0], b[1], b[2]);
 
     // The impulse without partners, as `base_impulse`.
     let (vx, vy, vz) = by_axis(&inp.vel[i..i + 4]);
@@ -930,7 +955,12 @@ unsafe fn row_step_avx2(
     jz = _mm256_add_pd(jz, bz);
 
     // Collisions, atom by atom.
-    let lists = [0, 1, 2, 3].map(|l| list_of(inp.blocks, c, o + l));
+    let lists = [
+        list_of(inp.blocks, c, o),
+        list_of(inp.blocks, c, o + 1),
+        list_of(inp.blocks, c, o + 2),
+        list_of(inp.blocks, c, o + 3),
+    ];
     if lists.iter().any(|l| !l.is_empty()) {
         let mut j = [[0.0f64; 4]; 3];
         _mm256_storeu_pd(j[0].as_mut_ptr(), jx);

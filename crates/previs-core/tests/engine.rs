@@ -19,7 +19,7 @@ fn rng(seed: u64) -> impl FnMut() -> f64 {
 /// held floor component at rest, damping, gravity, velocities that make the list rebuild often.
 /// `FREE` is not a multiple of 4, so one row of four atoms (see the AVX2 round) mixes free and held
 /// atoms, and the last row is not full.
-fn busy_model() -> Model {
+fn busy_spec() -> ModelSpec {
     const FREE: usize = 302;
     let mut r = rng(7);
     let mut pos = vec![];
@@ -53,7 +53,7 @@ fn busy_model() -> Model {
     let gravity = (0..n)
         .map(|i| if i < FREE { [0.0, 0.0, -0.003] } else { [0.0; 3] })
         .collect();
-    let spec = ModelSpec {
+    ModelSpec {
         positions: pos,
         velocities: vel,
         tau: 0.05,
@@ -65,8 +65,11 @@ fn busy_model() -> Model {
         gravity,
         held,
         ..Default::default()
-    };
-    Model::new(&spec).unwrap()
+    }
+}
+
+fn busy_model() -> Model {
+    Model::new(&busy_spec()).unwrap()
 }
 
 fn sub(a: Vec3, b: Vec3) -> Vec3 {
@@ -295,4 +298,28 @@ fn caller_impulses_give_the_same_bits_in_every_build() {
     let (p1, v1) = run(true);
     assert_same(&p1, &p0, "positions, AVX2 against portable");
     assert_same(&v1, &v0, "velocities, AVX2 against portable");
+}
+
+#[test]
+fn a_model_without_bonds_equals_brute_force_in_every_build() {
+    // The fluid's case: every row of four has no bond slots.
+    let m = Model::new(&ModelSpec {
+        bonds: vec![],
+        ..busy_spec()
+    })
+    .unwrap();
+    let want = brute_run(&m, ROUNDS);
+    for (simd, wide) in [(true, true), (true, false), (false, false)] {
+        for threads in [1, 2] {
+            let mut w = World::new(m.clone(), Some(threads));
+            w.set_simd(simd);
+            w.set_wide(wide);
+            w.step(ROUNDS as u64).unwrap();
+            assert_same(
+                w.positions(),
+                &want,
+                &format!("simd {simd} wide {wide} threads {threads}"),
+            );
+        }
+    }
 }
