@@ -954,29 +954,56 @@ unsafe fn row_step_avx2(
     jy = _mm256_add_pd(jy, by);
     jz = _mm256_add_pd(jz, bz);
 
-    // Collisions, atom by atom.
+    // Collisions: each lane runs through its atom's list in order (one running sum per atom, as
+    // `collision_sum`), the lanes whose list has ended adding exact zeros.
     let lists = [
         list_of(inp.blocks, c, o),
         list_of(inp.blocks, c, o + 1),
         list_of(inp.blocks, c, o + 2),
         list_of(inp.blocks, c, o + 3),
     ];
-    if lists.iter().any(|l| !l.is_empty()) {
-        let mut j = [[0.0f64; 4]; 3];
-        _mm256_storeu_pd(j[0].as_mut_ptr(), jx);
-        _mm256_storeu_pd(j[1].as_mut_ptr(), jy);
-        _mm256_storeu_pd(j[2].as_mut_ptr(), jz);
-        for (l, list) in lists.iter().enumerate() {
-            if !list.is_empty() {
-                let (cs, _) = collision_sum(inp.pos[i + l], inp.pos, list);
-                for a in 0..3 {
-                    j[a][l] += cs[a];
-                }
-            }
+    let lens = [lists[0].len(), lists[1].len(), lists[2].len(), lists[3].len()];
+    let longest = lens[0].max(lens[1]).max(lens[2]).max(lens[3]);
+    if longest > 0 {
+        // A lane with an empty list reads its own atom (masked out like every ended list).
+        let own = [i as u32, i as u32 + 1, i as u32 + 2, i as u32 + 3];
+        let pick = |l: usize| if lens[l] == 0 { &own[l..l + 1] } else { lists[l] };
+        let src = [pick(0), pick(1), pick(2), pick(3)];
+        let last = [
+            src[0].len() - 1,
+            src[1].len() - 1,
+            src[2].len() - 1,
+            src[3].len() - 1,
+        ];
+        let lens_v = _mm256_set_epi64x(lens[3] as i64, lens[2] as i64, lens[1] as i64, lens[0] as i64);
+        let four = _mm256_set1_pd(CONTACT2);
+        let (mut sx, mut sy, mut sz) = (zero, zero, zero);
+        for t in 0..longest {
+            // SAFETY: `t.min(last[l])` indexes `src[l]`; listed partners are rows of `pos`.
+            let ks = [
+                *src[0].get_unchecked(t.min(last[0])),
+                *src[1].get_unchecked(t.min(last[1])),
+                *src[2].get_unchecked(t.min(last[2])),
+                *src[3].get_unchecked(t.min(last[3])),
+            ];
+            let (x, y, z) = load4(inp.pos, ks);
+            let (dx, dy, dz) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy), _mm256_sub_pd(z, cz));
+            let s2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                _mm256_mul_pd(dz, dz),
+            );
+            let live = _mm256_castsi256_pd(_mm256_cmpgt_epi64(lens_v, _mm256_set1_epi64x(t as i64)));
+            let touch = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(s2, four), live);
+            let f = _mm256_and_pd(_mm256_sub_pd(one, _mm256_div_pd(four, s2)), touch);
+            sx = _mm256_add_pd(sx, _mm256_mul_pd(f, dx));
+            sy = _mm256_add_pd(sy, _mm256_mul_pd(f, dy));
+            sz = _mm256_add_pd(sz, _mm256_mul_pd(f, dz));
         }
-        jx = _mm256_loadu_pd(j[0].as_ptr());
-        jy = _mm256_loadu_pd(j[1].as_ptr());
-        jz = _mm256_loadu_pd(j[2].as_ptr());
+        // Only the atoms with a list add their sum (`atom_step` adds none otherwise).
+        let has = _mm256_castsi256_pd(_mm256_cmpgt_epi64(lens_v, _mm256_setzero_si256()));
+        jx = _mm256_blendv_pd(jx, _mm256_add_pd(jx, sx), has);
+        jy = _mm256_blendv_pd(jy, _mm256_add_pd(jy, sy), has);
+        jz = _mm256_blendv_pd(jz, _mm256_add_pd(jz, sz), has);
     }
 
     // Integration, as `integrate`.
