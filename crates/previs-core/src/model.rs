@@ -533,3 +533,53 @@ impl BondRows {
         (0..c).map(move |s| (self.partner[base + 4 * s] as usize, self.r2[base + 4 * s]))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `n^3` lattice of spacing 1, every pair closer than 1.8 bonded (faces and diagonals).
+    fn lattice(n: usize) -> Model {
+        let mut positions = vec![];
+        for c in 0..n {
+            for b in 0..n {
+                for a in 0..n {
+                    positions.push([a as f64, b as f64, c as f64]);
+                }
+            }
+        }
+        let mut bonds = vec![];
+        for i in 0..positions.len() {
+            for k in i + 1..positions.len() {
+                let d = sub(positions[k], positions[i]);
+                if dot(d, d) < 1.8 * 1.8 {
+                    bonds.push([i as i64, k as i64]);
+                }
+            }
+        }
+        Model::new(&ModelSpec {
+            positions,
+            tau: 0.02,
+            bonds,
+            ..Default::default()
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn bond_rows_hold_every_bond_from_both_ends_sorted_by_partner() {
+        let m = lattice(5);
+        let mut want: Vec<Vec<(usize, f64)>> = vec![vec![]; m.n_atoms()];
+        for (&[i, k], &r) in m.bonds.iter().zip(&m.desired) {
+            want[i as usize].push((k as usize, r * r));
+            want[k as usize].push((i as usize, r * r));
+        }
+        for (i, w) in want.iter_mut().enumerate() {
+            w.sort_by_key(|e| e.0);
+            assert_eq!(m.rows.iter(i).collect::<Vec<_>>(), *w, "atom {i}");
+            assert_eq!(m.rows.count[i] as usize, w.len());
+        }
+        // 125 atoms: the last row holds one atom; its unused lanes have no bonds.
+        assert_eq!(m.rows.count[125..], [0, 0, 0]);
+    }
+}

@@ -29,7 +29,7 @@ use rayon::prelude::*;
 use crate::error::RunError;
 use crate::forces::{sub, Vec3, CONTACT2};
 use crate::model::Model;
-use crate::neighbours::{BlockList, Neighbours, CHUNK, DEFAULT_SKIN};
+use crate::neighbours::{wide_available, BlockList, Neighbours, CHUNK, DEFAULT_SKIN};
 
 /// Past this coordinate (in atom radii) a state counts as runaway: f64 then resolves positions
 /// only to about 1e-4 radii, and no model of unit balls means it.
@@ -87,6 +87,9 @@ pub struct World {
     pool: Option<rayon::ThreadPool>,
     threads: usize,
     simd: bool,
+    /// With `simd`: compile the round for AVX-512 VL too (32 vector registers), where the CPU has
+    /// it.
+    wide: bool,
     profiling: bool,
     profile: Profile,
     /// `(n_atoms, 3)` while profiling: the impulse between the passes.
@@ -148,6 +151,7 @@ impl World {
             pool,
             threads,
             simd: simd_available(),
+            wide: wide_available(),
             profiling: false,
             profile: Profile::default(),
             jbuf: vec![],
@@ -217,11 +221,12 @@ impl World {
     pub fn set_simd(&mut self, on: bool) {
         self.simd = on && simd_available();
     }
-    /// Use the AVX-512 list build where the CPU has it (the default), or stop at AVX2 (tests):
-    /// the same lists, so the same results.
+    /// Use the AVX-512 builds of the list and the round where the CPU has them (the default), or
+    /// stop at AVX2 (tests): the same lists and the same operations, so the same results.
     #[doc(hidden)]
     pub fn set_wide(&mut self, on: bool) {
         self.neigh.set_wide(on);
+        self.wide = on && wide_available();
     }
     /// The collision neighbour list (for tests and diagnostics).
     pub fn neighbours(&self) -> &Neighbours {
@@ -310,12 +315,12 @@ impl World {
                 &mut self.profile,
             )
         } else {
-            let simd = self.simd;
+            let (simd, wide) = (self.simd, self.wide);
             run_blocks(
                 self.pool.as_ref(),
                 &mut self.pos_next,
                 &mut self.vel_next,
-                |c, pn, vn| fused_block(&inp, simd, c, pn, vn),
+                |c, pn, vn| fused_block(&inp, simd, wide, c, pn, vn),
             )
         };
         if out.bad {
@@ -677,9 +682,10 @@ fn collision_sum(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64) {
 #[inline(always)]
 fn bonds_of(m: &Model, i: usize) -> (&[u32], &[f64], usize) {
     let (e, count) = m.rows.of(i);
+    let r = &m.rows;
     (
-        &m.rows.partner[e.min(m.rows.partner.len())..],
-        &m.rows.r2[e.min(m.rows.r2.len())..],
+        &r.partner[e.min(r.partner.len())..],
+        &r.r2[e.min(r.r2.len())..],
         count,
     )
 }
@@ -843,14 +849,81 @@ unsafe fn store_rows(
     _mm256_storeu_pd(q.add(8), _mm256_permute2f128_pd::<0x31>(t, u));
 }
 
+/// The term of one slot of a row of four (entries `pp[0..4]`, `rp[0..4]`), by axis, for atoms
+/// at `c`; with `masked`, the lanes whose atom has no bond `s` (`counts <= s`) are forced to `+0`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn slot_term(
+    pos: &[Vec3],
+    pp: *const u32,
+    rp: *const f64,
+    c: [std::arch::x86_64::__m256d; 3],
+    counts: std::arch::x86_64::__m256i,
+    s: usize,
+    masked: bool,
+) -> [std::arch::x86_64::__m256d; 3] {
+    use std::arch::x86_64::*;
+    // SAFETY (caller): four entries at `pp` and `rp`, partners that are rows of `pos`.
+    let (x, y, z) = load4(pos, [*pp, *pp.add(1), *pp.add(2), *pp.add(3)]);
+    let (dx, dy, dz) = (
+        _mm256_sub_pd(x, c[0]),
+        _mm256_sub_pd(y, c[1]),
+        _mm256_sub_pd(z, c[2]),
+    );
+    let s2 = _mm256_add_pd(
+        _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+        _mm256_mul_pd(dz, dz),
+    );
+    let mut f = _mm256_sub_pd(_mm256_set1_pd(1.0), _mm256_div_pd(_mm256_loadu_pd(rp), s2));
+    if masked {
+        let live = _mm256_cmpgt_epi64(counts, _mm256_set1_epi64x(s as i64));
+        f = _mm256_and_pd(f, _mm256_castsi256_pd(live));
+    }
+    [_mm256_mul_pd(f, dx), _mm256_mul_pd(f, dy), _mm256_mul_pd(f, dz)]
+}
+
+/// `a + t` by axis.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn add3(
+    a: [std::arch::x86_64::__m256d; 3],
+    t: [std::arch::x86_64::__m256d; 3],
+) -> [std::arch::x86_64::__m256d; 3] {
+    use std::arch::x86_64::*;
+    [
+        _mm256_add_pd(a[0], t[0]),
+        _mm256_add_pd(a[1], t[1]),
+        _mm256_add_pd(a[2], t[2]),
+    ]
+}
+
+/// `|x| < limit` lane by lane (`sign` is `-0.0`; false for NaN), as `sound`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn below(
+    x: std::arch::x86_64::__m256d,
+    sign: std::arch::x86_64::__m256d,
+    limit: std::arch::x86_64::__m256d,
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_andnot_pd(sign, x), limit)
+}
+
 /// Four atoms `i .. i + 4` (`i = c CHUNK + o`, a row of the model's bond rows, none held), one per
 /// lane, all phases: exactly [`atom_step`]'s operations in its order, so the same bits. Bond `s`
 /// of each atom goes into partial sum `s % 4` of its lane; an atom with fewer bonds than its row
 /// has slots adds exact zeros (`f` forced to `+0` past its count, and a partial sum that starts at
 /// `+0` is never `-0`, so adding `+-0` leaves it unchanged). Collisions are summed per atom, as
 /// alone. Writes the four new positions and velocities into `pn`, `vn`.
+///
+/// Not compiled on its own: always inlined into the AVX2 and the AVX-512 builds of the block
+/// ([`block_body_avx2`], [`block_body_avx512`]), whose instruction sets its intrinsics then use.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[inline(always)]
 unsafe fn row_step_avx2(
     inp: &RoundIn<'_>,
     c: usize,
@@ -875,32 +948,18 @@ unsafe fn row_step_avx2(
     let counts = _mm256_cvtepu32_epi64(_mm_loadu_si128(cnt.as_ptr() as *const __m128i));
     let pp = rows.partner.as_ptr();
     let rp = rows.r2.as_ptr();
-    // The term of slot `s` of the row, by axis, the lanes past their atom's bonds forced to +0
-    // if `masked`.
+    let c3 = [cx, cy, cz];
     let term = |s: usize, masked: bool| {
-        let e = 4 * (s0 + s);
-        // SAFETY: entries `4 s0 .. 4 s1` exist; every partner (a bond's or an unused slot's own
-        // atom) is a row of `pos`.
-        let ks = [*pp.add(e), *pp.add(e + 1), *pp.add(e + 2), *pp.add(e + 3)];
-        let (x, y, z) = load4(inp.pos, ks);
-        let (dx, dy, dz) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy), _mm256_sub_pd(z, cz));
-        let s2 = _mm256_add_pd(
-            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-            _mm256_mul_pd(dz, dz),
-        );
-        let mut f = _mm256_sub_pd(one, _mm256_div_pd(_mm256_loadu_pd(rp.add(e)), s2));
-        if masked {
-            let live = _mm256_cmpgt_epi64(counts, _mm256_set1_epi64x(s as i64));
-            f = _mm256_and_pd(f, _mm256_castsi256_pd(live));
-        }
-        [_mm256_mul_pd(f, dx), _mm256_mul_pd(f, dy), _mm256_mul_pd(f, dz)]
-    };
-    let add3 = |a: [__m256d; 3], t: [__m256d; 3]| {
-        [
-            _mm256_add_pd(a[0], t[0]),
-            _mm256_add_pd(a[1], t[1]),
-            _mm256_add_pd(a[2], t[2]),
-        ]
+        // SAFETY: entries `4 s0 .. 4 s1` exist (`s < s1 - s0`); their partners are rows of `pos`.
+        slot_term(
+            inp.pos,
+            pp.add(4 * (s0 + s)),
+            rp.add(4 * (s0 + s)),
+            c3,
+            counts,
+            s,
+            masked,
+        )
     };
     let (mut a0, mut a1, mut a2, mut a3) = ([zero; 3], [zero; 3], [zero; 3], [zero; 3]);
     let slots = s1 - s0;
@@ -1018,10 +1077,15 @@ unsafe fn row_step_avx2(
     let pz = _mm256_add_pd(cz, _mm256_mul_pd(tau, vz));
     let sign = _mm256_set1_pd(-0.0);
     let limit = _mm256_set1_pd(RUNAWAY_COORDINATE);
-    let ok = |x: __m256d| _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_andnot_pd(sign, x), limit);
     let all = _mm256_and_pd(
-        _mm256_and_pd(_mm256_and_pd(ok(px), ok(py)), ok(pz)),
-        _mm256_and_pd(_mm256_and_pd(ok(vx), ok(vy)), ok(vz)),
+        _mm256_and_pd(
+            _mm256_and_pd(below(px, sign, limit), below(py, sign, limit)),
+            below(pz, sign, limit),
+        ),
+        _mm256_and_pd(
+            _mm256_and_pd(below(vx, sign, limit), below(vy, sign, limit)),
+            below(vz, sign, limit),
+        ),
     );
     out.bad |= _mm256_movemask_pd(all) != 0xf;
     if !inp.ref_pos.is_empty() {
@@ -1062,13 +1126,33 @@ unsafe fn block_body_avx2(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut
     block_body::<true>(inp, c, pn, vn)
 }
 
-fn fused_block(inp: &RoundIn<'_>, simd: bool, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
+/// [`block_body_avx2`] compiled for AVX-512 F and VL as well: the same 256-bit operations, but
+/// 32 vector registers instead of 16, so the row kernel's twelve partial sums, its centres and
+/// its temporaries need no spills (7-16% on bond-heavy rounds, measured).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl")]
+unsafe fn block_body_avx512(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
+    block_body::<true>(inp, c, pn, vn)
+}
+
+fn fused_block(
+    inp: &RoundIn<'_>,
+    simd: bool,
+    wide: bool,
+    c: usize,
+    pn: &mut [Vec3],
+    vn: &mut [Vec3],
+) -> BlockOut {
     #[cfg(target_arch = "x86_64")]
     if simd {
+        if wide {
+            // SAFETY: `wide` is only set where the CPU reports AVX-512 F and VL.
+            return unsafe { block_body_avx512(inp, c, pn, vn) };
+        }
         // SAFETY: `simd` is only set where the CPU reports AVX2.
         return unsafe { block_body_avx2(inp, c, pn, vn) };
     }
-    let _ = simd;
+    let _ = (simd, wide);
     block_body::<false>(inp, c, pn, vn)
 }
 

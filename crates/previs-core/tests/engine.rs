@@ -323,3 +323,67 @@ fn a_model_without_bonds_equals_brute_force_in_every_build() {
         }
     }
 }
+
+#[test]
+fn a_lattice_block_on_a_floor_equals_brute_force_in_every_build() {
+    // BENCHMARKS.md's block, small and a little sheared: every row of four atoms has bonds of
+    // equal count inside and unequal at the faces; damping, gravity, a held floor it collides with.
+    let n = 5;
+    let mut pos = vec![];
+    let mut groups = vec![];
+    for c in 0..n {
+        for b in 0..n {
+            for a in 0..n {
+                pos.push([a as f64, b as f64, c as f64 + 0.05 * (a as f64)]);
+                groups.push(0);
+            }
+        }
+    }
+    let nb = pos.len();
+    for b in 0..n + 4 {
+        for a in 0..n + 4 {
+            pos.push([a as f64 - 2.0, b as f64 - 2.0, -1.9]);
+            groups.push(1);
+        }
+    }
+    let mut bonds = vec![];
+    let mut desired = vec![];
+    for i in 0..nb {
+        for k in i + 1..nb {
+            let (p, q) = (pos[i], pos[k]);
+            let lattice = [
+                (q[0] - p[0]).round(),
+                (q[1] - p[1]).round(),
+                (q[2] - p[2]).round(),
+            ];
+            let d2: f64 = lattice.iter().map(|x| x * x).sum();
+            if d2 > 0.0 && d2 < 4.0 {
+                bonds.push([i as i64, k as i64]);
+                desired.push(d2.sqrt());
+            }
+        }
+    }
+    let m = Model::new(&ModelSpec {
+        positions: pos.clone(),
+        tau: 0.02,
+        bonds,
+        desired: Some(desired),
+        groups,
+        collide: vec![[0, 1]],
+        damping: (0..pos.len()).map(|i| if i < nb { 0.01 } else { 0.0 }).collect(),
+        gravity: (0..pos.len())
+            .map(|i| if i < nb { [0.0, 0.0, -0.01] } else { [0.0; 3] })
+            .collect(),
+        held: (0..pos.len()).map(|i| i >= nb).collect(),
+        ..Default::default()
+    })
+    .unwrap();
+    let want = brute_run(&m, ROUNDS);
+    for (simd, wide) in [(true, true), (true, false), (false, false)] {
+        let mut w = World::new(m.clone(), Some(1));
+        w.set_simd(simd);
+        w.set_wide(wide);
+        w.step(ROUNDS as u64).unwrap();
+        assert_same(w.positions(), &want, &format!("simd {simd} wide {wide}"));
+    }
+}
