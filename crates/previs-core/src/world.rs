@@ -84,7 +84,7 @@ pub struct World {
     /// atoms) since the list's build.
     max_disp2: f64,
     second_disp2: f64,
-    pool: Option<rayon::ThreadPool>,
+    pool: Option<Arc<rayon::ThreadPool>>,
     threads: usize,
     simd: bool,
     /// With `simd`: compile the round for AVX-512 VL too (32 vector registers), where the CPU has
@@ -132,10 +132,12 @@ impl World {
         let n = model.n_atoms();
         let threads = threads.unwrap_or_else(|| default_threads(n)).max(1);
         let pool = (threads > 1).then(|| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .expect("thread pool")
+            Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .expect("thread pool"),
+            )
         });
         World {
             pos: model.initial_pos.clone(),
@@ -276,7 +278,19 @@ impl World {
     }
 
     /// Compute `rounds` rounds. On a runaway the state stays at the last good round.
+    ///
+    /// With a thread pool, all the rounds run inside one entry into it: the pool's other threads
+    /// stay awake between the rounds' parallel regions, instead of going to sleep after each and
+    /// being woken for the next (on a virtual machine a wake-up costs up to a hundred
+    /// microseconds, as much as a whole round of 10^4 atoms).
     pub fn step(&mut self, rounds: u64) -> Result<(), RunError> {
+        match self.pool.clone() {
+            None => self.rounds(rounds),
+            Some(pool) => pool.install(|| self.rounds(rounds)),
+        }
+    }
+
+    fn rounds(&mut self, rounds: u64) -> Result<(), RunError> {
         for _ in 0..rounds {
             self.one_round()?;
         }
@@ -287,7 +301,7 @@ impl World {
         let t0 = self.profiling.then(Instant::now);
         if self.neigh.any() && self.neigh.stale(self.max_disp2, self.second_disp2) {
             self.neigh
-                .rebuild(&self.model, &self.pos, &self.vel, self.pool.as_ref(), self.simd);
+                .rebuild(&self.model, &self.pos, &self.vel, self.pool.as_deref(), self.simd);
             if self.profiling {
                 self.profile.rebuilds += 1;
             }
@@ -308,7 +322,7 @@ impl World {
             profiled_round(
                 &inp,
                 self.simd,
-                self.pool.as_ref(),
+                self.pool.as_deref(),
                 &mut self.jbuf,
                 &mut self.pos_next,
                 &mut self.vel_next,
@@ -317,7 +331,7 @@ impl World {
         } else {
             let (simd, wide) = (self.simd, self.wide);
             run_blocks(
-                self.pool.as_ref(),
+                self.pool.as_deref(),
                 &mut self.pos_next,
                 &mut self.vel_next,
                 |c, pn, vn| fused_block(&inp, simd, wide, c, pn, vn),
