@@ -17,7 +17,7 @@ from previs.control import robots
 
 def rate(setup, rounds: int) -> tuple[float, float, float, float]:
     """``(rounds per wall second, rounds per CPU second, engine us per round, hooks us per round)``
-    of one run. CPU time (this process; the engine runs on one thread below 5,000 atoms) is steadier
+    of one run. CPU time (this process; the engine runs on one thread below 1,024 atoms) is steadier
     than wall time on a busy machine."""
     sim = robots.wheeled_scene("elastic", yaw=0.4).simulation()
     setup(sim)

@@ -212,9 +212,9 @@ class Model:
 class World:
     """The state of a :class:`Model` and the rounds that advance it.
 
-    ``threads``: worker threads for the rounds; by default 1 below 5,000 atoms (a parallel region
-    per round stalls on a busy machine) and every core above. Results are bit-identical for any
-    thread count.
+    ``threads``: worker threads for the rounds; by default 1 below 1,024 atoms (two blocks of 512:
+    a smaller model cannot be split, and a parallel region stalls on a busy machine) and every core
+    above. Results are bit-identical for any thread count.
     """
 
     def __init__(self, model: Model, threads: int | None = None) -> None:

@@ -38,8 +38,9 @@ pub const RUNAWAY_COORDINATE: f64 = 1e12;
 /// How many atoms to name in a runaway error.
 const NAMED: usize = 8;
 
-/// Below this many atoms a world runs on one thread by default (measured: docs/performance.md).
-pub const PARALLEL_MIN_ATOMS: usize = 5000;
+/// Below this many atoms (two blocks of [`CHUNK`]: a second thread needs a second full block to
+/// do) a world runs on one thread by default (measured: docs/performance.md).
+pub const PARALLEL_MIN_ATOMS: usize = 2 * CHUNK;
 
 /// Time and work per phase, summed over the profiled rounds.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -100,8 +101,9 @@ pub struct World {
     moving: Option<Vec<Vec<(u32, u32)>>>,
 }
 
-/// The thread count chosen when none is given: small models run on one thread, since on a busy
-/// machine a parallel region per round can wait a whole time slice for a second core.
+/// The thread count chosen when none is given: models of under two blocks run on one thread (the
+/// paper's scenes among them: a parallel region cannot split them, and on a busy machine it can
+/// wait a whole time slice for a second core).
 pub fn default_threads(n_atoms: usize) -> usize {
     if n_atoms < PARALLEL_MIN_ATOMS {
         1
@@ -1290,6 +1292,13 @@ mod tests {
             held: (0..n).map(|i| i % 17 == 0).collect(),
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn models_under_two_blocks_run_on_one_thread() {
+        assert_eq!(default_threads(2 * CHUNK - 1), 1);
+        let all = std::thread::available_parallelism().map_or(1, |n| n.get());
+        assert_eq!(default_threads(2 * CHUNK), all);
     }
 
     #[test]
