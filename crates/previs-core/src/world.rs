@@ -324,6 +324,7 @@ impl World {
             profiled_round(
                 &inp,
                 self.simd,
+                self.wide,
                 self.pool.as_deref(),
                 &mut self.jbuf,
                 &mut self.pos_next,
@@ -787,22 +788,17 @@ fn atom_step<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, o: usize, out: &mut 
 fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
     let mut out = BlockOut::default();
     let mut whole = [(0, 0)];
-    let rows = SIMD;
     for &(lo, hi) in runs_of(inp, c, pn.len(), &mut whole) {
         let (lo, hi) = (lo as usize, hi as usize);
         let mut o = lo;
         while o < hi {
             #[cfg(target_arch = "x86_64")]
-            if rows && o % 4 == 0 && o + 4 <= hi {
-                let i = c * CHUNK + o;
-                let held = &inp.m.held[i..i + 4];
-                if !(held[0] | held[1] | held[2] | held[3]) {
-                    // SAFETY: `rows` implies `SIMD`, only instantiated from the AVX2 build (see
-                    // `bonds_impulse`); atoms `o .. o + 4` are in this block (`o + 4 <= hi`).
-                    unsafe { row_step_avx2(inp, c, o, &mut pn[o..o + 4], &mut vn[o..o + 4], &mut out) };
-                    o += 4;
-                    continue;
-                }
+            if SIMD && whole_row(inp.m, o, hi, c * CHUNK + o) {
+                // SAFETY: `SIMD` is only instantiated from the AVX2 builds (see `bonds_impulse`);
+                // atoms `o .. o + 4` are in this block (`o + 4 <= hi`).
+                unsafe { row_step_avx2(inp, c, o, &mut pn[o..o + 4], &mut vn[o..o + 4], &mut out) };
+                o += 4;
+                continue;
             }
             let (p, v) = atom_step::<SIMD>(inp, c, o, &mut out);
             pn[o] = p;
@@ -948,9 +944,18 @@ unsafe fn row_step_avx2(
     vn: &mut [Vec3],
     out: &mut BlockOut,
 ) {
+    let j = row_impulse(inp, c * CHUNK + o);
+    let (j, _) = row_collisions::<false>(inp, c, o, j);
+    row_integrate(inp, c * CHUNK + o, j, pn, vn, out);
+}
+
+/// The impulse without collisions on the row of four atoms `i .. i + 4`, by axis: the base
+/// impulse plus the bond sum, as `atom_step` (see [`row_step_avx2`]).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn row_impulse(inp: &RoundIn<'_>, i: usize) -> [std::arch::x86_64::__m256d; 3] {
     use std::arch::x86_64::*;
     let m = inp.m;
-    let i = c * CHUNK + o;
     let rows = &m.rows;
     let g = i / 4;
     let (s0, s1) = (rows.start[g] as usize, rows.start[g + 1] as usize);
@@ -959,7 +964,6 @@ unsafe fn row_step_avx2(
     let (cx, cy, cz) = by_axis(&inp.pos[i..i + 4]);
 
     // Bonds: slot s of the row into partial sum s % 4.
-    let one = _mm256_set1_pd(1.0);
     let zero = _mm256_setzero_pd();
     let counts = _mm256_cvtepu32_epi64(_mm_loadu_si128(cnt.as_ptr() as *const __m128i));
     let pp = rows.partner.as_ptr();
@@ -1025,12 +1029,32 @@ unsafe fn row_step_avx2(
         jy = _mm256_blendv_pd(jy, _mm256_sub_pd(jy, _mm256_mul_pd(damp, vy)), on);
         jz = _mm256_blendv_pd(jz, _mm256_sub_pd(jz, _mm256_mul_pd(damp, vz)), on);
     }
-    jx = _mm256_add_pd(jx, bx);
-    jy = _mm256_add_pd(jy, by);
-    jz = _mm256_add_pd(jz, bz);
+    [
+        _mm256_add_pd(jx, bx),
+        _mm256_add_pd(jy, by),
+        _mm256_add_pd(jz, bz),
+    ]
+}
 
-    // Collisions: each lane runs through its atom's list in order (one running sum per atom, as
-    // `collision_sum`), the lanes whose list has ended adding exact zeros.
+/// `j` plus the collision sums of the row of four atoms `o .. o + 4` of block `c` (those that have
+/// a list), by axis: each lane runs through its atom's list in order (one running sum per atom,
+/// as `collision_sum`), the lanes whose list has ended adding exact zeros. With `COUNT`, also how
+/// many listed pairs were in contact.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn row_collisions<const COUNT: bool>(
+    inp: &RoundIn<'_>,
+    c: usize,
+    o: usize,
+    j: [std::arch::x86_64::__m256d; 3],
+) -> ([std::arch::x86_64::__m256d; 3], u64) {
+    use std::arch::x86_64::*;
+    let i = c * CHUNK + o;
+    let [mut jx, mut jy, mut jz] = j;
+    let (cx, cy, cz) = by_axis(&inp.pos[i..i + 4]);
+    let one = _mm256_set1_pd(1.0);
+    let zero = _mm256_setzero_pd();
+    let mut touching = 0u64;
     let lists = [
         list_of(inp.blocks, c, o),
         list_of(inp.blocks, c, o + 1),
@@ -1069,6 +1093,9 @@ unsafe fn row_step_avx2(
             );
             let live = _mm256_castsi256_pd(_mm256_cmpgt_epi64(lens_v, _mm256_set1_epi64x(t as i64)));
             let touch = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(s2, four), live);
+            if COUNT {
+                touching += _mm256_movemask_pd(touch).count_ones() as u64;
+            }
             let f = _mm256_and_pd(_mm256_sub_pd(one, _mm256_div_pd(four, s2)), touch);
             sx = _mm256_add_pd(sx, _mm256_mul_pd(f, dx));
             sy = _mm256_add_pd(sy, _mm256_mul_pd(f, dy));
@@ -1080,8 +1107,27 @@ unsafe fn row_step_avx2(
         jy = _mm256_blendv_pd(jy, _mm256_add_pd(jy, sy), has);
         jz = _mm256_blendv_pd(jz, _mm256_add_pd(jz, sz), has);
     }
+    ([jx, jy, jz], touching)
+}
 
-    // Integration, as `integrate`.
+/// The new positions and velocities of the row of four atoms `i .. i + 4` (none held) from their
+/// impulses `j` by axis, into `pn`, `vn`, with the soundness and displacement checks, as
+/// `integrate`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn row_integrate(
+    inp: &RoundIn<'_>,
+    i: usize,
+    j: [std::arch::x86_64::__m256d; 3],
+    pn: &mut [Vec3],
+    vn: &mut [Vec3],
+    out: &mut BlockOut,
+) {
+    use std::arch::x86_64::*;
+    let m = inp.m;
+    let [jx, jy, jz] = j;
+    let (cx, cy, cz) = by_axis(&inp.pos[i..i + 4]);
+    let (vx, vy, vz) = by_axis(&inp.vel[i..i + 4]);
     let (vx, vy, vz) = (
         _mm256_add_pd(vx, jx),
         _mm256_add_pd(vy, jy),
@@ -1172,71 +1218,173 @@ fn fused_block(
     block_body::<false>(inp, c, pn, vn)
 }
 
-/// One round as four timed passes through `jbuf`: the same sums as [`block_body`] in the same
-/// order, so the same results.
+/// Are atoms `i .. i + 4` a row the SIMD builds take four at a time: inside `0..len` of the block
+/// (`o = i % CHUNK`), row-aligned, none held?
+#[inline(always)]
+fn whole_row(m: &Model, o: usize, hi: usize, i: usize) -> bool {
+    o.is_multiple_of(4) && o + 4 <= hi && {
+        let h = &m.held[i..i + 4];
+        !(h[0] | h[1] | h[2] | h[3])
+    }
+}
+
+/// The profiled round's first pass over block `c`: `jb` = base impulse plus bonds (rows of four in
+/// the SIMD builds, as the fused round).
+#[inline(always)]
+fn bonds_pass<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]) -> BlockOut {
+    let m = inp.m;
+    let mut out = BlockOut::default();
+    let mut o = 0;
+    while o < jb.len() {
+        let i = c * CHUNK + o;
+        #[cfg(target_arch = "x86_64")]
+        if SIMD && whole_row(m, o, jb.len(), i) {
+            // SAFETY: `SIMD` is only instantiated from the AVX2 builds (see `bonds_impulse`).
+            unsafe {
+                let [x, y, z] = row_impulse(inp, i);
+                store_rows(&mut jb[o..o + 4], x, y, z);
+            }
+            out.bond_terms += m.rows.count[i..i + 4].iter().map(|&n| n as u64).sum::<u64>();
+            o += 4;
+            continue;
+        }
+        if !m.held[i] {
+            jb[o] = add(base_impulse(inp, i), bonds_impulse::<SIMD>(m, inp.pos, i));
+            out.bond_terms += m.rows.count[i] as u64;
+        }
+        o += 1;
+    }
+    out
+}
+
+/// The second pass: `jb` plus the collision sums, counting the listed pairs and those in contact.
+#[inline(always)]
+fn collisions_pass<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]) -> BlockOut {
+    let m = inp.m;
+    let mut out = BlockOut::default();
+    let mut o = 0;
+    while o < jb.len() {
+        let i = c * CHUNK + o;
+        #[cfg(target_arch = "x86_64")]
+        if SIMD && whole_row(m, o, jb.len(), i) {
+            // SAFETY: as in `bonds_pass`.
+            unsafe {
+                let (x, y, z) = by_axis(&jb[o..o + 4]);
+                let ([x, y, z], touching) = row_collisions::<true>(inp, c, o, [x, y, z]);
+                store_rows(&mut jb[o..o + 4], x, y, z);
+                out.contact_terms += touching;
+            }
+            out.list_terms += (0..4)
+                .map(|l| list_of(inp.blocks, c, o + l).len() as u64)
+                .sum::<u64>();
+            o += 4;
+            continue;
+        }
+        let list = list_of(inp.blocks, c, o);
+        if !m.held[i] && !list.is_empty() {
+            let (s, touching) = collision_sum(inp.pos[i], inp.pos, list);
+            jb[o] = add(jb[o], s);
+            out.list_terms += list.len() as u64;
+            out.contact_terms += touching;
+        }
+        o += 1;
+    }
+    out
+}
+
+/// The third pass: new positions and velocities of the atoms the round computes, from `jbuf`.
+#[inline(always)]
+fn integration_pass<const SIMD: bool>(
+    inp: &RoundIn<'_>,
+    jbuf: &[Vec3],
+    c: usize,
+    pn: &mut [Vec3],
+    vn: &mut [Vec3],
+) -> BlockOut {
+    let m = inp.m;
+    let mut out = BlockOut::default();
+    let mut whole = [(0, 0)];
+    for &(lo, hi) in runs_of(inp, c, pn.len(), &mut whole) {
+        let (lo, hi) = (lo as usize, hi as usize);
+        let mut o = lo;
+        while o < hi {
+            let i = c * CHUNK + o;
+            #[cfg(target_arch = "x86_64")]
+            if SIMD && whole_row(m, o, hi, i) {
+                // SAFETY: as in `bonds_pass`.
+                unsafe {
+                    let (x, y, z) = by_axis(&jbuf[i..i + 4]);
+                    row_integrate(inp, i, [x, y, z], &mut pn[o..o + 4], &mut vn[o..o + 4], &mut out);
+                }
+                o += 4;
+                continue;
+            }
+            let j = (!m.held[i]).then(|| jbuf[i]);
+            let (p, v) = integrate(inp, i, j, &mut out);
+            pn[o] = p;
+            vn[o] = v;
+            o += 1;
+        }
+    }
+    out
+}
+
+/// The AVX2 and the AVX-512 builds of a pass (see [`block_body_avx512`]), and the choice
+/// between them and the portable one.
+macro_rules! pass_builds {
+    ($name:ident, $body:ident, ($($arg:ident: $ty:ty),*)) => {
+        fn $name(simd: bool, wide: bool, $($arg: $ty),*) -> BlockOut {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2($($arg: $ty),*) -> BlockOut {
+                    $body::<true>($($arg),*)
+                }
+                #[target_feature(enable = "avx2,avx512f,avx512vl")]
+                unsafe fn avx512($($arg: $ty),*) -> BlockOut {
+                    $body::<true>($($arg),*)
+                }
+                if simd {
+                    // SAFETY: `simd` and `wide` are only set where the CPU has AVX2, and AVX-512
+                    // F and VL.
+                    return unsafe { if wide { avx512($($arg),*) } else { avx2($($arg),*) } };
+                }
+            }
+            let _ = (simd, wide);
+            $body::<false>($($arg),*)
+        }
+    };
+}
+pass_builds!(bonds_pass_in, bonds_pass, (inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]));
+pass_builds!(collisions_pass_in, collisions_pass, (inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]));
+pass_builds!(
+    integration_pass_in,
+    integration_pass,
+    (inp: &RoundIn<'_>, jbuf: &[Vec3], c: usize, pn: &mut [Vec3], vn: &mut [Vec3])
+);
+
+/// One round as three timed passes through `jbuf` (bonds with the base impulse, collisions,
+/// integration), in the same builds and rows of four as the fused round: the same sums in the
+/// same order, so the same results, and phase times that divide the fused round's work.
+#[allow(clippy::too_many_arguments)]
 fn profiled_round(
     inp: &RoundIn<'_>,
     simd: bool,
+    wide: bool,
     pool: Option<&rayon::ThreadPool>,
     jbuf: &mut [Vec3],
     pos_next: &mut [Vec3],
     vel_next: &mut [Vec3],
     prof: &mut Profile,
 ) -> BlockOut {
-    let m = inp.m;
     let t = Instant::now();
-    let ob = run_blocks1(pool, jbuf, |c, jb| {
-        let mut out = BlockOut::default();
-        for o in 0..jb.len() {
-            let i = c * CHUNK + o;
-            if !m.held[i] {
-                let (bp, br, n) = bonds_of(m, i);
-                #[cfg(target_arch = "x86_64")]
-                let sum = if simd {
-                    // SAFETY: `simd` is only set where the CPU has AVX2.
-                    unsafe { bond_sum_avx2(inp.pos[i], inp.pos, bp, br, n) }
-                } else {
-                    bond_sum(inp.pos[i], inp.pos, bp, br, n)
-                };
-                #[cfg(not(target_arch = "x86_64"))]
-                let sum = bond_sum(inp.pos[i], inp.pos, bp, br, n);
-                jb[o] = add(base_impulse(inp, i), sum);
-                out.bond_terms += n as u64;
-            }
-        }
-        out
-    });
+    let ob = run_blocks1(pool, jbuf, |c, jb| bonds_pass_in(simd, wide, inp, c, jb));
     let t1 = Instant::now();
-    let oc = run_blocks1(pool, jbuf, |c, jb| {
-        let mut out = BlockOut::default();
-        for o in 0..jb.len() {
-            let i = c * CHUNK + o;
-            let list = list_of(inp.blocks, c, o);
-            if !m.held[i] && !list.is_empty() {
-                let (s, touching) = collision_sum(inp.pos[i], inp.pos, list);
-                jb[o] = add(jb[o], s);
-                out.list_terms += list.len() as u64;
-                out.contact_terms += touching;
-            }
-        }
-        out
-    });
+    let oc = run_blocks1(pool, jbuf, |c, jb| collisions_pass_in(simd, wide, inp, c, jb));
     let t2 = Instant::now();
     let jb: &[Vec3] = jbuf;
     let oi = run_blocks(pool, pos_next, vel_next, |c, pn, vn| {
-        let mut out = BlockOut::default();
-        let mut whole = [(0, 0)];
-        for o in runs_of(inp, c, pn.len(), &mut whole)
-            .iter()
-            .flat_map(|&(lo, hi)| lo as usize..hi as usize)
-        {
-            let i = c * CHUNK + o;
-            let j = (!m.held[i]).then(|| jb[i]);
-            let (p, v) = integrate(inp, i, j, &mut out);
-            pn[o] = p;
-            vn[o] = v;
-        }
-        out
+        integration_pass_in(simd, wide, inp, jb, c, pn, vn)
     });
     let t3 = Instant::now();
     prof.rounds += 1;

@@ -387,3 +387,23 @@ fn a_lattice_block_on_a_floor_equals_brute_force_in_every_build() {
         assert_same(w.positions(), &want, &format!("simd {simd} wide {wide}"));
     }
 }
+
+#[test]
+fn profiled_work_counts_are_the_same_in_every_build() {
+    // The profiled passes take rows of four in the SIMD builds and atoms alone in the portable
+    // one; the terms they count must not depend on that.
+    let m = busy_model();
+    let counts = |simd: bool, wide: bool| {
+        let mut w = World::new(m.clone(), Some(2));
+        w.set_simd(simd);
+        w.set_wide(wide);
+        w.set_profiling(true);
+        w.step(ROUNDS as u64).unwrap();
+        let p = w.profile();
+        assert!(p.bond_terms > 0 && p.list_terms > 0 && p.contact_terms > 0);
+        (p.bond_terms, p.list_terms, p.contact_terms, p.rebuilds)
+    };
+    let want = counts(false, false);
+    assert_eq!(counts(true, false), want, "AVX2");
+    assert_eq!(counts(true, true), want, "AVX-512");
+}
