@@ -11,15 +11,18 @@
 //! state of round `n + 1` into the back buffers. No atom writes another's data, and every sum runs
 //! in an order fixed by the model (bonds by partner index in four interleaved partial sums
 //! combined in a fixed order, then the collision partners in contact by index, one running sum), so the result is
-//! bit-identical for any number of threads. Collision partners come from the Verlet list of
+//! bit-identical for any number of threads. The SIMD builds take four consecutive atoms at once,
+//! one per vector lane, with exactly the same operations in the same order (see
+//! `row_step_avx2`). Collision partners come from the Verlet list of
 //! [`crate::neighbours`], rebuilt (a second parallel region) only in the rounds that need it; the
 //! pass that integrates also measures how far atoms have moved since its build. The buffers are
 //! swapped only if the new state is sound, so a run that runs away leaves the last good round in
 //! place.
 //!
 //! With profiling on ([`World::set_profiling`]) the round runs as four timed passes instead
-//! (neighbour search, bonds, collisions, integration) through a per-atom impulse buffer; the same
-//! sums in the same order, so the same results, at the cost of the extra passes.
+//! (neighbour search, bonds, collisions, integration) through a per-atom impulse buffer, in the
+//! same builds and rows of four; the same sums in the same order, so the same results, at the cost
+//! of the extra passes.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -929,8 +932,8 @@ unsafe fn below(
 /// lane, all phases: exactly [`atom_step`]'s operations in its order, so the same bits. Bond `s`
 /// of each atom goes into partial sum `s % 4` of its lane; an atom with fewer bonds than its row
 /// has slots adds exact zeros (`f` forced to `+0` past its count, and a partial sum that starts at
-/// `+0` is never `-0`, so adding `+-0` leaves it unchanged). Collisions are summed per atom, as
-/// alone. Writes the four new positions and velocities into `pn`, `vn`.
+/// `+0` is never `-0`, so adding `+-0` leaves it unchanged). The collision lists are walked side by
+/// side ([`row_collisions`]). Writes the four new positions and velocities into `pn`, `vn`.
 ///
 /// Not compiled on its own: always inlined into the AVX2 and the AVX-512 builds of the block
 /// ([`block_body_avx2`], [`block_body_avx512`]), whose instruction sets its intrinsics then use.
