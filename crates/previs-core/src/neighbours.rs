@@ -188,7 +188,7 @@ impl Neighbours {
         self.ref_pos.copy_from_slice(pos);
         let (grids, targets) = (&self.grids, &self.targets);
         let fill =
-            |c: usize, list: &mut BlockList| fill_block(m, pos, grids, targets, rc, c, list, simd, wide);
+            |c: usize, list: &mut BlockList| fill_block(simd, wide, m, pos, grids, targets, rc, c, list);
         match pool {
             None => self.blocks.iter_mut().enumerate().for_each(|(c, l)| fill(c, l)),
             Some(p) => p.install(|| {
@@ -460,33 +460,18 @@ fn fill_block_body<const WIDE: bool>(
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn fill_block_avx2(
-    m: &Model,
-    pos: &[Vec3],
-    grids: &[CellGrid],
-    targets: &[Vec<usize>],
-    rc: f64,
-    c: usize,
-    list: &mut BlockList,
-) {
-    fill_block_body::<false>(m, pos, grids, targets, rc, c, list)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f,avx512vl,popcnt")]
-unsafe fn fill_block_avx512(
-    m: &Model,
-    pos: &[Vec3],
-    grids: &[CellGrid],
-    targets: &[Vec<usize>],
-    rc: f64,
-    c: usize,
-    list: &mut BlockList,
-) {
-    fill_block_body::<true>(m, pos, grids, targets, rc, c, list)
-}
+// The list build in three builds; only the AVX-512 one scans eight candidates at a time (`WIDE`).
+cpu_builds!(
+    fn fill_block(
+        m: &Model,
+        pos: &[Vec3],
+        grids: &[CellGrid],
+        targets: &[Vec<usize>],
+        rc: f64,
+        c: usize,
+        list: &mut BlockList,
+    ) -> () = fill_block_body::<false, false, true>
+);
 
 /// Does the CPU have what the wide list build is compiled for (AVX-512 F and VL, POPCNT)?
 pub(crate) fn wide_available() -> bool {
@@ -500,31 +485,6 @@ pub(crate) fn wide_available() -> bool {
     {
         false
     }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn fill_block(
-    m: &Model,
-    pos: &[Vec3],
-    grids: &[CellGrid],
-    targets: &[Vec<usize>],
-    rc: f64,
-    c: usize,
-    list: &mut BlockList,
-    simd: bool,
-    wide: bool,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if simd {
-        if wide {
-            // SAFETY: `wide` is only set where the CPU reports AVX-512 F and VL (and so AVX2).
-            return unsafe { fill_block_avx512(m, pos, grids, targets, rc, c, list) };
-        }
-        // SAFETY: `simd` is only set where the CPU reports AVX2.
-        return unsafe { fill_block_avx2(m, pos, grids, targets, rc, c, list) };
-    }
-    let _ = simd;
-    fill_block_body::<false>(m, pos, grids, targets, rc, c, list)
 }
 
 #[cfg(test)]

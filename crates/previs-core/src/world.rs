@@ -286,8 +286,8 @@ impl World {
     ///
     /// With a thread pool, all the rounds run inside one entry into it: the pool's other threads
     /// stay awake between the rounds' parallel regions, instead of going to sleep after each and
-    /// being woken for the next (on a virtual machine a wake-up costs up to a hundred
-    /// microseconds, as much as a whole round of 10^4 atoms).
+    /// being woken for the next (measured on a 2-core virtual machine: block-10648 on two threads
+    /// 0.20 -> 0.16 ms a round; docs/performance.md, fourth pass).
     pub fn step(&mut self, rounds: u64) -> Result<(), RunError> {
         match self.pool.clone() {
             None => self.rounds(rounds),
@@ -340,7 +340,7 @@ impl World {
                 self.pool.as_deref(),
                 &mut self.pos_next,
                 &mut self.vel_next,
-                |c, pn, vn| fused_block(&inp, simd, wide, c, pn, vn),
+                |c, pn, vn| fused_block(simd, wide, &inp, c, pn, vn),
             )
         };
         if out.bad {
@@ -752,8 +752,8 @@ fn bonds_impulse<const SIMD: bool>(m: &Model, pos: &[Vec3], i: usize) -> Vec3 {
     let (bp, br, n) = bonds_of(m, i);
     #[cfg(target_arch = "x86_64")]
     if SIMD {
-        // SAFETY: only instantiated with `SIMD` from the AVX2 builds, which the dispatch in
-        // `fused_block` enters only where the CPU has AVX2.
+        // SAFETY: only instantiated with `SIMD` in the AVX2 and AVX-512 builds (`cpu_builds!`),
+        // entered only where the CPU has AVX2.
         return unsafe { bond_sum_avx2(pos[i], pos, bp, br, n) };
     }
     bond_sum(pos[i], pos, bp, br, n)
@@ -797,8 +797,8 @@ fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn
         while o < hi {
             #[cfg(target_arch = "x86_64")]
             if SIMD && whole_row(inp.m, o, hi, c * CHUNK + o) {
-                // SAFETY: `SIMD` is only instantiated from the AVX2 builds (see `bonds_impulse`);
-                // atoms `o .. o + 4` are in this block (`o + 4 <= hi`).
+                // SAFETY: `SIMD` is only instantiated in the AVX2 and AVX-512 builds
+                // (`cpu_builds!`); atoms `o .. o + 4` are in this block (`o + 4 <= hi`).
                 unsafe { row_step_avx2(inp, c, o, &mut pn[o..o + 4], &mut vn[o..o + 4], &mut out) };
                 o += 4;
                 continue;
@@ -936,7 +936,7 @@ unsafe fn below(
 /// side ([`row_collisions`]). Writes the four new positions and velocities into `pn`, `vn`.
 ///
 /// Not compiled on its own: always inlined into the AVX2 and the AVX-512 builds of the block
-/// ([`block_body_avx2`], [`block_body_avx512`]), whose instruction sets its intrinsics then use.
+/// (`fused_block`), whose instruction sets its intrinsics then use.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 unsafe fn row_step_avx2(
@@ -947,16 +947,30 @@ unsafe fn row_step_avx2(
     vn: &mut [Vec3],
     out: &mut BlockOut,
 ) {
-    let j = row_impulse(inp, c * CHUNK + o);
-    let (j, _) = row_collisions::<false>(inp, c, o, j);
-    row_integrate(inp, c * CHUNK + o, j, pn, vn, out);
+    let i = c * CHUNK + o;
+    let (at, vel) = (axes(&inp.pos[i..i + 4]), axes(&inp.vel[i..i + 4]));
+    let j = row_impulse(inp, i, at, vel);
+    let (j, _) = row_collisions::<false>(inp, c, o, at, j);
+    row_integrate(inp, i, at, vel, j, pn, vn, out);
 }
 
-/// The impulse without collisions on the row of four atoms `i .. i + 4`, by axis: the base
-/// impulse plus the bond sum, as `atom_step` (see [`row_step_avx2`]).
+/// Four atoms' coordinates (or velocities, impulses) by axis.
+#[cfg(target_arch = "x86_64")]
+type Axes = [std::arch::x86_64::__m256d; 3];
+
+/// [`by_axis`] as [`Axes`].
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn row_impulse(inp: &RoundIn<'_>, i: usize) -> [std::arch::x86_64::__m256d; 3] {
+unsafe fn axes(r: &[Vec3]) -> Axes {
+    let (x, y, z) = by_axis(r);
+    [x, y, z]
+}
+
+/// The impulse without collisions on the row of four atoms `i .. i + 4` at `at` with velocities
+/// `vel`, by axis: the base impulse plus the bond sum, as `atom_step` (see [`row_step_avx2`]).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn row_impulse(inp: &RoundIn<'_>, i: usize, at: Axes, vel: Axes) -> Axes {
     use std::arch::x86_64::*;
     let m = inp.m;
     let rows = &m.rows;
@@ -964,21 +978,19 @@ unsafe fn row_impulse(inp: &RoundIn<'_>, i: usize) -> [std::arch::x86_64::__m256
     let (s0, s1) = (rows.start[g] as usize, rows.start[g + 1] as usize);
     let cnt = &rows.count[i..i + 4];
     let full = cnt[0].min(cnt[1]).min(cnt[2]).min(cnt[3]) as usize;
-    let (cx, cy, cz) = by_axis(&inp.pos[i..i + 4]);
 
     // Bonds: slot s of the row into partial sum s % 4.
     let zero = _mm256_setzero_pd();
     let counts = _mm256_cvtepu32_epi64(_mm_loadu_si128(cnt.as_ptr() as *const __m128i));
     let pp = rows.partner.as_ptr();
     let rp = rows.r2.as_ptr();
-    let c3 = [cx, cy, cz];
     let term = |s: usize, masked: bool| {
         // SAFETY: entries `4 s0 .. 4 s1` exist (`s < s1 - s0`); their partners are rows of `pos`.
         slot_term(
             inp.pos,
             pp.add(4 * (s0 + s)),
             rp.add(4 * (s0 + s)),
-            c3,
+            at,
             counts,
             s,
             masked,
@@ -1013,7 +1025,7 @@ unsafe fn row_impulse(inp: &RoundIn<'_>, i: usize) -> [std::arch::x86_64::__m256
     let (bx, by, bz) = (b[0], b[1], b[2]);
 
     // The impulse without partners, as `base_impulse`.
-    let (vx, vy, vz) = by_axis(&inp.vel[i..i + 4]);
+    let [vx, vy, vz] = vel;
     let (mut jx, mut jy, mut jz) = if m.any_gravity {
         by_axis(&m.gravity[i..i + 4])
     } else {
@@ -1049,12 +1061,13 @@ unsafe fn row_collisions<const COUNT: bool>(
     inp: &RoundIn<'_>,
     c: usize,
     o: usize,
-    j: [std::arch::x86_64::__m256d; 3],
-) -> ([std::arch::x86_64::__m256d; 3], u64) {
+    at: Axes,
+    j: Axes,
+) -> (Axes, u64) {
     use std::arch::x86_64::*;
     let i = c * CHUNK + o;
     let [mut jx, mut jy, mut jz] = j;
-    let (cx, cy, cz) = by_axis(&inp.pos[i..i + 4]);
+    let [cx, cy, cz] = at;
     let one = _mm256_set1_pd(1.0);
     let zero = _mm256_setzero_pd();
     let mut touching = 0u64;
@@ -1118,10 +1131,13 @@ unsafe fn row_collisions<const COUNT: bool>(
 /// `integrate`.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 unsafe fn row_integrate(
     inp: &RoundIn<'_>,
     i: usize,
-    j: [std::arch::x86_64::__m256d; 3],
+    at: Axes,
+    vel: Axes,
+    j: Axes,
     pn: &mut [Vec3],
     vn: &mut [Vec3],
     out: &mut BlockOut,
@@ -1129,8 +1145,8 @@ unsafe fn row_integrate(
     use std::arch::x86_64::*;
     let m = inp.m;
     let [jx, jy, jz] = j;
-    let (cx, cy, cz) = by_axis(&inp.pos[i..i + 4]);
-    let (vx, vy, vz) = by_axis(&inp.vel[i..i + 4]);
+    let [cx, cy, cz] = at;
+    let [vx, vy, vz] = vel;
     let (vx, vy, vz) = (
         _mm256_add_pd(vx, jx),
         _mm256_add_pd(vy, jy),
@@ -1185,41 +1201,13 @@ unsafe fn row_integrate(
     store_rows(vn, vx, vy, vz);
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn block_body_avx2(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
-    block_body::<true>(inp, c, pn, vn)
-}
-
-/// [`block_body_avx2`] compiled for AVX-512 F and VL as well: the same 256-bit operations, but
-/// 32 vector registers instead of 16, so the row kernel's twelve partial sums, its centres and
-/// its temporaries need no spills (7-16% on bond-heavy rounds, measured).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f,avx512vl")]
-unsafe fn block_body_avx512(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
-    block_body::<true>(inp, c, pn, vn)
-}
-
-fn fused_block(
-    inp: &RoundIn<'_>,
-    simd: bool,
-    wide: bool,
-    c: usize,
-    pn: &mut [Vec3],
-    vn: &mut [Vec3],
-) -> BlockOut {
-    #[cfg(target_arch = "x86_64")]
-    if simd {
-        if wide {
-            // SAFETY: `wide` is only set where the CPU reports AVX-512 F and VL.
-            return unsafe { block_body_avx512(inp, c, pn, vn) };
-        }
-        // SAFETY: `simd` is only set where the CPU reports AVX2.
-        return unsafe { block_body_avx2(inp, c, pn, vn) };
-    }
-    let _ = (simd, wide);
-    block_body::<false>(inp, c, pn, vn)
-}
+// The fused round in its three builds. With AVX-512 F/VL the same 256-bit code has 32 vector
+// registers instead of 16, so the row kernel's twelve partial sums, its centres and its
+// temporaries need no spills (7-16% on bond-heavy rounds, measured).
+cpu_builds!(
+    fn fused_block(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut =
+        block_body::<false, true, true>
+);
 
 /// Are atoms `i .. i + 4` a row the SIMD builds take four at a time: inside `0..len` of the block
 /// (`o = i % CHUNK`), row-aligned, none held?
@@ -1242,9 +1230,10 @@ fn bonds_pass<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]) ->
         let i = c * CHUNK + o;
         #[cfg(target_arch = "x86_64")]
         if SIMD && whole_row(m, o, jb.len(), i) {
-            // SAFETY: `SIMD` is only instantiated from the AVX2 builds (see `bonds_impulse`).
+            // SAFETY: as in `block_body`.
             unsafe {
-                let [x, y, z] = row_impulse(inp, i);
+                let at = axes(&inp.pos[i..i + 4]);
+                let [x, y, z] = row_impulse(inp, i, at, axes(&inp.vel[i..i + 4]));
                 store_rows(&mut jb[o..o + 4], x, y, z);
             }
             out.bond_terms += m.rows.count[i..i + 4].iter().map(|&n| n as u64).sum::<u64>();
@@ -1270,10 +1259,10 @@ fn collisions_pass<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3
         let i = c * CHUNK + o;
         #[cfg(target_arch = "x86_64")]
         if SIMD && whole_row(m, o, jb.len(), i) {
-            // SAFETY: as in `bonds_pass`.
+            // SAFETY: as in `block_body`.
             unsafe {
-                let (x, y, z) = by_axis(&jb[o..o + 4]);
-                let ([x, y, z], touching) = row_collisions::<true>(inp, c, o, [x, y, z]);
+                let at = axes(&inp.pos[i..i + 4]);
+                let ([x, y, z], touching) = row_collisions::<true>(inp, c, o, at, axes(&jb[o..o + 4]));
                 store_rows(&mut jb[o..o + 4], x, y, z);
                 out.contact_terms += touching;
             }
@@ -1314,10 +1303,11 @@ fn integration_pass<const SIMD: bool>(
             let i = c * CHUNK + o;
             #[cfg(target_arch = "x86_64")]
             if SIMD && whole_row(m, o, hi, i) {
-                // SAFETY: as in `bonds_pass`.
+                // SAFETY: as in `block_body`.
                 unsafe {
-                    let (x, y, z) = by_axis(&jbuf[i..i + 4]);
-                    row_integrate(inp, i, [x, y, z], &mut pn[o..o + 4], &mut vn[o..o + 4], &mut out);
+                    let (at, vel) = (axes(&inp.pos[i..i + 4]), axes(&inp.vel[i..i + 4]));
+                    let (pn, vn) = (&mut pn[o..o + 4], &mut vn[o..o + 4]);
+                    row_integrate(inp, i, at, vel, axes(&jbuf[i..i + 4]), pn, vn, &mut out);
                 }
                 o += 4;
                 continue;
@@ -1332,38 +1322,23 @@ fn integration_pass<const SIMD: bool>(
     out
 }
 
-/// The AVX2 and the AVX-512 builds of a pass (see [`block_body_avx512`]), and the choice
-/// between them and the portable one.
-macro_rules! pass_builds {
-    ($name:ident, $body:ident, ($($arg:ident: $ty:ty),*)) => {
-        fn $name(simd: bool, wide: bool, $($arg: $ty),*) -> BlockOut {
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx2")]
-                unsafe fn avx2($($arg: $ty),*) -> BlockOut {
-                    $body::<true>($($arg),*)
-                }
-                #[target_feature(enable = "avx2,avx512f,avx512vl")]
-                unsafe fn avx512($($arg: $ty),*) -> BlockOut {
-                    $body::<true>($($arg),*)
-                }
-                if simd {
-                    // SAFETY: `simd` and `wide` are only set where the CPU has AVX2, and AVX-512
-                    // F and VL.
-                    return unsafe { if wide { avx512($($arg),*) } else { avx2($($arg),*) } };
-                }
-            }
-            let _ = (simd, wide);
-            $body::<false>($($arg),*)
-        }
-    };
-}
-pass_builds!(bonds_pass_in, bonds_pass, (inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]));
-pass_builds!(collisions_pass_in, collisions_pass, (inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]));
-pass_builds!(
-    integration_pass_in,
-    integration_pass,
-    (inp: &RoundIn<'_>, jbuf: &[Vec3], c: usize, pn: &mut [Vec3], vn: &mut [Vec3])
+// The profiled passes in the same three builds as the fused round.
+cpu_builds!(
+    fn bonds_pass_in(inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]) -> BlockOut =
+        bonds_pass::<false, true, true>
+);
+cpu_builds!(
+    fn collisions_pass_in(inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]) -> BlockOut =
+        collisions_pass::<false, true, true>
+);
+cpu_builds!(
+    fn integration_pass_in(
+        inp: &RoundIn<'_>,
+        jbuf: &[Vec3],
+        c: usize,
+        pn: &mut [Vec3],
+        vn: &mut [Vec3],
+    ) -> BlockOut = integration_pass::<false, true, true>
 );
 
 /// One round as three timed passes through `jbuf` (bonds with the base impulse, collisions,
