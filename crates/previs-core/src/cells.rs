@@ -32,6 +32,21 @@ enum Layout {
 
 /// One chunk of the members' positions by axis and their atoms, zipped.
 type ItemChunks<'a> = (((&'a mut [f64], &'a mut [f64]), &'a mut [f64]), &'a [u32]);
+type NarrowChunks<'a> = (((&'a mut [f32], &'a mut [f32]), &'a mut [f32]), &'a [u32]);
+
+/// Single-precision copies are made only while the members' box is at most this many cutoffs
+/// across, so that their rounding (and the margin that covers it) stays far below an atom radius.
+const NARROW_MAX_CUTOFFS: f64 = 16384.0;
+
+/// Some members of a grid, in its order: their atoms and their positions at the build less the
+/// grid's corner, by axis, rounded to `f32` ([`CellGrid::narrow_items`]).
+#[derive(Debug, Clone, Copy)]
+pub struct NarrowRun<'a> {
+    pub atoms: &'a [u32],
+    pub x: &'a [f32],
+    pub y: &'a [f32],
+    pub z: &'a [f32],
+}
 
 /// Some members of a grid, in its order: their atoms and their positions at the build by axis.
 #[derive(Debug, Clone, Copy)]
@@ -77,6 +92,14 @@ pub struct CellGrid {
     item_x: Vec<f64>,
     item_y: Vec<f64>,
     item_z: Vec<f64>,
+    /// Dense with single-precision copies only (see [`CellGrid::narrow`]), `(members,)`: the
+    /// members' positions at the build less `lo`, by axis, rounded to `f32`.
+    item_xf: Vec<f32>,
+    item_yf: Vec<f32>,
+    item_zf: Vec<f32>,
+    /// The squared cutoff that the single-precision copies are tested against: `(cutoff + margin)^2`
+    /// rounded up, with a margin for their rounding; 0 where there are no copies.
+    narrow_rc2: f32,
     /// Hashed only, `(members,)`: the cell of `items[t]`.
     item_cell: Vec<[i64; 3]>,
     /// `(members,)`: scratch, the cell (dense) or bucket (hashed) of the t-th member as given.
@@ -104,18 +127,20 @@ impl CellGrid {
     /// Rebuild over the atoms `members` (indices into `pos`) for queries within `cell` (the
     /// cutoff) of a point.
     pub fn build(&mut self, pos: &[Vec3], members: &[u32], cell: f64) {
-        self.build_with(pos, members, cell, DENSE_REACH, None)
+        self.build_with(pos, members, cell, DENSE_REACH, false, None)
     }
 
     /// [`CellGrid::build`] with dense cells of at least `cell / reach` (`reach` 1 or 2), the
     /// passes over the members that need no order (bounding box, cells, positions) on `pool` if
-    /// given. The grid is the same either way.
+    /// given. The grid is the same either way. With `narrow`, a dense grid whose box is small
+    /// enough also keeps single-precision copies of the positions ([`CellGrid::narrow_items`]).
     pub fn build_with(
         &mut self,
         pos: &[Vec3],
         members: &[u32],
         cell: f64,
         reach: i64,
+        narrow: bool,
         pool: Option<&rayon::ThreadPool>,
     ) {
         debug_assert!(reach == 1 || reach == 2);
@@ -127,6 +152,10 @@ impl CellGrid {
         self.item_y.clear();
         self.item_z.clear();
         self.item_cell.clear();
+        self.item_xf.clear();
+        self.item_yf.clear();
+        self.item_zf.clear();
+        self.narrow_rc2 = 0.0;
         if members.is_empty() {
             self.layout = Layout::Empty;
             return;
@@ -256,12 +285,71 @@ impl CellGrid {
                     .for_each(fill)
             }),
         }
+        let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
+        if narrow && dense && extent <= NARROW_MAX_CUTOFFS * cell {
+            self.fill_narrow(pos, cell, extent, pool.map(|p| (p, PAR_MIN)));
+        }
         if self.layout == Layout::Hashed {
             for t in 0..m {
                 let c = self.hashed_cell([self.item_x[t], self.item_y[t], self.item_z[t]]);
                 self.item_cell.push(c);
             }
         }
+    }
+
+    /// The single-precision copies of a dense build whose box is `extent` across, and the squared
+    /// cutoff to test them against.
+    ///
+    /// A member's copy `fl32(x - lo)` and a query's `fl32(p - lo)` (the query at most `cell`
+    /// outside the box) are each within `(extent + cell) 2^-24` of the exact difference, their
+    /// difference and its square sum add relative errors of a few `2^-24`: so a member closer than
+    /// `cell` in double precision has a single-precision squared distance below
+    /// `(cell + 8 (extent + cell + 1) 2^-24)^2 (1 + 2^-20)`, which is the bound kept. A scan against
+    /// it finds every member the double-precision test finds, and possibly a few more just beyond
+    /// the cutoff (harmless in a neighbour list, whose users test the distance themselves).
+    fn fill_narrow(
+        &mut self,
+        pos: &[Vec3],
+        cell: f64,
+        extent: f64,
+        pool: Option<(&rayon::ThreadPool, usize)>,
+    ) {
+        let m = self.items.len();
+        self.item_xf.resize(m, 0.0);
+        self.item_yf.resize(m, 0.0);
+        self.item_zf.resize(m, 0.0);
+        let lo = self.lo;
+        let fill = |(((xs, ys), zs), its): NarrowChunks<'_>| {
+            for t in 0..its.len() {
+                let p = pos[its[t] as usize];
+                (xs[t], ys[t], zs[t]) = (
+                    (p[0] - lo[0]) as f32,
+                    (p[1] - lo[1]) as f32,
+                    (p[2] - lo[2]) as f32,
+                );
+            }
+        };
+        let (xs, ys, zs, its) = (
+            &mut self.item_xf[..],
+            &mut self.item_yf[..],
+            &mut self.item_zf[..],
+            &self.items[..],
+        );
+        match pool {
+            None => fill((((xs, ys), zs), its)),
+            Some((pl, chunk)) => pl.install(|| {
+                xs.par_chunks_mut(chunk)
+                    .zip(ys.par_chunks_mut(chunk))
+                    .zip(zs.par_chunks_mut(chunk))
+                    .zip(its.par_chunks(chunk))
+                    .for_each(fill)
+            }),
+        }
+        let margin = 8.0 * (extent + cell + 1.0) * f64::from(f32::EPSILON) / 2.0;
+        let bound = (cell + margin).powi(2) * (1.0 + 2f64.powi(-20));
+        // Rounded up to the next f32, so that the bound only grows.
+        let b = bound as f32;
+        self.narrow_rc2 = if f64::from(b) >= bound { b } else { b.next_up() };
     }
 
     /// Cell of `p` in the dense layout, clamped to the grid (atoms outside the box see its edge).
@@ -331,6 +419,33 @@ impl CellGrid {
             y: &self.item_y,
             z: &self.item_z,
         }
+    }
+
+    /// The single-precision copies, if this build made them: every member (in the order of
+    /// [`CellGrid::items`]) and its position less the box's corner; `None` otherwise.
+    #[inline(always)]
+    pub fn narrow_items(&self) -> Option<NarrowRun<'_>> {
+        (self.narrow_rc2 > 0.0).then(|| NarrowRun {
+            atoms: &self.items,
+            x: &self.item_xf,
+            y: &self.item_yf,
+            z: &self.item_zf,
+        })
+    }
+
+    /// A query point for [`CellGrid::narrow_items`] (`p` less the box's corner, rounded to
+    /// `f32`) and the squared distance to test against.
+    #[inline(always)]
+    pub fn narrow_query(&self, p: Vec3) -> ([f32; 3], f32) {
+        let lo = self.lo;
+        (
+            [
+                (p[0] - lo[0]) as f32,
+                (p[1] - lo[1]) as f32,
+                (p[2] - lo[2]) as f32,
+            ],
+            self.narrow_rc2,
+        )
     }
 
     /// Call `f(run)` for runs of members that together hold every member in the cells around
@@ -466,11 +581,16 @@ mod tests {
             }
             let members: Vec<u32> = (0..pos.len() as u32).filter(|i| i % 5 != 1).collect();
             let (mut a, mut b) = (CellGrid::default(), CellGrid::default());
-            a.build_with(&pos, &members, 3.0, 1, None);
-            b.build_with(&pos, &members, 3.0, 1, Some(&pool));
+            a.build_with(&pos, &members, 3.0, 1, true, None);
+            b.build_with(&pos, &members, 3.0, 1, true, Some(&pool));
             assert_eq!(a.is_dense(), !far);
             let (ra, rb) = (a.items(), b.items());
             assert_eq!((ra.atoms, ra.x, ra.y, ra.z), (rb.atoms, rb.x, rb.y, rb.z));
+            let (na, nb) = (a.narrow_items(), b.narrow_items());
+            assert_eq!(na.is_some(), !far);
+            if let (Some(na), Some(nb)) = (na, nb) {
+                assert_eq!((na.x, na.y, na.z), (nb.x, nb.y, nb.z));
+            }
             assert_eq!((a.lo, a.hi, &a.start), (b.lo, b.hi, &b.start));
         }
     }

@@ -14,7 +14,7 @@
 
 use rayon::prelude::*;
 
-use crate::cells::{CellGrid, Run};
+use crate::cells::{CellGrid, NarrowRun, Run};
 use crate::forces::{dot, sub, Vec3, CONTACT};
 use crate::model::Model;
 
@@ -25,7 +25,9 @@ pub const CHUNK: usize = 512;
 pub const DEFAULT_SKIN: f64 = 1.0;
 
 /// The list of one block of atoms: atom `base + o`'s partners are
-/// `partner[start[o]..start[o + 1]]`, ascending.
+/// `partner[start[o]..start[o + 1]]`, ascending. After the last list come as many entries as the
+/// longest list has, each the block's first atom: from any list's start, that many entries can
+/// be read.
 #[derive(Debug, Clone, Default)]
 pub struct BlockList {
     pub(crate) start: Vec<u32>,
@@ -177,7 +179,7 @@ impl Neighbours {
         let reach = if wide { 1 } else { 2 };
         for h in 0..self.grids.len() {
             if self.used[h] && !self.frozen[h] {
-                self.grids[h].build_with(pos, &self.members[h], rc, reach, pool);
+                self.grids[h].build_with(pos, &self.members[h], rc, reach, wide, pool);
                 // Held atoms keep their velocity, so held atoms at rest stay where they are until
                 // positions or velocities are set from outside (which calls `invalidate`).
                 self.frozen[h] = self.members[h]
@@ -276,6 +278,66 @@ unsafe fn gather_run_avx512(out: &mut Vec<u32>, p: Vec3, rc2: f64, run: Run<'_>)
     out.set_len(len);
 }
 
+/// [`gather_run_avx512`] over the runs `items[lo..hi]` of a grid's single-precision copies
+/// ([`CellGrid::narrow_items`]): sixteen candidates at a time, against their bound `rc2` (every
+/// member the double-precision test keeps, and possibly a few just beyond the cutoff).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,popcnt")]
+unsafe fn gather_narrow_avx512(
+    out: &mut Vec<u32>,
+    p: [f32; 3],
+    rc2: f32,
+    all: NarrowRun<'_>,
+    runs: &[(u32, u32)],
+) {
+    use std::arch::x86_64::*;
+    let NarrowRun { atoms, x, y, z } = all;
+    let n = atoms.len();
+    assert!(x.len() == n && y.len() == n && z.len() == n);
+    assert!(runs.iter().all(|&(lo, hi)| lo <= hi && hi as usize <= n));
+    // Each step stores sixteen indices, of which the first `count` are kept.
+    let total: usize = runs.iter().map(|&(lo, hi)| (hi - lo) as usize).sum();
+    out.reserve(total + 16);
+    let mut len = out.len();
+    let dst = out.as_mut_ptr();
+    let (px, py, pz, r2) = (
+        _mm512_set1_ps(p[0]),
+        _mm512_set1_ps(p[1]),
+        _mm512_set1_ps(p[2]),
+        _mm512_set1_ps(rc2),
+    );
+    for &(lo, hi) in runs {
+        let (mut t, hi) = (lo as usize, hi as usize);
+        while t < hi {
+            let m: __mmask16 = if hi - t >= 16 {
+                0xffff
+            } else {
+                (1u16 << (hi - t)) - 1
+            };
+            // SAFETY: masked loads read only lanes `t..hi` of the members (asserted in bounds);
+            // the store writes sixteen entries at `len`, within the capacity reserved above
+            // (`len` grows by at most the runs' total).
+            let dx = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, x.as_ptr().add(t)), px);
+            let dy = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, y.as_ptr().add(t)), py);
+            let dz = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, z.as_ptr().add(t)), pz);
+            let s2 = _mm512_add_ps(
+                _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
+                _mm512_mul_ps(dz, dz),
+            );
+            let hit = _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(m, s2, r2);
+            let idx = _mm512_maskz_loadu_epi32(m, atoms.as_ptr().add(t) as *const i32);
+            _mm512_storeu_si512(
+                dst.add(len) as *mut __m512i,
+                _mm512_maskz_compress_epi32(hit, idx),
+            );
+            len += hit.count_ones() as usize;
+            t += 16;
+        }
+    }
+    // SAFETY: the first `len` entries are initialised (the old ones, and the kept ones above).
+    out.set_len(len);
+}
+
 /// Append the members of `grid` closer than `sqrt(rc2)` to `p` that pass `keep`; with `WIDE` (the
 /// CPU has AVX-512) and `ALL` (`keep` passes every member), eight candidates at a time.
 #[inline(always)]
@@ -289,6 +351,15 @@ fn gather_near<const WIDE: bool, const ALL: bool>(
 ) {
     match grid.dense_runs(p, runs) {
         Some(n) => {
+            #[cfg(target_arch = "x86_64")]
+            if WIDE && ALL {
+                if let Some(all) = grid.narrow_items() {
+                    let (q, q2) = grid.narrow_query(p);
+                    // SAFETY: `WIDE` is only set in builds entered where the CPU has AVX-512.
+                    unsafe { gather_narrow_avx512(out, q, q2, all, &runs[..n]) };
+                    return;
+                }
+            }
             let all = grid.items();
             for &(lo, hi) in &runs[..n] {
                 let run = all.part(lo as usize, hi as usize);
@@ -416,6 +487,7 @@ fn fill_block_body<const WIDE: bool>(
     list.partner.clear();
     list.start.push(0);
     let mut runs = [(0u32, 0u32); 25];
+    let mut widest = 0;
     for i in base..end {
         if listed(m, i) {
             let from = list.partner.len();
@@ -455,9 +527,13 @@ fn fill_block_body<const WIDE: bool>(
             }
             #[cfg(not(target_arch = "x86_64"))]
             got.sort_unstable();
+            widest = widest.max(got.len());
         }
         list.start.push(list.partner.len() as u32);
     }
+    // Padding: a round walks four lists side by side for as many steps as the longest, reading
+    // past the end of the shorter ones (and masking what it reads) without a bounds check.
+    list.partner.extend(std::iter::repeat_n(base as u32, widest));
 }
 
 // The list build in three builds; only the AVX-512 one scans eight candidates at a time (`WIDE`).
@@ -489,6 +565,89 @@ pub(crate) fn wide_available() -> bool {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use crate::model::ModelSpec;
+
+    /// Pairs `(i, k)` whose double-precision squared distance is below `rc^2`, brute force.
+    fn within(pos: &[Vec3], rc: f64) -> Vec<(u32, u32)> {
+        let mut v = vec![];
+        for i in 0..pos.len() {
+            for k in 0..pos.len() {
+                let d = sub(pos[k], pos[i]);
+                if k != i && dot(d, d) < rc * rc {
+                    v.push((i as u32, k as u32));
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn every_build_lists_every_pair_within_the_cutoff_even_far_from_the_origin() {
+        // Atoms in a box of side 40 about (3000, -2000, 700), where a single-precision coordinate
+        // is off by up to 2^-13; plus pairs placed just inside and just outside the cutoff, which
+        // the single-precision scan must keep and may drop.
+        let mut s = 5u64;
+        let mut r = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let skin = DEFAULT_SKIN;
+        let rc = CONTACT + skin;
+        let centre = [3000.0, -2000.0, 700.0];
+        let mut positions: Vec<Vec3> = (0..1500)
+            .map(|_| [0, 1, 2].map(|a| centre[a] + 40.0 * r() - 20.0))
+            .collect();
+        for t in 0..40 {
+            let u = [r() - 0.5, r() - 0.5, r() - 0.5];
+            let n = dot(u, u).sqrt();
+            let p = [0, 1, 2].map(|a| centre[a] + 36.0 * r() - 18.0);
+            let gap = rc * (1.0 + if t % 2 == 0 { -1e-12 } else { 1e-12 });
+            positions.push(p);
+            positions.push([0, 1, 2].map(|a| p[a] + gap * u[a] / n));
+        }
+        let m = Model::new(&ModelSpec {
+            positions: positions.clone(),
+            tau: 0.05,
+            collide: vec![[0, 0]],
+            ..Default::default()
+        })
+        .unwrap();
+        let want = within(&positions, rc);
+        let builds: &[(bool, bool)] = if wide_available() {
+            &[(false, false), (true, false), (true, true)]
+        } else if cfg!(target_arch = "x86_64") && std::is_x86_feature_detected!("avx2") {
+            &[(false, false), (true, false)]
+        } else {
+            &[(false, false)]
+        };
+        for &(simd, wide) in builds {
+            let mut nb = Neighbours::new(&m, skin);
+            nb.set_wide(wide);
+            nb.rebuild(&m, &positions, &vec![[0.0; 3]; positions.len()], None, simd);
+            let mut got = vec![];
+            for i in 0..positions.len() {
+                let l = nb.partners(i);
+                assert!(l.windows(2).all(|w| w[0] < w[1]), "atom {i}: not ascending");
+                got.extend(l.iter().map(|&k| (i as u32, k)));
+            }
+            for p in &want {
+                assert!(
+                    got.binary_search(p).is_ok(),
+                    "{p:?} missing (simd {simd}, wide {wide})"
+                );
+            }
+            // Extra pairs only just beyond the cutoff.
+            let near = within(&positions, rc + 1e-3);
+            assert!(got.iter().all(|p| near.binary_search(p).is_ok()));
+            if !wide {
+                assert_eq!(got, want, "the double-precision scans list exactly the pairs");
+            }
+        }
+    }
+
     #[test]
     fn the_wide_sort_sorts_every_length_up_to_32() {
         if !super::wide_available() {

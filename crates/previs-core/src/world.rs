@@ -1065,7 +1065,6 @@ unsafe fn row_collisions<const COUNT: bool>(
     j: Axes,
 ) -> (Axes, u64) {
     use std::arch::x86_64::*;
-    let i = c * CHUNK + o;
     let [mut jx, mut jy, mut jz] = j;
     let [cx, cy, cz] = at;
     let one = _mm256_set1_pd(1.0);
@@ -1080,27 +1079,22 @@ unsafe fn row_collisions<const COUNT: bool>(
     let lens = [lists[0].len(), lists[1].len(), lists[2].len(), lists[3].len()];
     let longest = lens[0].max(lens[1]).max(lens[2]).max(lens[3]);
     if longest > 0 {
-        // A lane with an empty list reads its own atom (masked out like every ended list).
-        let own = [i as u32, i as u32 + 1, i as u32 + 2, i as u32 + 3];
-        let pick = |l: usize| if lens[l] == 0 { &own[l..l + 1] } else { lists[l] };
-        let src = [pick(0), pick(1), pick(2), pick(3)];
-        let last = [
-            src[0].len() - 1,
-            src[1].len() - 1,
-            src[2].len() - 1,
-            src[3].len() - 1,
+        // Each lane reads `longest` entries from its list's start: past its end (an empty list
+        // included) it reads the next lists or the block's padding, which are atoms too, and
+        // masks them out.
+        let src = [
+            lists[0].as_ptr(),
+            lists[1].as_ptr(),
+            lists[2].as_ptr(),
+            lists[3].as_ptr(),
         ];
         let lens_v = _mm256_set_epi64x(lens[3] as i64, lens[2] as i64, lens[1] as i64, lens[0] as i64);
         let four = _mm256_set1_pd(CONTACT2);
         let (mut sx, mut sy, mut sz) = (zero, zero, zero);
         for t in 0..longest {
-            // SAFETY: `t.min(last[l])` indexes `src[l]`; listed partners are rows of `pos`.
-            let ks = [
-                *src[0].get_unchecked(t.min(last[0])),
-                *src[1].get_unchecked(t.min(last[1])),
-                *src[2].get_unchecked(t.min(last[2])),
-                *src[3].get_unchecked(t.min(last[3])),
-            ];
+            // SAFETY: a block's lists are followed by as many entries as its longest list holds
+            // (`BlockList`), and `t < longest`; every entry is a row of `pos`.
+            let ks = [*src[0].add(t), *src[1].add(t), *src[2].add(t), *src[3].add(t)];
             let (x, y, z) = load4(inp.pos, ks);
             let (dx, dy, dz) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy), _mm256_sub_pd(z, cz));
             let s2 = _mm256_add_pd(
