@@ -290,6 +290,24 @@ impl Model {
         })
     }
 
+    /// The same model with its bond rows also stored as [`SlotPatterns`] wherever they can be
+    /// (`on`), or never: the results are the same (for tests of both round kernels).
+    #[doc(hidden)]
+    pub fn with_slot_patterns(&self, on: bool) -> Model {
+        let mut m = self.clone();
+        m.rows = BondRows::with_patterns(m.n_atoms(), &m.bonds, &m.desired, on);
+        if !on {
+            m.rows.patterns = None;
+        }
+        m
+    }
+
+    /// Are the bond rows also stored as slot patterns (for tests)?
+    #[doc(hidden)]
+    pub fn has_slot_patterns(&self) -> bool {
+        self.rows.patterns.is_some()
+    }
+
     /// May atoms `i` and `k` (`i != k`) collide under the model's rules?
     #[inline(always)]
     pub fn may_collide(&self, i: usize, k: usize) -> bool {
@@ -450,7 +468,6 @@ fn check_bonds(
     Ok((bonds, desired))
 }
 
-/// Bonds per atom, both ends, sorted by partner index: a fixed gather order.
 /// Every atom's bonds from both ends, sorted by partner, stored in **rows of four atoms** so that
 /// a vector lane can follow one atom: row `g` holds atoms `4g .. 4g + 4`, and bond `s` of atom
 /// `i = 4g + l` is entry `4 (start[g] + s) + l` of `partner` (the other atom) and `r2` (the
@@ -467,10 +484,107 @@ pub(crate) struct BondRows {
     /// `(4 n_slots,)` each.
     pub(crate) partner: Vec<u32>,
     pub(crate) r2: Vec<f64>,
+    /// The same slots by pattern, where few patterns repeat (a lattice): see [`SlotPatterns`].
+    pub(crate) patterns: Option<SlotPatterns>,
+}
+
+/// One slot of a row of four atoms `i .. i + 4`: lane `l`'s partner is `i + l + off[l]`, its
+/// desired distance squared `r2[l]` (as in [`BondRows`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C, align(16))]
+pub(crate) struct Pattern {
+    pub(crate) off: [i32; 4],
+    pub(crate) r2: [f64; 4],
+}
+
+/// The bond rows as a code per slot into a table of the slots that occur. Inside a lattice the
+/// four atoms of a row are bonded alike, and so are the rows, so a large block has a few hundred
+/// patterns: a slot then costs 2 bytes to read, not 48 (four partners and four desired distances).
+/// Made only where the patterns are few enough to stay in a core's caches and the codes save most
+/// of the rows' bytes ([`SlotPatterns::MAX`], [`SlotPatterns::SLOTS_PER_PATTERN`]); the bonds are
+/// the same either way, so are the results.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct SlotPatterns {
+    /// `(n_slots,)`: slot `s` of row `g` is `code[start[g] + s]`.
+    pub(crate) code: Vec<u16>,
+    pub(crate) table: Vec<Pattern>,
+}
+
+impl SlotPatterns {
+    /// At most this many patterns (48 bytes each: 192 KiB, a fraction of a core's L2).
+    const MAX: usize = 4096;
+    /// Only with at least this many slots per pattern: fewer, and the table is not worth it.
+    const SLOTS_PER_PATTERN: usize = 16;
+    /// Only where the rows take at least this many bytes (48 a slot). Below, they stay in the
+    /// caches and the rows' own loads are faster than a code's two dependent ones: measured, one
+    /// thread, patterns against rows, block-1000 0.85, block-10648 0.95, block-97336 (30 MB of
+    /// rows) 1.04-1.12, block-1M (312 MB) 1.1-1.3 on two threads (docs/performance.md).
+    const MIN_ROW_BYTES: usize = 16 << 20;
+
+    /// The patterns of `rows`, or `None` where there are too many or the rows are small; with
+    /// `force`, wherever there are fewer than 65,535 (for tests).
+    fn new(n_rows: usize, start: &[u32], partner: &[u32], r2: &[f64], force: bool) -> Option<SlotPatterns> {
+        let slots = start[n_rows] as usize;
+        let limit = if force {
+            u16::MAX as usize
+        } else if 48 * slots < Self::MIN_ROW_BYTES {
+            return None;
+        } else {
+            Self::MAX.min(slots / Self::SLOTS_PER_PATTERN)
+        };
+        // Open addressing on the pattern's bits (a std HashMap with its default hasher takes
+        // seconds for the tens of millions of slots of a large block).
+        let cap = (4 * limit).next_power_of_two();
+        let mut index = vec![u16::MAX; cap];
+        let mut table: Vec<Pattern> = Vec::new();
+        let mut code = Vec::with_capacity(slots);
+        for g in 0..n_rows {
+            for e in start[g] as usize..start[g + 1] as usize {
+                let i = 4 * g;
+                let p = Pattern {
+                    off: [0, 1, 2, 3]
+                        .map(|l| partner[4 * e + l] as i64 - (i + l) as i64)
+                        .map(|d| d as i32),
+                    r2: [0, 1, 2, 3].map(|l| r2[4 * e + l]),
+                };
+                let mut h = 0xcbf2_9ce4_8422_2325u64;
+                for l in 0..4 {
+                    h = (h ^ p.off[l] as u32 as u64).wrapping_mul(0x0000_0100_0000_01b3);
+                    h = (h ^ p.r2[l].to_bits()).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+                }
+                let mut b = (h ^ (h >> 31)) as usize & (cap - 1);
+                let c = loop {
+                    match index[b] {
+                        u16::MAX => {
+                            if table.len() == limit {
+                                return None;
+                            }
+                            index[b] = table.len() as u16;
+                            table.push(p);
+                            break index[b];
+                        }
+                        t if table[t as usize].off == p.off
+                            && table[t as usize].r2.map(f64::to_bits) == p.r2.map(f64::to_bits) =>
+                        {
+                            break t
+                        }
+                        _ => b = (b + 1) & (cap - 1),
+                    }
+                };
+                code.push(c);
+            }
+        }
+        Some(SlotPatterns { code, table })
+    }
 }
 
 impl BondRows {
     fn new(n: usize, bonds: &[[u32; 2]], desired: &[f64]) -> BondRows {
+        Self::with_patterns(n, bonds, desired, false)
+    }
+
+    /// [`BondRows::new`], with [`SlotPatterns`] wherever they can be made if `force`.
+    fn with_patterns(n: usize, bonds: &[[u32; 2]], desired: &[f64], force: bool) -> BondRows {
         let n_rows = n.div_ceil(4);
         let mut count = vec![0u32; 4 * n_rows];
         for &[i, k] in bonds {
@@ -513,11 +627,16 @@ impl BondRows {
                 r2[base + 4 * s] = r;
             }
         }
+        // Offsets between atoms fit an i32 in any model that fits in memory; checked all the same.
+        let patterns = (n <= i32::MAX as usize)
+            .then(|| SlotPatterns::new(n_rows, &start, &partner, &r2, force))
+            .flatten();
         BondRows {
             start,
             count,
             partner,
             r2,
+            patterns,
         }
     }
 
@@ -564,6 +683,27 @@ mod tests {
             ..Default::default()
         })
         .unwrap()
+    }
+
+    #[test]
+    fn slot_patterns_decode_to_the_bond_rows() {
+        let m = lattice(7);
+        assert!(!m.has_slot_patterns(), "small rows stay as they are");
+        let m = m.with_slot_patterns(true);
+        let (r, sp) = (&m.rows, m.rows.patterns.as_ref().unwrap());
+        let n_rows = r.start.len() - 1;
+        assert_eq!(sp.code.len(), r.start[n_rows] as usize);
+        // A lattice's rows repeat: far fewer patterns than slots.
+        assert!(sp.table.len() * 3 < sp.code.len(), "{} patterns", sp.table.len());
+        for g in 0..n_rows {
+            for e in r.start[g] as usize..r.start[g + 1] as usize {
+                let p = sp.table[sp.code[e] as usize];
+                for l in 0..4 {
+                    assert_eq!((4 * g + l) as i64 + p.off[l] as i64, r.partner[4 * e + l] as i64);
+                    assert_eq!(p.r2[l].to_bits(), r.r2[4 * e + l].to_bits());
+                }
+            }
+        }
     }
 
     #[test]

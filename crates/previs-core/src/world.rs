@@ -864,24 +864,25 @@ unsafe fn store_rows(
     _mm256_storeu_pd(q.add(8), _mm256_permute2f128_pd::<0x31>(t, u));
 }
 
-/// The term of one slot of a row of four (entries `pp[0..4]`, `rp[0..4]`), by axis, for atoms
-/// at `c`; with `masked`, the lanes whose atom has no bond `s` (`counts <= s`) are forced to `+0`.
+/// The term of one slot of a row of four (partners `ks`, desired distances squared `r2` by lane),
+/// by axis, for atoms at `c`; with `masked`, the lanes whose atom has no bond `s` (`counts <= s`)
+/// are forced to `+0`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
 #[allow(clippy::too_many_arguments)]
 unsafe fn slot_term(
     pos: &[Vec3],
-    pp: *const u32,
-    rp: *const f64,
+    ks: [u32; 4],
+    r2: std::arch::x86_64::__m256d,
     c: [std::arch::x86_64::__m256d; 3],
     counts: std::arch::x86_64::__m256i,
     s: usize,
     masked: bool,
 ) -> [std::arch::x86_64::__m256d; 3] {
     use std::arch::x86_64::*;
-    // SAFETY (caller): four entries at `pp` and `rp`, partners that are rows of `pos`.
-    let (x, y, z) = load4(pos, [*pp, *pp.add(1), *pp.add(2), *pp.add(3)]);
+    // SAFETY (caller): `ks` are rows of `pos`.
+    let (x, y, z) = load4(pos, ks);
     let (dx, dy, dz) = (
         _mm256_sub_pd(x, c[0]),
         _mm256_sub_pd(y, c[1]),
@@ -891,7 +892,7 @@ unsafe fn slot_term(
         _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
         _mm256_mul_pd(dz, dz),
     );
-    let mut f = _mm256_sub_pd(_mm256_set1_pd(1.0), _mm256_div_pd(_mm256_loadu_pd(rp), s2));
+    let mut f = _mm256_sub_pd(_mm256_set1_pd(1.0), _mm256_div_pd(r2, s2));
     if masked {
         let live = _mm256_cmpgt_epi64(counts, _mm256_set1_epi64x(s as i64));
         f = _mm256_and_pd(f, _mm256_castsi256_pd(live));
@@ -982,44 +983,64 @@ unsafe fn row_impulse(inp: &RoundIn<'_>, i: usize, at: Axes, vel: Axes) -> Axes 
     // Bonds: slot s of the row into partial sum s % 4.
     let zero = _mm256_setzero_pd();
     let counts = _mm256_cvtepu32_epi64(_mm_loadu_si128(cnt.as_ptr() as *const __m128i));
-    let pp = rows.partner.as_ptr();
-    let rp = rows.r2.as_ptr();
-    let term = |s: usize, masked: bool| {
-        // SAFETY: entries `4 s0 .. 4 s1` exist (`s < s1 - s0`); their partners are rows of `pos`.
-        slot_term(
-            inp.pos,
-            pp.add(4 * (s0 + s)),
-            rp.add(4 * (s0 + s)),
-            at,
-            counts,
-            s,
-            masked,
-        )
-    };
     let (mut a0, mut a1, mut a2, mut a3) = ([zero; 3], [zero; 3], [zero; 3], [zero; 3]);
     let slots = s1 - s0;
-    // Every lane has a bond in the slots below `full`; the rest are masked.
-    let mut s = 0;
-    while s + 4 <= full {
-        a0 = add3(a0, term(s, false));
-        a1 = add3(a1, term(s + 1, false));
-        a2 = add3(a2, term(s + 2, false));
-        a3 = add3(a3, term(s + 3, false));
-        s += 4;
+    // Every lane has a bond in the slots below `full`; the rest are masked. Slot s goes into
+    // partial sum s % 4, from the bond rows or from their patterns (the same bonds).
+    macro_rules! slot_loop {
+        ($term:expr) => {{
+            let term = $term;
+            let mut s = 0;
+            while s + 4 <= full {
+                a0 = add3(a0, term(s, false));
+                a1 = add3(a1, term(s + 1, false));
+                a2 = add3(a2, term(s + 2, false));
+                a3 = add3(a3, term(s + 3, false));
+                s += 4;
+            }
+            while s < slots {
+                let masked = s + 4 > full;
+                a0 = add3(a0, term(s, masked));
+                if s + 1 < slots {
+                    a1 = add3(a1, term(s + 1, masked));
+                }
+                if s + 2 < slots {
+                    a2 = add3(a2, term(s + 2, masked));
+                }
+                if s + 3 < slots {
+                    a3 = add3(a3, term(s + 3, masked));
+                }
+                s += 4;
+            }
+        }};
     }
-    while s < slots {
-        let masked = s + 4 > full;
-        a0 = add3(a0, term(s, masked));
-        if s + 1 < slots {
-            a1 = add3(a1, term(s + 1, masked));
+    match &rows.patterns {
+        Some(sp) => {
+            let (cp, tp) = (sp.code.as_ptr().add(s0), sp.table.as_ptr());
+            let own = i as i32;
+            slot_loop!(|s: usize, masked: bool| {
+                // SAFETY: `code` has an entry per slot and each names a pattern of `table`,
+                // whose partners are rows of `pos` (`SlotPatterns::new`).
+                let p = &*tp.add(*cp.add(s) as usize);
+                let ks = [
+                    (own + p.off[0]) as u32,
+                    (own + 1 + p.off[1]) as u32,
+                    (own + 2 + p.off[2]) as u32,
+                    (own + 3 + p.off[3]) as u32,
+                ];
+                slot_term(inp.pos, ks, _mm256_loadu_pd(p.r2.as_ptr()), at, counts, s, masked)
+            });
         }
-        if s + 2 < slots {
-            a2 = add3(a2, term(s + 2, masked));
+        None => {
+            let (pp, rp) = (rows.partner.as_ptr(), rows.r2.as_ptr());
+            slot_loop!(|s: usize, masked: bool| {
+                // SAFETY: entries `4 s0 .. 4 s1` exist (`s < s1 - s0`); their partners are
+                // rows of `pos`.
+                let (pp, rp) = (pp.add(4 * (s0 + s)), rp.add(4 * (s0 + s)));
+                let ks = [*pp, *pp.add(1), *pp.add(2), *pp.add(3)];
+                slot_term(inp.pos, ks, _mm256_loadu_pd(rp), at, counts, s, masked)
+            });
         }
-        if s + 3 < slots {
-            a3 = add3(a3, term(s + 3, masked));
-        }
-        s += 4;
     }
     let b = add3(add3(a0, a1), add3(a2, a3));
     let (bx, by, bz) = (b[0], b[1], b[2]);

@@ -167,6 +167,22 @@ fn rounds_equal_brute_force_bit_for_bit_for_any_skin_threads_simd_profiling() {
         moved > 1.0,
         "the test model should move (max displacement^2 {moved})"
     );
+    // Bond rows read by slot pattern (forced: this model's rows repeat none) give the same bits.
+    let by_pattern = m.with_slot_patterns(true);
+    assert!(by_pattern.has_slot_patterns());
+    for threads in [1, 2] {
+        for (simd, wide) in [(true, true), (true, false)] {
+            for profiling in [false, true] {
+                let mut w = World::new(by_pattern.clone(), Some(threads));
+                w.set_simd(simd);
+                w.set_wide(wide);
+                w.set_profiling(profiling);
+                w.step(ROUNDS as u64).unwrap();
+                let what = format!("patterns, threads {threads} simd {simd} wide {wide}");
+                assert_same(w.positions(), &want, &what);
+            }
+        }
+    }
     for skin in [0.0, 0.05, 0.4, 1.5] {
         for threads in [1, 2, 8] {
             for (simd, wide) in [(true, true), (true, false), (false, false)] {
@@ -379,12 +395,21 @@ fn a_lattice_block_on_a_floor_equals_brute_force_in_every_build() {
     })
     .unwrap();
     let want = brute_run(&m, ROUNDS);
-    for (simd, wide) in [(true, true), (true, false), (false, false)] {
-        let mut w = World::new(m.clone(), Some(1));
-        w.set_simd(simd);
-        w.set_wide(wide);
-        w.step(ROUNDS as u64).unwrap();
-        assert_same(w.positions(), &want, &format!("simd {simd} wide {wide}"));
+    // The block's rows of four repeat a few slot patterns: the round reads them by pattern too.
+    assert!(m.with_slot_patterns(true).has_slot_patterns());
+    for patterns in [false, true] {
+        let m = m.with_slot_patterns(patterns);
+        for (simd, wide) in [(true, true), (true, false), (false, false)] {
+            let mut w = World::new(m.clone(), Some(1));
+            w.set_simd(simd);
+            w.set_wide(wide);
+            w.step(ROUNDS as u64).unwrap();
+            assert_same(
+                w.positions(),
+                &want,
+                &format!("simd {simd} wide {wide} patterns {patterns}"),
+            );
+        }
     }
 }
 
