@@ -488,14 +488,18 @@ pub(crate) struct BondRows {
     pub(crate) patterns: Option<SlotPatterns>,
 }
 
-/// One slot of a row of four atoms `i .. i + 4`: lane `l`'s partner is `i + l + off[l]`, its
-/// desired distance squared `r2[l]` (as in [`BondRows`]).
+/// One slot of a row of four atoms `i .. i + 4`: lane `l`'s partner is `i + at[l] / 24` (`at` is
+/// the byte offset of its position from atom `i`'s, an address the round adds without an index
+/// multiply), its desired distance squared `r2[l]` (as in [`BondRows`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C, align(16))]
 pub(crate) struct Pattern {
-    pub(crate) off: [i32; 4],
+    pub(crate) at: [i32; 4],
     pub(crate) r2: [f64; 4],
 }
+
+/// Bytes between consecutive atoms' positions.
+pub(crate) const POS_STRIDE: i64 = std::mem::size_of::<Vec3>() as i64;
 
 /// The bond rows as a code per slot into a table of the slots that occur. Inside a lattice the
 /// four atoms of a row are bonded alike, and so are the rows, so a large block has a few hundred
@@ -515,10 +519,10 @@ impl SlotPatterns {
     const MAX: usize = 4096;
     /// Only with at least this many slots per pattern: fewer, and the table is not worth it.
     const SLOTS_PER_PATTERN: usize = 16;
-    /// Only where the rows take at least this many bytes (48 a slot). Below, they stay in the
-    /// caches and the rows' own loads are faster than a code's two dependent ones: measured, one
-    /// thread, patterns against rows, block-1000 0.85, block-10648 0.95, block-97336 (30 MB of
-    /// rows) 1.04-1.12, block-1M (312 MB) 1.1-1.3 on two threads (docs/performance.md).
+    /// Only where the rows take at least this many bytes (48 a slot), beyond a core's caches.
+    /// Measured, one thread, patterns against rows: block-1000 (0.3 MB of rows) 0.96-1.00,
+    /// block-10648 (3.3 MB) 0.96-1.18, block-97336 (30 MB) 1.9; block-1M (312 MB) 1.4-1.7 on two
+    /// threads (docs/performance.md).
     const MIN_ROW_BYTES: usize = 16 << 20;
 
     /// The patterns of `rows`, or `None` where there are too many or the rows are small; with
@@ -542,14 +546,14 @@ impl SlotPatterns {
             for e in start[g] as usize..start[g + 1] as usize {
                 let i = 4 * g;
                 let p = Pattern {
-                    off: [0, 1, 2, 3]
-                        .map(|l| partner[4 * e + l] as i64 - (i + l) as i64)
+                    at: [0, 1, 2, 3]
+                        .map(|l| (partner[4 * e + l] as i64 - i as i64) * POS_STRIDE)
                         .map(|d| d as i32),
                     r2: [0, 1, 2, 3].map(|l| r2[4 * e + l]),
                 };
                 let mut h = 0xcbf2_9ce4_8422_2325u64;
                 for l in 0..4 {
-                    h = (h ^ p.off[l] as u32 as u64).wrapping_mul(0x0000_0100_0000_01b3);
+                    h = (h ^ p.at[l] as u32 as u64).wrapping_mul(0x0000_0100_0000_01b3);
                     h = (h ^ p.r2[l].to_bits()).wrapping_mul(0x9e37_79b9_7f4a_7c15);
                 }
                 let mut b = (h ^ (h >> 31)) as usize & (cap - 1);
@@ -563,7 +567,7 @@ impl SlotPatterns {
                             table.push(p);
                             break index[b];
                         }
-                        t if table[t as usize].off == p.off
+                        t if table[t as usize].at == p.at
                             && table[t as usize].r2.map(f64::to_bits) == p.r2.map(f64::to_bits) =>
                         {
                             break t
@@ -627,8 +631,8 @@ impl BondRows {
                 r2[base + 4 * s] = r;
             }
         }
-        // Offsets between atoms fit an i32 in any model that fits in memory; checked all the same.
-        let patterns = (n <= i32::MAX as usize)
+        // Byte offsets between atoms' positions must fit an i32 (models of up to 89 million atoms).
+        let patterns = (n as i64 * POS_STRIDE <= i32::MAX as i64)
             .then(|| SlotPatterns::new(n_rows, &start, &partner, &r2, force))
             .flatten();
         BondRows {
@@ -699,7 +703,8 @@ mod tests {
             for e in r.start[g] as usize..r.start[g + 1] as usize {
                 let p = sp.table[sp.code[e] as usize];
                 for l in 0..4 {
-                    assert_eq!((4 * g + l) as i64 + p.off[l] as i64, r.partner[4 * e + l] as i64);
+                    let at = (4 * g) as i64 * POS_STRIDE + p.at[l] as i64;
+                    assert_eq!(at, r.partner[4 * e + l] as i64 * POS_STRIDE);
                     assert_eq!(p.r2[l].to_bits(), r.r2[4 * e + l].to_bits());
                 }
             }

@@ -603,10 +603,24 @@ unsafe fn load4(
     std::arch::x86_64::__m256d,
     std::arch::x86_64::__m256d,
 ) {
-    use std::arch::x86_64::*;
     // SAFETY (caller): `ks` are rows of `pos`.
     let row = |l: usize| pos.as_ptr().add(ks[l] as usize) as *const f64;
-    let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+    load4_at([row(0), row(1), row(2), row(3)])
+}
+
+/// [`load4`] from the four positions at `rows`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn load4_at(
+    [r0, r1, r2, r3]: [*const f64; 4],
+) -> (
+    std::arch::x86_64::__m256d,
+    std::arch::x86_64::__m256d,
+    std::arch::x86_64::__m256d,
+) {
+    use std::arch::x86_64::*;
+    // SAFETY (caller): each of `rows` points at a position (three coordinates).
     let a02 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(_mm_loadu_pd(r0)), _mm_loadu_pd(r2));
     let a13 = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(_mm_loadu_pd(r1)), _mm_loadu_pd(r3));
     let z01 = _mm_loadh_pd(_mm_load_sd(r0.add(2)), r1.add(2));
@@ -864,16 +878,19 @@ unsafe fn store_rows(
     _mm256_storeu_pd(q.add(8), _mm256_permute2f128_pd::<0x31>(t, u));
 }
 
-/// The term of one slot of a row of four (partners `ks`, desired distances squared `r2` by lane),
-/// by axis, for atoms at `c`; with `masked`, the lanes whose atom has no bond `s` (`counts <= s`)
-/// are forced to `+0`.
+/// The term of one slot of a row of four (partners at `(x, y, z)` by axis, desired distances
+/// squared `r2` by lane), by axis, for atoms at `c`; with `masked`, the lanes whose atom has no
+/// bond `s` (`counts <= s`) are forced to `+0`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
 #[allow(clippy::too_many_arguments)]
 unsafe fn slot_term(
-    pos: &[Vec3],
-    ks: [u32; 4],
+    (x, y, z): (
+        std::arch::x86_64::__m256d,
+        std::arch::x86_64::__m256d,
+        std::arch::x86_64::__m256d,
+    ),
     r2: std::arch::x86_64::__m256d,
     c: [std::arch::x86_64::__m256d; 3],
     counts: std::arch::x86_64::__m256i,
@@ -881,8 +898,6 @@ unsafe fn slot_term(
     masked: bool,
 ) -> [std::arch::x86_64::__m256d; 3] {
     use std::arch::x86_64::*;
-    // SAFETY (caller): `ks` are rows of `pos`.
-    let (x, y, z) = load4(pos, ks);
     let (dx, dy, dz) = (
         _mm256_sub_pd(x, c[0]),
         _mm256_sub_pd(y, c[1]),
@@ -1017,18 +1032,14 @@ unsafe fn row_impulse(inp: &RoundIn<'_>, i: usize, at: Axes, vel: Axes) -> Axes 
     match &rows.patterns {
         Some(sp) => {
             let (cp, tp) = (sp.code.as_ptr().add(s0), sp.table.as_ptr());
-            let own = i as i32;
+            let base = inp.pos.as_ptr().add(i) as *const u8;
             slot_loop!(|s: usize, masked: bool| {
                 // SAFETY: `code` has an entry per slot and each names a pattern of `table`,
-                // whose partners are rows of `pos` (`SlotPatterns::new`).
+                // whose offsets lead from atom `i` to rows of `pos` (`SlotPatterns::new`).
                 let p = &*tp.add(*cp.add(s) as usize);
-                let ks = [
-                    (own + p.off[0]) as u32,
-                    (own + 1 + p.off[1]) as u32,
-                    (own + 2 + p.off[2]) as u32,
-                    (own + 3 + p.off[3]) as u32,
-                ];
-                slot_term(inp.pos, ks, _mm256_loadu_pd(p.r2.as_ptr()), at, counts, s, masked)
+                let row = |l: usize| base.offset(p.at[l] as isize) as *const f64;
+                let xyz = load4_at([row(0), row(1), row(2), row(3)]);
+                slot_term(xyz, _mm256_loadu_pd(p.r2.as_ptr()), at, counts, s, masked)
             });
         }
         None => {
@@ -1037,8 +1048,8 @@ unsafe fn row_impulse(inp: &RoundIn<'_>, i: usize, at: Axes, vel: Axes) -> Axes 
                 // SAFETY: entries `4 s0 .. 4 s1` exist (`s < s1 - s0`); their partners are
                 // rows of `pos`.
                 let (pp, rp) = (pp.add(4 * (s0 + s)), rp.add(4 * (s0 + s)));
-                let ks = [*pp, *pp.add(1), *pp.add(2), *pp.add(3)];
-                slot_term(inp.pos, ks, _mm256_loadu_pd(rp), at, counts, s, masked)
+                let xyz = load4(inp.pos, [*pp, *pp.add(1), *pp.add(2), *pp.add(3)]);
+                slot_term(xyz, _mm256_loadu_pd(rp), at, counts, s, masked)
             });
         }
     }
