@@ -87,7 +87,8 @@ pub struct CellGrid {
     /// `(cells or buckets + 1,)`: members of cell `q` are `items[start[q]..start[q + 1]]`.
     start: Vec<u32>,
     /// `(members,)`: atom indices sorted by cell, and their positions at the build by axis (so
-    /// that a SIMD scan loads eight of a coordinate at once).
+    /// that a SIMD scan loads eight of a coordinate at once); the positions are empty where the
+    /// build made single-precision copies instead.
     items: Vec<u32>,
     item_x: Vec<f64>,
     item_y: Vec<f64>,
@@ -259,35 +260,37 @@ impl CellGrid {
             self.start[q] = self.start[q - 1];
         }
         self.start[0] = 0;
-        // Reused buffers: a build allocates nothing once the grid has seen as many members.
-        self.item_x.resize(m, 0.0);
-        self.item_y.resize(m, 0.0);
-        self.item_z.resize(m, 0.0);
-        let fill = |(((xs, ys), zs), its): ItemChunks<'_>| {
-            for t in 0..its.len() {
-                let p = pos[its[t] as usize];
-                (xs[t], ys[t], zs[t]) = (p[0], p[1], p[2]);
-            }
-        };
-        let (xs, ys, zs, its) = (
-            &mut self.item_x[..],
-            &mut self.item_y[..],
-            &mut self.item_z[..],
-            &self.items[..],
-        );
-        match pool {
-            None => fill((((xs, ys), zs), its)),
-            Some(pl) => pl.install(|| {
-                xs.par_chunks_mut(PAR_MIN)
-                    .zip(ys.par_chunks_mut(PAR_MIN))
-                    .zip(zs.par_chunks_mut(PAR_MIN))
-                    .zip(its.par_chunks(PAR_MIN))
-                    .for_each(fill)
-            }),
-        }
+        // Single-precision copies where asked and small enough; else double-precision ones. Reused
+        // buffers: a build allocates nothing once the grid has seen as many members.
         let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
         if narrow && dense && extent <= NARROW_MAX_CUTOFFS * cell {
             self.fill_narrow(pos, cell, extent, pool.map(|p| (p, PAR_MIN)));
+        } else {
+            self.item_x.resize(m, 0.0);
+            self.item_y.resize(m, 0.0);
+            self.item_z.resize(m, 0.0);
+            let fill = |(((xs, ys), zs), its): ItemChunks<'_>| {
+                for t in 0..its.len() {
+                    let p = pos[its[t] as usize];
+                    (xs[t], ys[t], zs[t]) = (p[0], p[1], p[2]);
+                }
+            };
+            let (xs, ys, zs, its) = (
+                &mut self.item_x[..],
+                &mut self.item_y[..],
+                &mut self.item_z[..],
+                &self.items[..],
+            );
+            match pool {
+                None => fill((((xs, ys), zs), its)),
+                Some(pl) => pl.install(|| {
+                    xs.par_chunks_mut(PAR_MIN)
+                        .zip(ys.par_chunks_mut(PAR_MIN))
+                        .zip(zs.par_chunks_mut(PAR_MIN))
+                        .zip(its.par_chunks(PAR_MIN))
+                        .for_each(fill)
+                }),
+            }
         }
         if self.layout == Layout::Hashed {
             for t in 0..m {
@@ -410,9 +413,14 @@ impl CellGrid {
         }
     }
 
-    /// Every member, sorted by cell, with its position at the build.
+    /// Every member, sorted by cell, with its position at the build (only where the build made no
+    /// single-precision copies: [`CellGrid::narrow_items`]).
     #[inline(always)]
     pub fn items(&self) -> Run<'_> {
+        debug_assert!(
+            self.narrow_rc2 == 0.0,
+            "positions are in the single-precision copies"
+        );
         Run {
             atoms: &self.items,
             x: &self.item_x,
@@ -580,18 +588,25 @@ mod tests {
                 pos.push([1e9, 0.0, 0.0]); // the hashed layout
             }
             let members: Vec<u32> = (0..pos.len() as u32).filter(|i| i % 5 != 1).collect();
-            let (mut a, mut b) = (CellGrid::default(), CellGrid::default());
-            a.build_with(&pos, &members, 3.0, 1, true, None);
-            b.build_with(&pos, &members, 3.0, 1, true, Some(&pool));
-            assert_eq!(a.is_dense(), !far);
-            let (ra, rb) = (a.items(), b.items());
-            assert_eq!((ra.atoms, ra.x, ra.y, ra.z), (rb.atoms, rb.x, rb.y, rb.z));
-            let (na, nb) = (a.narrow_items(), b.narrow_items());
-            assert_eq!(na.is_some(), !far);
-            if let (Some(na), Some(nb)) = (na, nb) {
-                assert_eq!((na.x, na.y, na.z), (nb.x, nb.y, nb.z));
+            for narrow in [false, true] {
+                let (mut a, mut b) = (CellGrid::default(), CellGrid::default());
+                a.build_with(&pos, &members, 3.0, 1, narrow, None);
+                b.build_with(&pos, &members, 3.0, 1, narrow, Some(&pool));
+                assert_eq!(a.is_dense(), !far);
+                assert_eq!((a.lo, a.hi, &a.start), (b.lo, b.hi, &b.start));
+                match (a.narrow_items(), b.narrow_items()) {
+                    (Some(na), Some(nb)) => {
+                        assert!(narrow && !far);
+                        assert_eq!((na.atoms, na.x, na.y, na.z), (nb.atoms, nb.x, nb.y, nb.z));
+                    }
+                    (None, None) => {
+                        assert!(!narrow || far);
+                        let (ra, rb) = (a.items(), b.items());
+                        assert_eq!((ra.atoms, ra.x, ra.y, ra.z), (rb.atoms, rb.x, rb.y, rb.z));
+                    }
+                    _ => panic!("one build made single-precision copies, the other not"),
+                }
             }
-            assert_eq!((a.lo, a.hi, &a.start), (b.lo, b.hi, &b.start));
         }
     }
 

@@ -187,7 +187,16 @@ impl Neighbours {
                     .all(|&i| m.held[i as usize] && vel[i as usize] == [0.0; 3]);
             }
         }
-        self.ref_pos.copy_from_slice(pos);
+        // The reference positions: 24 MB at a million atoms, copied on every thread.
+        match pool.filter(|_| pos.len() >= 1 << 16) {
+            None => self.ref_pos.copy_from_slice(pos),
+            Some(p) => p.install(|| {
+                self.ref_pos
+                    .par_chunks_mut(1 << 14)
+                    .zip(pos.par_chunks(1 << 14))
+                    .for_each(|(r, q)| r.copy_from_slice(q))
+            }),
+        }
         let (grids, targets) = (&self.grids, &self.targets);
         let fill =
             |c: usize, list: &mut BlockList| fill_block(simd, wide, m, pos, grids, targets, rc, c, list);
@@ -231,6 +240,24 @@ fn gather_run(out: &mut Vec<u32>, p: Vec3, rc2: f64, run: Run<'_>, keep: impl Fn
         len += ok as usize;
     }
     // SAFETY: the first `len` entries are initialised (the old ones, and the ones written above).
+    unsafe { out.set_len(len) };
+}
+
+/// [`gather_run`] on a grid's single-precision copies, against their bound `rc2` (as
+/// [`gather_narrow_avx512`], one candidate at a time).
+#[inline(always)]
+fn gather_narrow(out: &mut Vec<u32>, q: [f32; 3], rc2: f32, run: NarrowRun<'_>, keep: impl Fn(u32) -> bool) {
+    out.reserve(run.atoms.len());
+    let mut len = out.len();
+    let dst = out.as_mut_ptr();
+    for (t, &k) in run.atoms.iter().enumerate() {
+        let (dx, dy, dz) = (run.x[t] - q[0], run.y[t] - q[1], run.z[t] - q[2]);
+        let ok = (dx * dx + dy * dy + dz * dz < rc2) & keep(k);
+        // SAFETY: as in `gather_run`.
+        unsafe { *dst.add(len) = k };
+        len += ok as usize;
+    }
+    // SAFETY: as in `gather_run`.
     unsafe { out.set_len(len) };
 }
 
@@ -351,14 +378,25 @@ fn gather_near<const WIDE: bool, const ALL: bool>(
 ) {
     match grid.dense_runs(p, runs) {
         Some(n) => {
-            #[cfg(target_arch = "x86_64")]
-            if WIDE && ALL {
-                if let Some(all) = grid.narrow_items() {
-                    let (q, q2) = grid.narrow_query(p);
+            if let Some(all) = grid.narrow_items() {
+                let (q, q2) = grid.narrow_query(p);
+                #[cfg(target_arch = "x86_64")]
+                if WIDE && ALL {
                     // SAFETY: `WIDE` is only set in builds entered where the CPU has AVX-512.
                     unsafe { gather_narrow_avx512(out, q, q2, all, &runs[..n]) };
                     return;
                 }
+                for &(lo, hi) in &runs[..n] {
+                    let (lo, hi) = (lo as usize, hi as usize);
+                    let run = NarrowRun {
+                        atoms: &all.atoms[lo..hi],
+                        x: &all.x[lo..hi],
+                        y: &all.y[lo..hi],
+                        z: &all.z[lo..hi],
+                    };
+                    gather_narrow(out, q, q2, run, keep);
+                }
+                return;
             }
             let all = grid.items();
             for &(lo, hi) in &runs[..n] {
@@ -661,7 +699,7 @@ mod tests {
                         s = s
                             .wrapping_mul(6364136223846793005)
                             .wrapping_add(1442695040888963407);
-                        (s >> 40) as u32 % 1000 + if s.is_multiple_of(7) { u32::MAX - 5 } else { 0 }
+                        (s >> 40) as u32 % 1000 + if s.is_multiple_of(7) { u32::MAX - 1005 } else { 0 }
                     })
                     .collect();
                 let mut want = a.clone();

@@ -416,7 +416,9 @@ fn a_lattice_block_on_a_floor_equals_brute_force_in_every_build() {
 #[test]
 fn profiled_work_counts_are_the_same_in_every_build() {
     // The profiled passes take rows of four in the SIMD builds and atoms alone in the portable
-    // one; the terms they count must not depend on that.
+    // one; the terms they count must not depend on that. (The AVX-512 list build scans
+    // single-precision copies, with a margin: its lists may hold a few more pairs, just beyond
+    // the cutoff, and so a few more list terms.)
     let m = busy_model();
     let counts = |simd: bool, wide: bool| {
         let mut w = World::new(m.clone(), Some(2));
@@ -430,5 +432,7 @@ fn profiled_work_counts_are_the_same_in_every_build() {
     };
     let want = counts(false, false);
     assert_eq!(counts(true, false), want, "AVX2");
-    assert_eq!(counts(true, true), want, "AVX-512");
+    let (b, l, c, r) = counts(true, true);
+    assert_eq!((b, c, r), (want.0, want.2, want.3), "AVX-512");
+    assert!(l >= want.1 && l <= want.1 + want.1 / 1000, "AVX-512 list terms {l} vs {}", want.1);
 }
