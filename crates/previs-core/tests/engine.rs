@@ -434,5 +434,9 @@ fn profiled_work_counts_are_the_same_in_every_build() {
     assert_eq!(counts(true, false), want, "AVX2");
     let (b, l, c, r) = counts(true, true);
     assert_eq!((b, c, r), (want.0, want.2, want.3), "AVX-512");
-    assert!(l >= want.1 && l <= want.1 + want.1 / 1000, "AVX-512 list terms {l} vs {}", want.1);
+    assert!(
+        l >= want.1 && l <= want.1 + want.1 / 1000,
+        "AVX-512 list terms {l} vs {}",
+        want.1
+    );
 }
