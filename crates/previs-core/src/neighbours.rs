@@ -156,6 +156,17 @@ impl Neighbours {
         !self.valid || max_disp2.sqrt() + second_disp2.sqrt() >= 0.999 * self.skin
     }
 
+    /// Must the list be rebuilt when every atom may have moved up to `bound` since the build (so
+    /// the two largest displacements add up to at most `2 bound`)? As [`Neighbours::stale`].
+    pub fn stale_within(&self, bound: f64) -> bool {
+        !self.valid || 2.0 * bound >= 0.999 * self.skin
+    }
+
+    /// Is the list built for the current state (not invalidated since)?
+    pub fn valid(&self) -> bool {
+        self.valid
+    }
+
     /// The list's cutoff, `2 + skin`.
     pub fn cutoff(&self) -> f64 {
         CONTACT + self.skin

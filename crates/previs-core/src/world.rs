@@ -84,10 +84,9 @@ pub struct World {
     has_extra: bool,
     round: u64,
     neigh: Neighbours,
-    /// Largest and second-largest squared displacements of colliding atoms (two different
-    /// atoms) since the list's build.
-    max_disp2: f64,
-    second_disp2: f64,
+    /// How far the colliding atoms may have moved since the list's build.
+    disp: Displacement,
+    always_exact: bool,
     pool: Option<Arc<rayon::ThreadPool>>,
     threads: usize,
     simd: bool,
@@ -153,8 +152,8 @@ impl World {
             has_extra: false,
             round: 0,
             neigh: Neighbours::new(&model, DEFAULT_SKIN),
-            max_disp2: 0.0,
-            second_disp2: 0.0,
+            disp: Displacement::default(),
+            always_exact: false,
             pool,
             threads,
             simd: simd_available(),
@@ -235,6 +234,12 @@ impl World {
         self.neigh.set_wide(on);
         self.wide = on && wide_available();
     }
+    /// Measure the displacements since the list's build exactly in every round (tests; see
+    /// [`Displacement`]): the same rebuilds, the same results.
+    #[doc(hidden)]
+    pub fn set_exact_displacements(&mut self, on: bool) {
+        self.always_exact = on;
+    }
     /// The collision neighbour list (for tests and diagnostics).
     pub fn neighbours(&self) -> &Neighbours {
         &self.neigh
@@ -304,12 +309,33 @@ impl World {
 
     fn one_round(&mut self) -> Result<(), RunError> {
         let t0 = self.profiling.then(Instant::now);
-        if self.neigh.any() && self.neigh.stale(self.max_disp2, self.second_disp2) {
-            self.neigh
-                .rebuild(&self.model, &self.pos, &self.vel, self.pool.as_deref(), self.simd);
-            if self.profiling {
-                self.profile.rebuilds += 1;
+        // Is the list still good for the positions now, and must this round measure the
+        // displacements since its build exactly?
+        let mut exact = false;
+        if self.neigh.any() {
+            let d = &mut self.disp;
+            let stale = if !self.neigh.valid() {
+                true
+            } else if d.exact {
+                self.neigh.stale(d.max2, d.second2)
+            } else if !self.neigh.stale_within(d.bound) {
+                false
+            } else {
+                // The bound says nothing more: measure (rare, see `Displacement`).
+                let out = displacements(&self.model, &self.pos, &self.neigh.ref_pos, self.pool.as_deref());
+                (d.exact, d.max2, d.second2) = (true, out.max_disp2, out.second_disp2);
+                self.neigh.stale(d.max2, d.second2)
+            };
+            if stale {
+                self.neigh
+                    .rebuild(&self.model, &self.pos, &self.vel, self.pool.as_deref(), self.simd);
+                (d.exact, d.bound) = (false, 0.0);
+                if self.profiling {
+                    self.profile.rebuilds += 1;
+                }
             }
+            // Measure from the round whose bound, two more such steps on, might not do.
+            exact = self.always_exact || d.exact || self.neigh.stale_within(d.bound + 2.0 * d.step);
         }
         if let Some(t0) = t0 {
             self.profile.search_s += t0.elapsed().as_secs_f64();
@@ -320,7 +346,11 @@ impl World {
             vel: &self.vel,
             extra: self.has_extra.then_some(&self.extra[..]),
             blocks: if self.neigh.any() { &self.neigh.blocks } else { &[] },
-            ref_pos: &self.neigh.ref_pos,
+            disp_from: match (self.neigh.any(), exact) {
+                (false, _) => &[],
+                (true, true) => &self.neigh.ref_pos,
+                (true, false) => &self.pos,
+            },
             moving: self.moving.as_deref(),
         };
         let out = if self.profiling {
@@ -346,8 +376,12 @@ impl World {
         if out.bad {
             return Err(self.runaway());
         }
-        self.max_disp2 = out.max_disp2;
-        self.second_disp2 = out.second_disp2;
+        if exact {
+            (self.disp.exact, self.disp.max2, self.disp.second2) = (true, out.max_disp2, out.second_disp2);
+        } else {
+            self.disp.step = out.max_disp2.sqrt();
+            self.disp.bound += self.disp.step;
+        }
         if self.moving.is_none() {
             self.moving = Some(moving_runs(&self.model, &self.vel_next));
         }
@@ -389,7 +423,10 @@ struct RoundIn<'a> {
     extra: Option<&'a [Vec3]>,
     /// The collision lists by block; empty when no collision can act.
     blocks: &'a [BlockList],
-    ref_pos: &'a [Vec3],
+    /// The positions that colliding atoms' displacements are measured from: the list's reference
+    /// positions (the displacements since its build), or `pos` (this round's steps); empty when
+    /// no collision can act.
+    disp_from: &'a [Vec3],
     /// Per block, the runs of atoms to compute, if held atoms at rest may be skipped (both
     /// buffers already hold their state: a held atom keeps its velocity, so at rest it stays).
     moving: Option<&'a [Vec<(u32, u32)>]>,
@@ -424,6 +461,69 @@ fn runs_of<'a>(inp: &RoundIn<'a>, c: usize, len: usize, whole: &'a mut [(u32, u3
         None => {
             whole[0] = (0, len as u32);
             &whole[..]
+        }
+    }
+}
+
+/// How far the colliding atoms may have moved since the collision list's build. Measuring it
+/// exactly reads the list's reference positions (24 MB a round at a million atoms, a fifth of a
+/// memory-bound round's traffic). So a round measures only the largest step a colliding atom
+/// takes (from the positions it has read anyway), and their sum since the build bounds every
+/// displacement: the two largest add up to at most twice the sum. While twice the sum is below
+/// the skin, the list stands. From the round whose sum, two more such steps on, might not be,
+/// the rounds measure the displacements exactly again, so that the rebuild comes when it would
+/// have; a bound that runs out between two rounds anyway (a sudden push) is followed by one
+/// exact pass before the next round. Either way the list is rebuilt only where it could miss a
+/// contact, and the results never depend on when (see `Neighbours`).
+#[derive(Debug, Clone, Copy, Default)]
+struct Displacement {
+    /// Are `max2` and `second2` the exact squared displacements since the build (of two different
+    /// atoms), or is only `bound` known?
+    exact: bool,
+    max2: f64,
+    second2: f64,
+    /// The sum, over the rounds since the build, of the largest step of a colliding atom.
+    bound: f64,
+    /// The largest step of a colliding atom in the last round that measured steps.
+    step: f64,
+}
+
+/// The two largest squared displacements of colliding atoms from `from` to `pos` (as a round
+/// measures them), on `pool` if given.
+fn displacements(m: &Model, pos: &[Vec3], from: &[Vec3], pool: Option<&rayon::ThreadPool>) -> BlockOut {
+    let block = |c: usize| {
+        let mut out = BlockOut::default();
+        for i in c * CHUNK..(c * CHUNK + CHUNK).min(pos.len()) {
+            if m.collides[i] {
+                top_two(&mut out, sub(pos[i], from[i]));
+            }
+        }
+        out
+    };
+    let blocks = pos.len().div_ceil(CHUNK);
+    match pool {
+        None => (0..blocks).map(block).fold(BlockOut::default(), merge),
+        Some(p) => p.install(|| {
+            (0..blocks)
+                .into_par_iter()
+                .map(block)
+                .reduce(BlockOut::default, merge)
+        }),
+    }
+}
+
+/// Add the displacement `d` of an atom to the running top two of `out`.
+#[inline(always)]
+fn top_two(out: &mut BlockOut, d: Vec3) {
+    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    // The running top two change rarely: a branch the CPU predicts, not a chain of NaN-aware
+    // min/max through every atom. (A NaN is caught by `sound`.)
+    if d2 > out.second_disp2 {
+        if d2 > out.max_disp2 {
+            out.second_disp2 = out.max_disp2;
+            out.max_disp2 = d2;
+        } else {
+            out.second_disp2 = d2;
         }
     }
 }
@@ -743,19 +843,8 @@ fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut BlockOut) -
     };
     let p = [pi[0] + m.tau * v[0], pi[1] + m.tau * v[1], pi[2] + m.tau * v[2]];
     out.bad |= !sound(p, v);
-    if m.collides[i] && !inp.ref_pos.is_empty() {
-        let d = sub(p, inp.ref_pos[i]);
-        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        // The running top two change rarely: a branch the CPU predicts, not a chain of
-        // NaN-aware min/max through every atom. (A NaN is caught by `sound`.)
-        if d2 > out.second_disp2 {
-            if d2 > out.max_disp2 {
-                out.second_disp2 = out.max_disp2;
-                out.max_disp2 = d2;
-            } else {
-                out.second_disp2 = d2;
-            }
-        }
+    if m.collides[i] && !inp.disp_from.is_empty() {
+        top_two(out, sub(p, inp.disp_from[i]));
     }
     (p, v)
 }
@@ -1195,8 +1284,8 @@ unsafe fn row_integrate(
         ),
     );
     out.bad |= _mm256_movemask_pd(all) != 0xf;
-    if !inp.ref_pos.is_empty() {
-        let (rx, ry, rz) = by_axis(&inp.ref_pos[i..i + 4]);
+    if !inp.disp_from.is_empty() {
+        let (rx, ry, rz) = by_axis(&inp.disp_from[i..i + 4]);
         let (dx, dy, dz) = (
             _mm256_sub_pd(px, rx),
             _mm256_sub_pd(py, ry),

@@ -317,6 +317,64 @@ fn caller_impulses_give_the_same_bits_in_every_build() {
 }
 
 #[test]
+fn the_displacement_bound_rebuilds_when_exact_displacements_would() {
+    // Rounds measure only the largest step while the sum of steps keeps the list safe; kicks
+    // (steps many times the last) make the bound run out between two rounds. The rebuilds and
+    // the results must be those of rounds that measure the displacements exactly every time,
+    // and the results those of a list rebuilt every round (skin 0).
+    let mut r = rng(3);
+    let mut positions = vec![];
+    let mut velocities = vec![];
+    for c in 0..8 {
+        for b in 0..8 {
+            for a in 0..8 {
+                positions.push([2.1 * a as f64, 2.1 * b as f64, 2.1 * c as f64 + 0.1 * r()]);
+                velocities.push([r() * 0.4 - 0.2, r() * 0.4 - 0.2, r() * 0.4 - 0.2]);
+            }
+        }
+    }
+    let m = Model::new(&ModelSpec {
+        positions,
+        velocities,
+        tau: 0.05,
+        collide: vec![[0, 0]],
+        ..Default::default()
+    })
+    .unwrap();
+    let run = |skin: f64, exact: bool, threads: usize| {
+        let mut w = World::new(m.clone(), Some(threads));
+        w.set_skin(skin);
+        w.set_exact_displacements(exact);
+        let mut r = rng(5);
+        for round in 0..ROUNDS {
+            if round % 9 == 4 {
+                for _ in 0..3 {
+                    let atom = (r() * 512.0) as usize;
+                    w.add_impulse(atom, [r() * 6.0 - 3.0, r() * 6.0 - 3.0, r() * 6.0 - 3.0]);
+                }
+            }
+            w.step(1).unwrap();
+        }
+        (w.positions().to_vec(), w.neighbours().rebuilds)
+    };
+    let (every_round, n0) = run(0.0, false, 1);
+    assert_eq!(n0, ROUNDS as u64);
+    for threads in [1, 2] {
+        for skin in [0.4, 1.0, 2.5] {
+            let (p, n) = run(skin, false, threads);
+            let (q, nq) = run(skin, true, threads);
+            assert_eq!(
+                n, nq,
+                "skin {skin}: rebuilds with the bound and with exact displacements"
+            );
+            assert!(n < ROUNDS as u64 - 20, "skin {skin}: {n} rebuilds");
+            assert_same(&p, &q, &format!("skin {skin}, bound against exact"));
+            assert_same(&p, &every_round, &format!("skin {skin} against skin 0"));
+        }
+    }
+}
+
+#[test]
 fn a_model_without_bonds_equals_brute_force_in_every_build() {
     // The fluid's case: every row of four has no bond slots.
     let m = Model::new(&ModelSpec {
