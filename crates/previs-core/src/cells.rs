@@ -161,17 +161,24 @@ impl CellGrid {
             self.layout = Layout::Empty;
             return;
         }
+        // Positions are finite (the world checks every round), so a plain comparison serves for
+        // min and max; two boxes side by side halve the dependency chains through them.
         let bbox = |ms: &[u32]| {
-            let mut lo = [f64::INFINITY; 3];
-            let mut hi = [f64::NEG_INFINITY; 3];
-            for &i in ms {
-                let p = pos[i as usize];
-                for a in 0..3 {
-                    lo[a] = lo[a].min(p[a]);
-                    hi[a] = hi[a].max(p[a]);
+            let mut lo = [[f64::INFINITY; 3]; 2];
+            let mut hi = [[f64::NEG_INFINITY; 3]; 2];
+            for two in ms.chunks(2) {
+                for (h, &i) in two.iter().enumerate() {
+                    let p = pos[i as usize];
+                    for a in 0..3 {
+                        lo[h][a] = if p[a] < lo[h][a] { p[a] } else { lo[h][a] };
+                        hi[h][a] = if p[a] > hi[h][a] { p[a] } else { hi[h][a] };
+                    }
                 }
             }
-            (lo, hi)
+            (
+                [0, 1, 2].map(|a| lo[0][a].min(lo[1][a])),
+                [0, 1, 2].map(|a| hi[0][a].max(hi[1][a])),
+            )
         };
         let merge = |(l1, h1): (Vec3, Vec3), (l2, h2): (Vec3, Vec3)| {
             (
@@ -225,7 +232,7 @@ impl CellGrid {
                 for (k, &i) in ks.iter_mut().zip(ms) {
                     let p = pos[i as usize];
                     *k = if dense {
-                        let c = this.dense_cell(p);
+                        let c = this.member_cell(p);
                         ((c[2] * this.dims[1] + c[1]) * this.dims[0] + c[0]) as u32
                     } else {
                         hash(this.hashed_cell(p), this.mask) as u32
@@ -355,12 +362,13 @@ impl CellGrid {
         self.narrow_rc2 = if f64::from(b) >= bound { b } else { b.next_up() };
     }
 
-    /// Cell of `p` in the dense layout, clamped to the grid (atoms outside the box see its edge).
+    /// Cell of a member in the dense layout: members lie in the box (`p >= lo`, so the floor is a
+    /// truncation; the top face belongs to the last cell).
     #[inline(always)]
-    fn dense_cell(&self, p: Vec3) -> [i64; 3] {
+    fn member_cell(&self, p: Vec3) -> [i64; 3] {
         let mut c = [0i64; 3];
         for a in 0..3 {
-            c[a] = floor_i64((p[a] - self.lo[a]) * self.inv).clamp(0, self.dims[a] - 1);
+            c[a] = (((p[a] - self.lo[a]) * self.inv) as i64).min(self.dims[a] - 1);
         }
         c
     }
