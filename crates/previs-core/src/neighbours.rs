@@ -183,7 +183,7 @@ impl Neighbours {
         simd: bool,
     ) {
         let rc = self.cutoff();
-        // The AVX-512 scan tests eight candidates at a time: whole-cutoff cells (9 runs of about
+        // The AVX-512 scan tests sixteen (or eight) candidates at a time: whole-cutoff cells (9 runs of about
         // 12 candidates in a fluid) beat half cells (25 runs of about 2.5) there, and lose in the
         // scalar scan (docs/performance.md).
         let wide = simd && self.wide;
@@ -376,8 +376,10 @@ unsafe fn gather_narrow_avx512(
     out.set_len(len);
 }
 
-/// Append the members of `grid` closer than `sqrt(rc2)` to `p` that pass `keep`; with `WIDE` (the
-/// CPU has AVX-512) and `ALL` (`keep` passes every member), eight candidates at a time.
+/// Append the members of `grid` closer than `sqrt(rc2)` to `p` that pass `keep`: from the grid's
+/// single-precision copies where it made them (then also a few just beyond), else from its
+/// positions; with `WIDE` (the CPU has AVX-512) and `ALL` (`keep` passes every member), sixteen
+/// (single) or eight (double precision) candidates at a time.
 #[inline(always)]
 fn gather_near<const WIDE: bool, const ALL: bool>(
     grid: &CellGrid,
