@@ -183,9 +183,9 @@ impl Neighbours {
         simd: bool,
     ) {
         let rc = self.cutoff();
-        // The AVX-512 scan tests sixteen (or eight) candidates at a time: whole-cutoff cells (9 runs of about
-        // 12 candidates in a fluid) beat half cells (25 runs of about 2.5) there, and lose in the
-        // scalar scan (docs/performance.md).
+        // The AVX-512 scan tests sixteen (or eight) candidates at a time: whole-cutoff cells (9
+        // runs of about 12 candidates in a fluid) beat half cells (25 runs of about 2.5) there,
+        // and lose in the scalar scan (docs/performance.md).
         let wide = simd && self.wide;
         let reach = if wide { 1 } else { 2 };
         for h in 0..self.grids.len() {
