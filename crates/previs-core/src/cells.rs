@@ -30,43 +30,64 @@ enum Layout {
     Hashed,
 }
 
-/// One chunk of the members' positions by axis and their atoms, zipped.
-type ItemChunks<'a> = (((&'a mut [f64], &'a mut [f64]), &'a mut [f64]), &'a [u32]);
-type NarrowChunks<'a> = (((&'a mut [f32], &'a mut [f32]), &'a mut [f32]), &'a [u32]);
-
 /// Single-precision copies are made only while the members' box is at most this many cutoffs
 /// across, so that their rounding (and the margin that covers it) stays far below an atom radius.
 const NARROW_MAX_CUTOFFS: f64 = 16384.0;
 
-/// Some members of a grid, in its order: their atoms and their positions at the build less the
-/// grid's corner, by axis, rounded to `f32` ([`CellGrid::narrow_items`]).
+/// Some members of a grid, in its order: their atoms and their positions at the build by axis
+/// (`f64`), or those positions less the grid's corner rounded to `f32`
+/// ([`CellGrid::narrow_items`]).
 #[derive(Debug, Clone, Copy)]
-pub struct NarrowRun<'a> {
+pub struct Run<'a, T = f64> {
     pub atoms: &'a [u32],
-    pub x: &'a [f32],
-    pub y: &'a [f32],
-    pub z: &'a [f32],
+    pub x: &'a [T],
+    pub y: &'a [T],
+    pub z: &'a [T],
 }
 
-/// Some members of a grid, in its order: their atoms and their positions at the build by axis.
-#[derive(Debug, Clone, Copy)]
-pub struct Run<'a> {
-    pub atoms: &'a [u32],
-    pub x: &'a [f64],
-    pub y: &'a [f64],
-    pub z: &'a [f64],
-}
-
-impl<'a> Run<'a> {
+impl<'a, T> Run<'a, T> {
     /// The members `lo..hi` of this run.
     #[inline(always)]
-    pub fn part(self, lo: usize, hi: usize) -> Run<'a> {
+    pub fn part(self, lo: usize, hi: usize) -> Run<'a, T> {
         Run {
             atoms: &self.atoms[lo..hi],
             x: &self.x[lo..hi],
             y: &self.y[lo..hi],
             z: &self.z[lo..hi],
         }
+    }
+}
+
+/// One chunk of the members' positions by axis and their atoms, zipped.
+type AxisChunks<'a, T> = (((&'a mut [T], &'a mut [T]), &'a mut [T]), &'a [u32]);
+
+/// Fill `xs`, `ys`, `zs` (resized to `items`) with `f` of the position of each of `items`, on
+/// `pool` if given, in chunks of `chunk`.
+fn fill_by_axis<T: Copy + Default + Send>(
+    (xs, ys, zs): (&mut Vec<T>, &mut Vec<T>, &mut Vec<T>),
+    items: &[u32],
+    pos: &[Vec3],
+    pool: Option<(&rayon::ThreadPool, usize)>,
+    f: impl Fn(Vec3) -> [T; 3] + Sync,
+) {
+    let m = items.len();
+    xs.resize(m, T::default());
+    ys.resize(m, T::default());
+    zs.resize(m, T::default());
+    let fill = |(((xs, ys), zs), its): AxisChunks<'_, T>| {
+        for t in 0..its.len() {
+            [xs[t], ys[t], zs[t]] = f(pos[its[t] as usize]);
+        }
+    };
+    match pool {
+        None => fill((((&mut xs[..], &mut ys[..]), &mut zs[..]), items)),
+        Some((pl, chunk)) => pl.install(|| {
+            xs.par_chunks_mut(chunk)
+                .zip(ys.par_chunks_mut(chunk))
+                .zip(zs.par_chunks_mut(chunk))
+                .zip(items.par_chunks(chunk))
+                .for_each(fill)
+        }),
     }
 }
 
@@ -270,34 +291,12 @@ impl CellGrid {
         // Single-precision copies where asked and small enough; else double-precision ones. Reused
         // buffers: a build allocates nothing once the grid has seen as many members.
         let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
+        let pool = pool.map(|p| (p, PAR_MIN));
         if narrow && dense && extent <= NARROW_MAX_CUTOFFS * cell {
-            self.fill_narrow(pos, cell, extent, pool.map(|p| (p, PAR_MIN)));
+            self.fill_narrow(pos, cell, extent, pool);
         } else {
-            self.item_x.resize(m, 0.0);
-            self.item_y.resize(m, 0.0);
-            self.item_z.resize(m, 0.0);
-            let fill = |(((xs, ys), zs), its): ItemChunks<'_>| {
-                for t in 0..its.len() {
-                    let p = pos[its[t] as usize];
-                    (xs[t], ys[t], zs[t]) = (p[0], p[1], p[2]);
-                }
-            };
-            let (xs, ys, zs, its) = (
-                &mut self.item_x[..],
-                &mut self.item_y[..],
-                &mut self.item_z[..],
-                &self.items[..],
-            );
-            match pool {
-                None => fill((((xs, ys), zs), its)),
-                Some(pl) => pl.install(|| {
-                    xs.par_chunks_mut(PAR_MIN)
-                        .zip(ys.par_chunks_mut(PAR_MIN))
-                        .zip(zs.par_chunks_mut(PAR_MIN))
-                        .zip(its.par_chunks(PAR_MIN))
-                        .for_each(fill)
-                }),
-            }
+            let axes = (&mut self.item_x, &mut self.item_y, &mut self.item_z);
+            fill_by_axis(axes, &self.items, pos, pool, |p| p);
         }
         if self.layout == Layout::Hashed {
             for t in 0..m {
@@ -324,37 +323,11 @@ impl CellGrid {
         extent: f64,
         pool: Option<(&rayon::ThreadPool, usize)>,
     ) {
-        let m = self.items.len();
-        self.item_xf.resize(m, 0.0);
-        self.item_yf.resize(m, 0.0);
-        self.item_zf.resize(m, 0.0);
         let lo = self.lo;
-        let fill = |(((xs, ys), zs), its): NarrowChunks<'_>| {
-            for t in 0..its.len() {
-                let p = pos[its[t] as usize];
-                (xs[t], ys[t], zs[t]) = (
-                    (p[0] - lo[0]) as f32,
-                    (p[1] - lo[1]) as f32,
-                    (p[2] - lo[2]) as f32,
-                );
-            }
-        };
-        let (xs, ys, zs, its) = (
-            &mut self.item_xf[..],
-            &mut self.item_yf[..],
-            &mut self.item_zf[..],
-            &self.items[..],
-        );
-        match pool {
-            None => fill((((xs, ys), zs), its)),
-            Some((pl, chunk)) => pl.install(|| {
-                xs.par_chunks_mut(chunk)
-                    .zip(ys.par_chunks_mut(chunk))
-                    .zip(zs.par_chunks_mut(chunk))
-                    .zip(its.par_chunks(chunk))
-                    .for_each(fill)
-            }),
-        }
+        let axes = (&mut self.item_xf, &mut self.item_yf, &mut self.item_zf);
+        fill_by_axis(axes, &self.items, pos, pool, |p| {
+            [0, 1, 2].map(|a| (p[a] - lo[a]) as f32)
+        });
         let margin = 8.0 * (extent + cell + 1.0) * f64::from(f32::EPSILON) / 2.0;
         let bound = (cell + margin).powi(2) * (1.0 + 2f64.powi(-20));
         // Rounded up to the next f32, so that the bound only grows.
@@ -440,8 +413,8 @@ impl CellGrid {
     /// The single-precision copies, if this build made them: every member (in the order of
     /// [`CellGrid::items`]) and its position less the box's corner; `None` otherwise.
     #[inline(always)]
-    pub fn narrow_items(&self) -> Option<NarrowRun<'_>> {
-        (self.narrow_rc2 > 0.0).then(|| NarrowRun {
+    pub fn narrow_items(&self) -> Option<Run<'_, f32>> {
+        (self.narrow_rc2 > 0.0).then(|| Run {
             atoms: &self.items,
             x: &self.item_xf,
             y: &self.item_yf,

@@ -295,10 +295,10 @@ impl Model {
     #[doc(hidden)]
     pub fn with_slot_patterns(&self, on: bool) -> Model {
         let mut m = self.clone();
-        m.rows = BondRows::with_patterns(m.n_atoms(), &m.bonds, &m.desired, on);
-        if !on {
-            m.rows.patterns = None;
-        }
+        let r = &m.rows;
+        m.rows.patterns = on
+            .then(|| SlotPatterns::new(&r.start, &r.partner, &r.r2, true))
+            .flatten();
         m
     }
 
@@ -525,9 +525,15 @@ impl SlotPatterns {
     /// threads (docs/performance.md).
     const MIN_ROW_BYTES: usize = 16 << 20;
 
-    /// The patterns of `rows`, or `None` where there are too many or the rows are small; with
-    /// `force`, wherever there are fewer than 65,535 (for tests).
-    fn new(n_rows: usize, start: &[u32], partner: &[u32], r2: &[f64], force: bool) -> Option<SlotPatterns> {
+    /// The patterns of the rows `start`, `partner`, `r2` ([`BondRows`]), or `None` where there
+    /// are too many, the rows are small, or a byte offset would not fit an i32; with `force`,
+    /// wherever there are fewer than 65,535 (for tests).
+    fn new(start: &[u32], partner: &[u32], r2: &[f64], force: bool) -> Option<SlotPatterns> {
+        let n_rows = start.len() - 1;
+        // Byte offsets between the positions of the row's atoms (up to 89 million of them).
+        if 4 * n_rows as i64 * POS_STRIDE > i32::MAX as i64 {
+            return None;
+        }
         let slots = start[n_rows] as usize;
         let limit = if force {
             u16::MAX as usize
@@ -584,11 +590,6 @@ impl SlotPatterns {
 
 impl BondRows {
     fn new(n: usize, bonds: &[[u32; 2]], desired: &[f64]) -> BondRows {
-        Self::with_patterns(n, bonds, desired, false)
-    }
-
-    /// [`BondRows::new`], with [`SlotPatterns`] wherever they can be made if `force`.
-    fn with_patterns(n: usize, bonds: &[[u32; 2]], desired: &[f64], force: bool) -> BondRows {
         let n_rows = n.div_ceil(4);
         let mut count = vec![0u32; 4 * n_rows];
         for &[i, k] in bonds {
@@ -631,10 +632,7 @@ impl BondRows {
                 r2[base + 4 * s] = r;
             }
         }
-        // Byte offsets between atoms' positions must fit an i32 (models of up to 89 million atoms).
-        let patterns = (n as i64 * POS_STRIDE <= i32::MAX as i64)
-            .then(|| SlotPatterns::new(n_rows, &start, &partner, &r2, force))
-            .flatten();
+        let patterns = SlotPatterns::new(&start, &partner, &r2, false);
         BondRows {
             start,
             count,

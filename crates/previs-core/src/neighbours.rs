@@ -14,7 +14,7 @@
 
 use rayon::prelude::*;
 
-use crate::cells::{CellGrid, NarrowRun, Run};
+use crate::cells::{CellGrid, Run};
 use crate::forces::{dot, sub, Vec3, CONTACT};
 use crate::model::Model;
 
@@ -183,9 +183,9 @@ impl Neighbours {
         simd: bool,
     ) {
         let rc = self.cutoff();
-        // The AVX-512 scan tests sixteen (or eight) candidates at a time: whole-cutoff cells (9
-        // runs of about 12 candidates in a fluid) beat half cells (25 runs of about 2.5) there,
-        // and lose in the scalar scan (docs/performance.md).
+        // The AVX-512 scan tests sixteen candidates at a time: whole-cutoff cells (9 runs of
+        // about 12 candidates in a fluid) beat half cells (25 runs of about 2.5) there, and lose
+        // in the scalar scan (docs/performance.md).
         let wide = simd && self.wide;
         let reach = if wide { 1 } else { 2 };
         for h in 0..self.grids.len() {
@@ -254,10 +254,11 @@ fn gather_run(out: &mut Vec<u32>, p: Vec3, rc2: f64, run: Run<'_>, keep: impl Fn
     unsafe { out.set_len(len) };
 }
 
-/// [`gather_run`] on a grid's single-precision copies, against their bound `rc2` (as
-/// [`gather_narrow_avx512`], one candidate at a time).
+/// [`gather_run`] on a grid's single-precision copies ([`CellGrid::narrow_items`]), against their
+/// bound `rc2`: every member the double-precision test keeps, and possibly a few just beyond the
+/// cutoff.
 #[inline(always)]
-fn gather_narrow(out: &mut Vec<u32>, q: [f32; 3], rc2: f32, run: NarrowRun<'_>, keep: impl Fn(u32) -> bool) {
+fn gather_narrow(out: &mut Vec<u32>, q: [f32; 3], rc2: f32, run: Run<'_, f32>, keep: impl Fn(u32) -> bool) {
     out.reserve(run.atoms.len());
     let mut len = out.len();
     let dst = out.as_mut_ptr();
@@ -272,64 +273,20 @@ fn gather_narrow(out: &mut Vec<u32>, q: [f32; 3], rc2: f32, run: NarrowRun<'_>, 
     unsafe { out.set_len(len) };
 }
 
-/// [`gather_run`] for every member (no `keep`), eight candidates at a time with AVX-512: the same
-/// products and sums as `dot`, in the same order (no fused multiply-add), so the same members.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,popcnt")]
-unsafe fn gather_run_avx512(out: &mut Vec<u32>, p: Vec3, rc2: f64, run: Run<'_>) {
-    use std::arch::x86_64::*;
-    let Run { atoms, x, y, z } = run;
-    let n = atoms.len();
-    debug_assert!(x.len() == n && y.len() == n && z.len() == n);
-    // Each step stores eight indices, of which the first `count` are kept.
-    out.reserve(n + 8);
-    let mut len = out.len();
-    let dst = out.as_mut_ptr();
-    let (px, py, pz, r2) = (
-        _mm512_set1_pd(p[0]),
-        _mm512_set1_pd(p[1]),
-        _mm512_set1_pd(p[2]),
-        _mm512_set1_pd(rc2),
-    );
-    let mut t = 0;
-    while t < n {
-        let m: __mmask8 = if n - t >= 8 { 0xff } else { (1u8 << (n - t)) - 1 };
-        // SAFETY: masked loads read only lanes `t..n` of the run; the store below writes eight
-        // entries at `len`, within the capacity reserved above (`len` grows by at most `n`).
-        let dx = _mm512_sub_pd(_mm512_maskz_loadu_pd(m, x.as_ptr().add(t)), px);
-        let dy = _mm512_sub_pd(_mm512_maskz_loadu_pd(m, y.as_ptr().add(t)), py);
-        let dz = _mm512_sub_pd(_mm512_maskz_loadu_pd(m, z.as_ptr().add(t)), pz);
-        let s2 = _mm512_add_pd(
-            _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
-            _mm512_mul_pd(dz, dz),
-        );
-        let hit = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(m, s2, r2);
-        let idx = _mm256_maskz_loadu_epi32(m, atoms.as_ptr().add(t) as *const i32);
-        _mm256_storeu_si256(
-            dst.add(len) as *mut __m256i,
-            _mm256_maskz_compress_epi32(hit, idx),
-        );
-        len += hit.count_ones() as usize;
-        t += 8;
-    }
-    // SAFETY: the first `len` entries are initialised (the old ones, and the kept ones above).
-    out.set_len(len);
-}
-
-/// [`gather_run_avx512`] over the runs `items[lo..hi]` of a grid's single-precision copies
-/// ([`CellGrid::narrow_items`]): sixteen candidates at a time, against their bound `rc2` (every
-/// member the double-precision test keeps, and possibly a few just beyond the cutoff).
+/// [`gather_narrow`] for every member (no `keep`) of the runs `items[lo..hi]` of a grid's
+/// single-precision copies, sixteen candidates at a time with AVX-512: the same products and sums
+/// in the same order (no fused multiply-add), so the same members.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,popcnt")]
 unsafe fn gather_narrow_avx512(
     out: &mut Vec<u32>,
     p: [f32; 3],
     rc2: f32,
-    all: NarrowRun<'_>,
+    all: Run<'_, f32>,
     runs: &[(u32, u32)],
 ) {
     use std::arch::x86_64::*;
-    let NarrowRun { atoms, x, y, z } = all;
+    let Run { atoms, x, y, z } = all;
     let n = atoms.len();
     assert!(x.len() == n && y.len() == n && z.len() == n);
     assert!(runs.iter().all(|&(lo, hi)| lo <= hi && hi as usize <= n));
@@ -378,8 +335,8 @@ unsafe fn gather_narrow_avx512(
 
 /// Append the members of `grid` closer than `sqrt(rc2)` to `p` that pass `keep`: from the grid's
 /// single-precision copies where it made them (then also a few just beyond), else from its
-/// positions; with `WIDE` (the CPU has AVX-512) and `ALL` (`keep` passes every member), sixteen
-/// (single) or eight (double precision) candidates at a time.
+/// positions; with `WIDE` (the CPU has AVX-512), `ALL` (`keep` passes every member) and copies,
+/// sixteen candidates at a time.
 #[inline(always)]
 fn gather_near<const WIDE: bool, const ALL: bool>(
     grid: &CellGrid,
@@ -400,27 +357,16 @@ fn gather_near<const WIDE: bool, const ALL: bool>(
                     return;
                 }
                 for &(lo, hi) in &runs[..n] {
-                    let (lo, hi) = (lo as usize, hi as usize);
-                    let run = NarrowRun {
-                        atoms: &all.atoms[lo..hi],
-                        x: &all.x[lo..hi],
-                        y: &all.y[lo..hi],
-                        z: &all.z[lo..hi],
-                    };
+                    let run = all.part(lo as usize, hi as usize);
                     gather_narrow(out, q, q2, run, keep);
                 }
                 return;
             }
+            // Double precision (no copies: not asked for, or a box too long for them), one
+            // candidate at a time.
             let all = grid.items();
             for &(lo, hi) in &runs[..n] {
-                let run = all.part(lo as usize, hi as usize);
-                #[cfg(target_arch = "x86_64")]
-                if WIDE && ALL {
-                    // SAFETY: `WIDE` is only set in builds entered where the CPU has AVX-512.
-                    unsafe { gather_run_avx512(out, p, rc2, run) };
-                    continue;
-                }
-                gather_run(out, p, rc2, run, keep);
+                gather_run(out, p, rc2, all.part(lo as usize, hi as usize), keep);
             }
         }
         None => grid.for_each_run(p, |run| gather_run(out, p, rc2, run, keep)),
@@ -587,7 +533,7 @@ fn fill_block_body<const WIDE: bool>(
     list.partner.extend(std::iter::repeat_n(base as u32, widest));
 }
 
-// The list build in three builds; only the AVX-512 one scans eight candidates at a time (`WIDE`).
+// The list build in three builds; only the AVX-512 one scans sixteen candidates at a time (`WIDE`).
 cpu_builds!(
     fn fill_block(
         m: &Model,

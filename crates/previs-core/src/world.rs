@@ -495,7 +495,7 @@ fn displacements(m: &Model, pos: &[Vec3], from: &[Vec3], pool: Option<&rayon::Th
         let mut out = BlockOut::default();
         for i in c * CHUNK..(c * CHUNK + CHUNK).min(pos.len()) {
             if m.collides[i] {
-                top_two(&mut out, sub(pos[i], from[i]));
+                top_two(&mut out, norm2(sub(pos[i], from[i])));
             }
         }
         out
@@ -512,10 +512,9 @@ fn displacements(m: &Model, pos: &[Vec3], from: &[Vec3], pool: Option<&rayon::Th
     }
 }
 
-/// Add the displacement `d` of an atom to the running top two of `out`.
+/// Add the squared displacement `d2` of an atom to the running top two of `out`.
 #[inline(always)]
-fn top_two(out: &mut BlockOut, d: Vec3) {
-    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+fn top_two(out: &mut BlockOut, d2: f64) {
     // The running top two change rarely: a branch the CPU predicts, not a chain of NaN-aware
     // min/max through every atom. (A NaN is caught by `sound`.)
     if d2 > out.second_disp2 {
@@ -526,6 +525,12 @@ fn top_two(out: &mut BlockOut, d: Vec3) {
             out.second_disp2 = d2;
         }
     }
+}
+
+/// `|d|^2`, in the order every build uses.
+#[inline(always)]
+fn norm2(d: Vec3) -> f64 {
+    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
 }
 
 /// What a block of a round reports: order-independent reductions only.
@@ -844,7 +849,7 @@ fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut BlockOut) -
     let p = [pi[0] + m.tau * v[0], pi[1] + m.tau * v[1], pi[2] + m.tau * v[2]];
     out.bad |= !sound(p, v);
     if m.collides[i] && !inp.disp_from.is_empty() {
-        top_two(out, sub(p, inp.disp_from[i]));
+        top_two(out, norm2(sub(p, inp.disp_from[i])));
     }
     (p, v)
 }
@@ -1301,13 +1306,8 @@ unsafe fn row_integrate(
             let mut d = [0.0f64; 4];
             _mm256_storeu_pd(d.as_mut_ptr(), d2);
             for (l, &d2) in d.iter().enumerate() {
-                if m.collides[i + l] && d2 > out.second_disp2 {
-                    if d2 > out.max_disp2 {
-                        out.second_disp2 = out.max_disp2;
-                        out.max_disp2 = d2;
-                    } else {
-                        out.second_disp2 = d2;
-                    }
+                if m.collides[i + l] {
+                    top_two(out, d2);
                 }
             }
         }
