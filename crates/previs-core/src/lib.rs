@@ -10,15 +10,22 @@
 #![allow(clippy::needless_range_loop)]
 
 /// `fn $name(simd, wide, args..) -> $ret`: `$body::<K>(args..)` compiled three times and picked at
-/// run time, portable, for AVX2 (`simd`), or for AVX2 with AVX-512 F/VL and POPCNT (`simd` and
-/// `wide`), with the body's const parameter `K` given for each build. The flags are only ever set
-/// where the CPU has those instruction sets (`World::set_simd`, `set_wide`). No build uses fused
+/// run time, portable, for AVX2 (`simd`), or for AVX2 with AVX-512 F/VL, POPCNT and BMI2 (`simd`
+/// and `wide`), with the body's const parameter `K` given for each build (or its const
+/// parameters, as `body::<[K1, K2], [..], [..]>`). The flags are only ever set where the CPU has
+/// those instruction sets (`World::set_simd`, `set_wide`). No build uses fused
 /// multiply-adds, so all three give the same bits. The bodies are `#[inline(always)]` generic
 /// functions, so each build compiles them, and the intrinsics they inline, for its own set.
 macro_rules! cpu_builds {
     (
         fn $name:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty =
             $body:ident::<$portable:literal, $avx2:literal, $avx512:literal>
+    ) => {
+        cpu_builds!(fn $name($($arg: $ty),*) -> $ret = $body::<[$portable], [$avx2], [$avx512]>);
+    };
+    (
+        fn $name:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty =
+            $body:ident::<[$($portable:literal),+], [$($avx2:literal),+], [$($avx512:literal),+]>
     ) => {
         #[allow(clippy::too_many_arguments)]
         fn $name(simd: bool, wide: bool, $($arg: $ty),*) -> $ret {
@@ -27,21 +34,21 @@ macro_rules! cpu_builds {
                 #[target_feature(enable = "avx2")]
                 #[allow(clippy::too_many_arguments)]
                 unsafe fn avx2($($arg: $ty),*) -> $ret {
-                    $body::<$avx2>($($arg),*)
+                    $body::<$($avx2),+>($($arg),*)
                 }
-                #[target_feature(enable = "avx2,avx512f,avx512vl,popcnt")]
+                #[target_feature(enable = "avx2,avx512f,avx512vl,popcnt,bmi2")]
                 #[allow(clippy::too_many_arguments)]
                 unsafe fn avx512($($arg: $ty),*) -> $ret {
-                    $body::<$avx512>($($arg),*)
+                    $body::<$($avx512),+>($($arg),*)
                 }
                 if simd {
                     // SAFETY: `simd` is only set where the CPU has AVX2, `wide` only where it also
-                    // has AVX-512 F and VL and POPCNT.
+                    // has AVX-512 F and VL, POPCNT and BMI2.
                     return unsafe { if wide { avx512($($arg),*) } else { avx2($($arg),*) } };
                 }
             }
             let _ = (simd, wide);
-            $body::<$portable>($($arg),*)
+            $body::<$($portable),+>($($arg),*)
         }
     };
 }

@@ -273,45 +273,47 @@ fn gather_narrow(out: &mut Vec<u32>, q: [f32; 3], rc2: f32, run: Run<'_, f32>, k
     unsafe { out.set_len(len) };
 }
 
-/// [`gather_narrow`] for every member (no `keep`) of the runs `items[lo..hi]` of a grid's
-/// single-precision copies, sixteen candidates at a time with AVX-512: the same products and sums
-/// in the same order (no fused multiply-add), so the same members.
+/// [`gather_narrow`] for every member but `own` (no `keep`) of the runs `items[lo..hi]` of a
+/// grid's single-precision copies, sixteen candidates at a time with AVX-512: the same products
+/// and sums in the same order (no fused multiply-add), so the same members.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,popcnt")]
+#[target_feature(enable = "avx512f,avx512vl,popcnt,bmi2")]
 unsafe fn gather_narrow_avx512(
     out: &mut Vec<u32>,
     p: [f32; 3],
     rc2: f32,
     all: Run<'_, f32>,
     runs: &[(u32, u32)],
+    own: u32,
 ) {
     use std::arch::x86_64::*;
     let Run { atoms, x, y, z } = all;
     let n = atoms.len();
     assert!(x.len() == n && y.len() == n && z.len() == n);
-    assert!(runs.iter().all(|&(lo, hi)| lo <= hi && hi as usize <= n));
-    // Each step stores sixteen indices, of which the first `count` are kept.
-    let total: usize = runs.iter().map(|&(lo, hi)| (hi - lo) as usize).sum();
-    out.reserve(total + 16);
     let mut len = out.len();
-    let dst = out.as_mut_ptr();
+    let mut dst = out.as_mut_ptr();
     let (px, py, pz, r2) = (
         _mm512_set1_ps(p[0]),
         _mm512_set1_ps(p[1]),
         _mm512_set1_ps(p[2]),
         _mm512_set1_ps(rc2),
     );
+    let me = _mm512_set1_epi32(own as i32);
     for &(lo, hi) in runs {
         let (mut t, hi) = (lo as usize, hi as usize);
+        assert!(hi <= n);
+        // Each step stores sixteen indices, of which the first `count` are kept.
+        if out.capacity() - len < hi.saturating_sub(t) + 16 {
+            out.set_len(len);
+            out.reserve(hi - t + 16);
+            dst = out.as_mut_ptr();
+        }
         while t < hi {
-            let m: __mmask16 = if hi - t >= 16 {
-                0xffff
-            } else {
-                (1u16 << (hi - t)) - 1
-            };
+            // The lanes `t..hi` (all sixteen from 16 on).
+            let m = _bzhi_u32(0xffff, (hi - t) as u32) as __mmask16;
             // SAFETY: masked loads read only lanes `t..hi` of the members (asserted in bounds);
             // the store writes sixteen entries at `len`, within the capacity reserved above
-            // (`len` grows by at most the runs' total).
+            // for this run (`len` grows by at most its length).
             let dx = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, x.as_ptr().add(t)), px);
             let dy = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, y.as_ptr().add(t)), py);
             let dz = _mm512_sub_ps(_mm512_maskz_loadu_ps(m, z.as_ptr().add(t)), pz);
@@ -319,8 +321,9 @@ unsafe fn gather_narrow_avx512(
                 _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
                 _mm512_mul_ps(dz, dz),
             );
-            let hit = _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(m, s2, r2);
             let idx = _mm512_maskz_loadu_epi32(m, atoms.as_ptr().add(t) as *const i32);
+            let hit =
+                _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_mask_cmpneq_epu32_mask(m, idx, me), s2, r2);
             _mm512_storeu_si512(
                 dst.add(len) as *mut __m512i,
                 _mm512_maskz_compress_epi32(hit, idx),
@@ -333,10 +336,10 @@ unsafe fn gather_narrow_avx512(
     out.set_len(len);
 }
 
-/// Append the members of `grid` closer than `sqrt(rc2)` to `p` that pass `keep`: from the grid's
-/// single-precision copies where it made them (then also a few just beyond), else from its
-/// positions; with `WIDE` (the CPU has AVX-512), `ALL` (`keep` passes every member) and copies,
-/// sixteen candidates at a time.
+/// Append the members of `grid` but `own` closer than `sqrt(rc2)` to `p` that pass `keep`: from
+/// the grid's single-precision copies where it made them (then also a few just beyond), else from
+/// its positions; with `WIDE` (the CPU has AVX-512), `ALL` (`keep` passes every member) and
+/// copies, sixteen candidates at a time.
 #[inline(always)]
 fn gather_near<const WIDE: bool, const ALL: bool>(
     grid: &CellGrid,
@@ -344,8 +347,10 @@ fn gather_near<const WIDE: bool, const ALL: bool>(
     rc2: f64,
     runs: &mut [(u32, u32); 25],
     out: &mut Vec<u32>,
+    own: u32,
     keep: impl Fn(u32) -> bool + Copy,
 ) {
+    let keep = move |k: u32| k != own && keep(k);
     match grid.dense_runs(p, runs) {
         Some(n) => {
             if let Some(all) = grid.narrow_items() {
@@ -353,7 +358,7 @@ fn gather_near<const WIDE: bool, const ALL: bool>(
                 #[cfg(target_arch = "x86_64")]
                 if WIDE && ALL {
                     // SAFETY: `WIDE` is only set in builds entered where the CPU has AVX-512.
-                    unsafe { gather_narrow_avx512(out, q, q2, all, &runs[..n]) };
+                    unsafe { gather_narrow_avx512(out, q, q2, all, &runs[..n], own) };
                     return;
                 }
                 for &(lo, hi) in &runs[..n] {
@@ -495,23 +500,15 @@ fn fill_block_body<const WIDE: bool>(
                 if grid.out_of_reach(p, rc) {
                     continue;
                 }
-                let at_start = list.partner.len();
+                // `i` itself (in its own component's grid, at distance 0) is left out.
+                let own = if h == gi { i as u32 } else { u32::MAX };
                 if h == gi && m.self_gap[gi] > 1 {
                     // Within a component with a gap rule above 1, the rule decides.
-                    let keep = |k: u32| k as usize != i && m.may_collide(i, k as usize);
-                    gather_near::<WIDE, false>(grid, p, rc2, &mut runs, &mut list.partner, keep);
+                    let keep = |k: u32| m.may_collide(i, k as usize);
+                    gather_near::<WIDE, false>(grid, p, rc2, &mut runs, &mut list.partner, own, keep);
                 } else {
-                    // Every member may collide with `i`; `i` itself (in its own component's grid,
-                    // at distance 0) is taken out afterwards rather than tested per candidate.
-                    gather_near::<WIDE, true>(grid, p, rc2, &mut runs, &mut list.partner, |_| true);
-                    if h == gi {
-                        let got = &mut list.partner[at_start..];
-                        if let Some(t) = got.iter().position(|&k| k as usize == i) {
-                            let last = got.len() - 1;
-                            got.swap(t, last);
-                            list.partner.pop();
-                        }
-                    }
+                    // Every other member may collide with `i`.
+                    gather_near::<WIDE, true>(grid, p, rc2, &mut runs, &mut list.partner, own, |_| true);
                 }
             }
             let got = &mut list.partner[from..];
@@ -546,13 +543,14 @@ cpu_builds!(
     ) -> () = fill_block_body::<false, false, true>
 );
 
-/// Does the CPU have what the wide list build is compiled for (AVX-512 F and VL, POPCNT)?
+/// Does the CPU have what the wide list build is compiled for (AVX-512 F and VL, POPCNT, BMI2)?
 pub(crate) fn wide_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::is_x86_feature_detected!("avx512f")
             && std::is_x86_feature_detected!("avx512vl")
             && std::is_x86_feature_detected!("popcnt")
+            && std::is_x86_feature_detected!("bmi2")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {

@@ -896,7 +896,12 @@ fn atom_step<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, o: usize, out: &mut 
 /// lane ([`row_step_avx2`]), where a whole row of four is to be computed and none of it is held;
 /// every other atom goes alone.
 #[inline(always)]
-fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut {
+fn block_body<const SIMD: bool, const WIDE: bool>(
+    inp: &RoundIn<'_>,
+    c: usize,
+    pn: &mut [Vec3],
+    vn: &mut [Vec3],
+) -> BlockOut {
     let mut out = BlockOut::default();
     let mut whole = [(0, 0)];
     for &(lo, hi) in runs_of(inp, c, pn.len(), &mut whole) {
@@ -907,7 +912,7 @@ fn block_body<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn
             if SIMD && whole_row(inp.m, o, hi, c * CHUNK + o) {
                 // SAFETY: `SIMD` is only instantiated in the AVX2 and AVX-512 builds
                 // (`cpu_builds!`); atoms `o .. o + 4` are in this block (`o + 4 <= hi`).
-                unsafe { row_step_avx2(inp, c, o, &mut pn[o..o + 4], &mut vn[o..o + 4], &mut out) };
+                unsafe { row_step_avx2::<WIDE>(inp, c, o, &mut pn[o..o + 4], &mut vn[o..o + 4], &mut out) };
                 o += 4;
                 continue;
             }
@@ -1049,7 +1054,7 @@ unsafe fn below(
 /// (`fused_block`), whose instruction sets its intrinsics then use.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn row_step_avx2(
+unsafe fn row_step_avx2<const WIDE: bool>(
     inp: &RoundIn<'_>,
     c: usize,
     o: usize,
@@ -1060,7 +1065,7 @@ unsafe fn row_step_avx2(
     let i = c * CHUNK + o;
     let (at, vel) = (axes(&inp.pos[i..i + 4]), axes(&inp.vel[i..i + 4]));
     let j = row_impulse(inp, i, at, vel);
-    let (j, _) = row_collisions::<false>(inp, c, o, at, j);
+    let (j, _) = row_collisions::<false, WIDE>(inp, c, o, at, j);
     row_integrate(inp, i, at, vel, j, pn, vn, out);
 }
 
@@ -1183,7 +1188,7 @@ unsafe fn row_impulse(inp: &RoundIn<'_>, i: usize, at: Axes, vel: Axes) -> Axes 
 /// many listed pairs were in contact.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn row_collisions<const COUNT: bool>(
+unsafe fn row_collisions<const COUNT: bool, const WIDE: bool>(
     inp: &RoundIn<'_>,
     c: usize,
     o: usize,
@@ -1227,12 +1232,22 @@ unsafe fn row_collisions<const COUNT: bool>(
                 _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
                 _mm256_mul_pd(dz, dz),
             );
-            let live = _mm256_castsi256_pd(_mm256_cmpgt_epi64(lens_v, _mm256_set1_epi64x(t as i64)));
-            let touch = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(s2, four), live);
-            if COUNT {
-                touching += _mm256_movemask_pd(touch).count_ones() as u64;
-            }
-            let f = _mm256_and_pd(_mm256_sub_pd(one, _mm256_div_pd(four, s2)), touch);
+            let f = if WIDE {
+                // The same lanes in AVX-512 mask registers: `f` is `+0` outside them.
+                let live = _mm256_cmpgt_epi64_mask(lens_v, _mm256_set1_epi64x(t as i64));
+                let touch = _mm256_mask_cmp_pd_mask::<_CMP_LT_OQ>(live, s2, four);
+                if COUNT {
+                    touching += touch.count_ones() as u64;
+                }
+                _mm256_maskz_sub_pd(touch, one, _mm256_div_pd(four, s2))
+            } else {
+                let live = _mm256_castsi256_pd(_mm256_cmpgt_epi64(lens_v, _mm256_set1_epi64x(t as i64)));
+                let touch = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(s2, four), live);
+                if COUNT {
+                    touching += _mm256_movemask_pd(touch).count_ones() as u64;
+                }
+                _mm256_and_pd(_mm256_sub_pd(one, _mm256_div_pd(four, s2)), touch)
+            };
             sx = _mm256_add_pd(sx, _mm256_mul_pd(f, dx));
             sy = _mm256_add_pd(sy, _mm256_mul_pd(f, dy));
             sz = _mm256_add_pd(sz, _mm256_mul_pd(f, dz));
@@ -1321,7 +1336,7 @@ unsafe fn row_integrate(
 // temporaries need no spills (7-16% on bond-heavy rounds, measured).
 cpu_builds!(
     fn fused_block(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut =
-        block_body::<false, true, true>
+        block_body::<[false, false], [true, false], [true, true]>
 );
 
 /// Are atoms `i .. i + 4` a row the SIMD builds take four at a time: inside `0..len` of the block
@@ -1366,7 +1381,11 @@ fn bonds_pass<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]) ->
 
 /// The second pass: `jb` plus the collision sums, counting the listed pairs and those in contact.
 #[inline(always)]
-fn collisions_pass<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]) -> BlockOut {
+fn collisions_pass<const SIMD: bool, const WIDE: bool>(
+    inp: &RoundIn<'_>,
+    c: usize,
+    jb: &mut [Vec3],
+) -> BlockOut {
     let m = inp.m;
     let mut out = BlockOut::default();
     let mut o = 0;
@@ -1377,7 +1396,7 @@ fn collisions_pass<const SIMD: bool>(inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3
             // SAFETY: as in `block_body`.
             unsafe {
                 let at = axes(&inp.pos[i..i + 4]);
-                let ([x, y, z], touching) = row_collisions::<true>(inp, c, o, at, axes(&jb[o..o + 4]));
+                let ([x, y, z], touching) = row_collisions::<true, WIDE>(inp, c, o, at, axes(&jb[o..o + 4]));
                 store_rows(&mut jb[o..o + 4], x, y, z);
                 out.contact_terms += touching;
             }
@@ -1444,7 +1463,7 @@ cpu_builds!(
 );
 cpu_builds!(
     fn collisions_pass_in(inp: &RoundIn<'_>, c: usize, jb: &mut [Vec3]) -> BlockOut =
-        collisions_pass::<false, true, true>
+        collisions_pass::<[false, false], [true, false], [true, true]>
 );
 cpu_builds!(
     fn integration_pass_in(
