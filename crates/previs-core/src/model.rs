@@ -69,6 +69,18 @@ pub struct Model {
     /// skip reading them)?
     pub(crate) any_damping: bool,
     pub(crate) any_gravity: bool,
+    /// The damping and the gravity of every atom that is not held, where they all have the same
+    /// (bit for bit): a row of four free atoms then needs no read of them.
+    pub(crate) free_damping: Option<f64>,
+    pub(crate) free_gravity: Option<Vec3>,
+}
+
+/// The value `v(i)` of every atom `i` that is not held, if they all have the same bits (`None` if
+/// they differ or every atom is held).
+fn common_to_free<T: Copy>(held: &[bool], v: impl Fn(usize) -> T, bits: impl Fn(T) -> [u64; 3]) -> Option<T> {
+    let mut free = (0..held.len()).filter(|&i| !held[i]);
+    let first = v(free.next()?);
+    free.all(|i| bits(v(i)) == bits(first)).then_some(first)
 }
 
 fn check_len(what: &'static str, got: usize, expected: usize) -> Result<(), ModelError> {
@@ -215,6 +227,8 @@ impl Model {
             collides,
             any_damping: damping.iter().any(|&d| d != 0.0),
             any_gravity: gravity.iter().flatten().any(|g| g.to_bits() != 0),
+            free_damping: common_to_free(&held, |i| damping[i], |d| [d.to_bits(), 0, 0]),
+            free_gravity: common_to_free(&held, |i| gravity[i], |g| g.map(f64::to_bits)),
             damping,
             gravity,
             held,
@@ -658,6 +672,26 @@ impl BondRows {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn free_atoms_share_damping_and_gravity_only_bit_for_bit() {
+        let spec = |damping: Vec<f64>, gravity: Vec<Vec3>| ModelSpec {
+            positions: vec![[0.0; 3], [3.0, 0.0, 0.0], [6.0, 0.0, 0.0]],
+            tau: 0.1,
+            damping,
+            gravity,
+            held: vec![false, true, false],
+            ..Default::default()
+        };
+        let g = [0.0, 0.0, -0.01];
+        // The held atom's values do not count.
+        let m = Model::new(&spec(vec![0.1, 0.5, 0.1], vec![g, [1.0; 3], g])).unwrap();
+        assert_eq!((m.free_damping, m.free_gravity), (Some(0.1), Some(g)));
+        let m = Model::new(&spec(vec![0.1, 0.1, 0.2], vec![g, g, [0.0, -0.0, -0.01]])).unwrap();
+        assert_eq!((m.free_damping, m.free_gravity), (None, None));
+        let m = Model::new(&spec(vec![], vec![])).unwrap();
+        assert_eq!((m.free_damping, m.free_gravity), (Some(0.0), Some([0.0; 3])));
+    }
 
     /// A `n^3` lattice of spacing 1, every pair closer than 1.8 bonded (faces and diagonals).
     fn lattice(n: usize) -> Model {

@@ -1157,10 +1157,12 @@ unsafe fn row_impulse(inp: &RoundIn<'_>, i: usize, at: Axes, vel: Axes) -> Axes 
 
     // The impulse without partners, as `base_impulse`.
     let [vx, vy, vz] = vel;
-    let (mut jx, mut jy, mut jz) = if m.any_gravity {
-        by_axis(&m.gravity[i..i + 4])
-    } else {
-        (zero, zero, zero)
+    // A row of four has no held atom: where every free atom has the same gravity and damping,
+    // the row takes them from the model, not from its arrays (the same values).
+    let (mut jx, mut jy, mut jz) = match (m.any_gravity, m.free_gravity) {
+        (false, _) => (zero, zero, zero),
+        (true, Some(g)) => (_mm256_set1_pd(g[0]), _mm256_set1_pd(g[1]), _mm256_set1_pd(g[2])),
+        (true, None) => by_axis(&m.gravity[i..i + 4]),
     };
     if let Some(e) = inp.extra {
         let (ex, ey, ez) = by_axis(&e[i..i + 4]);
@@ -1169,7 +1171,10 @@ unsafe fn row_impulse(inp: &RoundIn<'_>, i: usize, at: Axes, vel: Axes) -> Axes 
         jz = _mm256_add_pd(jz, ez);
     }
     if m.any_damping {
-        let damp = _mm256_loadu_pd(m.damping[i..i + 4].as_ptr());
+        let damp = match m.free_damping {
+            Some(d) => _mm256_set1_pd(d),
+            None => _mm256_loadu_pd(m.damping[i..i + 4].as_ptr()),
+        };
         let on = _mm256_cmp_pd::<_CMP_NEQ_UQ>(damp, zero);
         jx = _mm256_blendv_pd(jx, _mm256_sub_pd(jx, _mm256_mul_pd(damp, vx)), on);
         jy = _mm256_blendv_pd(jy, _mm256_sub_pd(jy, _mm256_mul_pd(damp, vy)), on);
