@@ -61,24 +61,18 @@ impl<'a, T> Run<'a, T> {
 /// One chunk of the members' positions by axis and their atoms, zipped.
 type AxisChunks<'a, T> = (((&'a mut [T], &'a mut [T]), &'a mut [T]), &'a [u32]);
 
-/// Fill `xs`, `ys`, `zs` (resized to `items`) with `f` of the position of each of `items`, on
-/// `pool` if given, in chunks of `chunk`.
+/// Fill `xs`, `ys`, `zs` (resized to `items`) chunk by chunk with `fill` (of the positions of the
+/// chunk's `items`), on `pool` if given, in chunks of `chunk`.
 fn fill_by_axis<T: Copy + Default + Send>(
     (xs, ys, zs): (&mut Vec<T>, &mut Vec<T>, &mut Vec<T>),
     items: &[u32],
-    pos: &[Vec3],
     pool: Option<(&rayon::ThreadPool, usize)>,
-    f: impl Fn(Vec3) -> [T; 3] + Sync,
+    fill: impl Fn(AxisChunks<'_, T>) + Sync + Send,
 ) {
     let m = items.len();
     xs.resize(m, T::default());
     ys.resize(m, T::default());
     zs.resize(m, T::default());
-    let fill = |(((xs, ys), zs), its): AxisChunks<'_, T>| {
-        for t in 0..its.len() {
-            [xs[t], ys[t], zs[t]] = f(pos[its[t] as usize]);
-        }
-    };
     match pool {
         None => fill((((&mut xs[..], &mut ys[..]), &mut zs[..]), items)),
         Some((pl, chunk)) => pl.install(|| {
@@ -88,6 +82,144 @@ fn fill_by_axis<T: Copy + Default + Send>(
                 .zip(items.par_chunks(chunk))
                 .for_each(fill)
         }),
+    }
+}
+
+/// The filler of [`fill_by_axis`] that stores `f` of each item's position, one at a time.
+fn each_item<'p, T>(
+    pos: &'p [Vec3],
+    f: impl Fn(Vec3) -> [T; 3] + Sync + Send + 'p,
+) -> impl Fn(AxisChunks<'_, T>) + Sync + Send + 'p {
+    move |(((xs, ys), zs), its)| {
+        for t in 0..its.len() {
+            [xs[t], ys[t], zs[t]] = f(pos[its[t] as usize]);
+        }
+    }
+}
+
+/// The grid's passes over its members eight at a time with AVX-512 F/VL, gathering their
+/// positions: the bounding box, the dense cells and the single-precision copies, each the same
+/// as its scalar pass gives. Callers check [`usable`] first.
+#[cfg(target_arch = "x86_64")]
+mod gathers {
+    use std::arch::x86_64::*;
+
+    use crate::forces::Vec3;
+
+    /// Can the passes run on `pos` here: the CPU has the instruction sets, and every coordinate's
+    /// offset fits a 32-bit gather index.
+    pub(super) fn usable(pos: &[Vec3]) -> bool {
+        crate::neighbours::wide_available() && pos.len() <= (i32::MAX / 3) as usize
+    }
+
+    /// The offsets `3 i` of the x coordinates of atoms `ms[t..t + 8]`, which must be rows of
+    /// `pos` (`n` of them): checked here, so that the gathers read only `pos`.
+    #[inline(always)]
+    unsafe fn offsets(ms: &[u32], t: usize, n: usize) -> __m256i {
+        let i = _mm256_loadu_si256(ms[t..t + 8].as_ptr() as *const __m256i);
+        assert!(
+            _mm256_cmpge_epu32_mask(i, _mm256_set1_epi32(n as i32)) == 0,
+            "member out of range"
+        );
+        _mm256_add_epi32(i, _mm256_add_epi32(i, i))
+    }
+
+    /// Axis `a` of the eight positions at `off`.
+    #[inline(always)]
+    unsafe fn axis(pos: &[Vec3], off: __m256i, a: usize) -> __m512d {
+        _mm512_i32gather_pd::<8>(off, (pos.as_ptr() as *const f64).add(a))
+    }
+
+    /// The bounding box of the positions of `ms`, which must not be empty (min and max are exact,
+    /// so any order gives the scalar pass's box).
+    #[target_feature(enable = "avx2,avx512f,avx512vl")]
+    pub(super) unsafe fn bbox(pos: &[Vec3], ms: &[u32]) -> (Vec3, Vec3) {
+        let mut lo = [_mm512_set1_pd(f64::INFINITY); 3];
+        let mut hi = [_mm512_set1_pd(f64::NEG_INFINITY); 3];
+        let whole = ms.len() / 8 * 8;
+        for t in (0..whole).step_by(8) {
+            let off = offsets(ms, t, pos.len());
+            for a in 0..3 {
+                let v = axis(pos, off, a);
+                lo[a] = _mm512_min_pd(lo[a], v);
+                hi[a] = _mm512_max_pd(hi[a], v);
+            }
+        }
+        let mut l = lo.map(|v| _mm512_reduce_min_pd(v));
+        let mut h = hi.map(|v| _mm512_reduce_max_pd(v));
+        for &i in &ms[whole..] {
+            let p = pos[i as usize];
+            for a in 0..3 {
+                l[a] = l[a].min(p[a]);
+                h[a] = h[a].max(p[a]);
+            }
+        }
+        (l, h)
+    }
+
+    /// The dense cell numbers of the members `ms` into `keys`, as [`super::CellGrid::member_cell`]
+    /// and the numbering `(z ny + y) nx + x` give them: `min(trunc(u), d - 1) = trunc(min(u,
+    /// d - 1))` for the cell coordinate `u >= 0`, and the numbers fit 32 bits.
+    #[target_feature(enable = "avx2,avx512f,avx512vl")]
+    pub(super) unsafe fn dense_keys(
+        keys: &mut [u32],
+        ms: &[u32],
+        pos: &[Vec3],
+        lo: Vec3,
+        inv: f64,
+        dims: [i64; 3],
+    ) {
+        assert_eq!(keys.len(), ms.len());
+        let inv_v = _mm512_set1_pd(inv);
+        let lo_v = lo.map(|x| _mm512_set1_pd(x));
+        let top = dims.map(|d| _mm512_set1_pd((d - 1) as f64));
+        let (nx, ny) = (
+            _mm256_set1_epi32(dims[0] as i32),
+            _mm256_set1_epi32(dims[1] as i32),
+        );
+        let whole = ms.len() / 8 * 8;
+        for t in (0..whole).step_by(8) {
+            let off = offsets(ms, t, pos.len());
+            let c = [0, 1, 2].map(|a| {
+                let u = _mm512_mul_pd(_mm512_sub_pd(axis(pos, off, a), lo_v[a]), inv_v);
+                _mm512_cvttpd_epu32(_mm512_min_pd(u, top[a]))
+            });
+            let k = _mm256_add_epi32(
+                _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(c[2], ny), c[1]), nx),
+                c[0],
+            );
+            _mm256_storeu_si256(keys[t..t + 8].as_mut_ptr() as *mut __m256i, k);
+        }
+        for t in whole..ms.len() {
+            let p = pos[ms[t] as usize];
+            let c = [0, 1, 2].map(|a| (((p[a] - lo[a]) * inv) as i64).min(dims[a] - 1));
+            keys[t] = ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as u32;
+        }
+    }
+
+    /// The filler of [`super::fill_by_axis`] for the single-precision copies: `fl32(p - lo)` by
+    /// axis (rounded to nearest, as `as f32`).
+    #[target_feature(enable = "avx2,avx512f,avx512vl")]
+    pub(super) unsafe fn narrow_copies(
+        (((xs, ys), zs), its): super::AxisChunks<'_, f32>,
+        pos: &[Vec3],
+        lo: Vec3,
+    ) {
+        let n = its.len();
+        assert!(xs.len() == n && ys.len() == n && zs.len() == n);
+        let lo_v = lo.map(|x| _mm512_set1_pd(x));
+        let whole = n / 8 * 8;
+        for t in (0..whole).step_by(8) {
+            let off = offsets(its, t, pos.len());
+            for (a, out) in [&mut *xs, &mut *ys, &mut *zs].into_iter().enumerate() {
+                let f = _mm512_cvtpd_ps(_mm512_sub_pd(axis(pos, off, a), lo_v[a]));
+                _mm256_storeu_ps(out[t..t + 8].as_mut_ptr(), f);
+            }
+        }
+        for t in whole..n {
+            let p = pos[its[t] as usize];
+            [xs[t], ys[t], zs[t]] = [0, 1, 2].map(|a| (p[a] - lo[a]) as f32);
+        }
     }
 }
 
@@ -155,7 +287,8 @@ impl CellGrid {
     /// [`CellGrid::build`] with dense cells of at least `cell / reach` (`reach` 1 or 2), the
     /// passes over the members that need no order (bounding box, cells, positions) on `pool` if
     /// given. The grid is the same either way. With `narrow`, a dense grid whose box is small
-    /// enough also keeps single-precision copies of the positions ([`CellGrid::narrow_items`]).
+    /// enough also keeps single-precision copies of the positions ([`CellGrid::narrow_items`]),
+    /// and where the CPU has AVX-512 the passes gather eight members at a time (the same grid).
     pub fn build_with(
         &mut self,
         pos: &[Vec3],
@@ -182,9 +315,19 @@ impl CellGrid {
             self.layout = Layout::Empty;
             return;
         }
+        // The AVX-512 passes, where the caller asks for copies (its scan is the AVX-512 one).
+        #[cfg(target_arch = "x86_64")]
+        let gather = narrow && gathers::usable(pos);
+        #[cfg(not(target_arch = "x86_64"))]
+        let gather = false;
         // Positions are finite (the world checks every round), so a plain comparison serves for
         // min and max; two boxes side by side halve the dependency chains through them.
         let bbox = |ms: &[u32]| {
+            #[cfg(target_arch = "x86_64")]
+            if gather {
+                // SAFETY: `usable` checked the CPU; chunks are never empty.
+                return unsafe { gathers::bbox(pos, ms) };
+            }
             let mut lo = [[f64::INFINITY; 3]; 2];
             let mut hi = [[f64::NEG_INFINITY; 3]; 2];
             for two in ms.chunks(2) {
@@ -250,6 +393,12 @@ impl CellGrid {
         {
             let this = &*self;
             let keys = |(ks, ms): (&mut [u32], &[u32])| {
+                #[cfg(target_arch = "x86_64")]
+                if dense && gather {
+                    // SAFETY: `usable` checked the CPU.
+                    unsafe { gathers::dense_keys(ks, ms, pos, this.lo, this.inv, this.dims) };
+                    return;
+                }
                 for (k, &i) in ks.iter_mut().zip(ms) {
                     let p = pos[i as usize];
                     *k = if dense {
@@ -293,10 +442,10 @@ impl CellGrid {
         let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
         let pool = pool.map(|p| (p, PAR_MIN));
         if narrow && dense && extent <= NARROW_MAX_CUTOFFS * cell {
-            self.fill_narrow(pos, cell, extent, pool);
+            self.fill_narrow(pos, cell, extent, gather, pool);
         } else {
             let axes = (&mut self.item_x, &mut self.item_y, &mut self.item_z);
-            fill_by_axis(axes, &self.items, pos, pool, |p| p);
+            fill_by_axis(axes, &self.items, pool, each_item(pos, |p| p));
         }
         if self.layout == Layout::Hashed {
             for t in 0..m {
@@ -321,12 +470,19 @@ impl CellGrid {
         pos: &[Vec3],
         cell: f64,
         extent: f64,
+        gather: bool,
         pool: Option<(&rayon::ThreadPool, usize)>,
     ) {
         let lo = self.lo;
         let axes = (&mut self.item_xf, &mut self.item_yf, &mut self.item_zf);
-        fill_by_axis(axes, &self.items, pos, pool, |p| {
-            [0, 1, 2].map(|a| (p[a] - lo[a]) as f32)
+        let each = each_item(pos, |p| [0, 1, 2].map(|a| (p[a] - lo[a]) as f32));
+        fill_by_axis(axes, &self.items, pool, |chunk: AxisChunks<'_, f32>| {
+            #[cfg(target_arch = "x86_64")]
+            if gather {
+                // SAFETY: `usable` checked the CPU.
+                return unsafe { gathers::narrow_copies(chunk, pos, lo) };
+            }
+            each(chunk)
         });
         let margin = 8.0 * (extent + cell + 1.0) * f64::from(f32::EPSILON) / 2.0;
         let bound = (cell + margin).powi(2) * (1.0 + 2f64.powi(-20));
@@ -587,6 +743,30 @@ mod tests {
                     }
                     _ => panic!("one build made single-precision copies, the other not"),
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn the_gathering_passes_give_the_scalar_passes_grid() {
+        // A member count that is not a multiple of eight, gaps in the members, the top face.
+        let mut pos = scatter(40_003, 5, 90.0);
+        pos.push([90.0, 90.0, 90.0]);
+        let members: Vec<u32> = (0..pos.len() as u32).filter(|i| i % 7 != 3).collect();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        for pl in [None, Some(&pool)] {
+            // Without copies the passes are the scalar ones; with them, the AVX-512 ones where
+            // the CPU has it.
+            let (mut a, mut b) = (CellGrid::default(), CellGrid::default());
+            a.build_with(&pos, &members, 3.0, 1, false, pl);
+            b.build_with(&pos, &members, 3.0, 1, true, pl);
+            assert!(a.is_dense() && b.narrow_items().is_some());
+            assert_eq!((a.lo, a.hi, a.dims, &a.start), (b.lo, b.hi, b.dims, &b.start));
+            let (ra, rb) = (a.items(), b.narrow_items().unwrap());
+            assert_eq!(ra.atoms, rb.atoms);
+            for t in 0..ra.atoms.len() {
+                let want = [0, 1, 2].map(|k| ([ra.x[t], ra.y[t], ra.z[t]][k] - a.lo[k]) as f32);
+                assert_eq!([rb.x[t], rb.y[t], rb.z[t]], want, "member {t}");
             }
         }
     }
