@@ -99,7 +99,8 @@ fn each_item<'p, T>(
 
 /// The grid's passes over its members eight at a time with AVX-512 F/VL, gathering their
 /// positions: the bounding box, the dense cells and the single-precision copies, each the same
-/// as its scalar pass gives. Callers check [`usable`] first.
+/// as its scalar pass gives. Each takes the whole groups of eight and returns how many members
+/// it took; the scalar pass does the rest. Callers check [`usable`] first.
 #[cfg(target_arch = "x86_64")]
 mod gathers {
     use std::arch::x86_64::*;
@@ -130,10 +131,10 @@ mod gathers {
         _mm512_i32gather_pd::<8>(off, (pos.as_ptr() as *const f64).add(a))
     }
 
-    /// The bounding box of the positions of `ms`, which must not be empty (min and max are exact,
-    /// so any order gives the scalar pass's box).
+    /// The bounding box of the positions of `ms[..done]`, and `done` (min and max are exact, so
+    /// any order gives the scalar pass's box).
     #[target_feature(enable = "avx2,avx512f,avx512vl")]
-    pub(super) unsafe fn bbox(pos: &[Vec3], ms: &[u32]) -> (Vec3, Vec3) {
+    pub(super) unsafe fn bbox(pos: &[Vec3], ms: &[u32]) -> (usize, (Vec3, Vec3)) {
         let mut lo = [_mm512_set1_pd(f64::INFINITY); 3];
         let mut hi = [_mm512_set1_pd(f64::NEG_INFINITY); 3];
         let whole = ms.len() / 8 * 8;
@@ -145,21 +146,19 @@ mod gathers {
                 hi[a] = _mm512_max_pd(hi[a], v);
             }
         }
-        let mut l = lo.map(|v| _mm512_reduce_min_pd(v));
-        let mut h = hi.map(|v| _mm512_reduce_max_pd(v));
-        for &i in &ms[whole..] {
-            let p = pos[i as usize];
-            for a in 0..3 {
-                l[a] = l[a].min(p[a]);
-                h[a] = h[a].max(p[a]);
-            }
-        }
-        (l, h)
+        (
+            whole,
+            (
+                lo.map(|v| _mm512_reduce_min_pd(v)),
+                hi.map(|v| _mm512_reduce_max_pd(v)),
+            ),
+        )
     }
 
-    /// The dense cell numbers of the members `ms` into `keys`, as [`super::CellGrid::member_cell`]
-    /// and the numbering `(z ny + y) nx + x` give them: `min(trunc(u), d - 1) = trunc(min(u,
-    /// d - 1))` for the cell coordinate `u >= 0`, and the numbers fit 32 bits.
+    /// The dense cell numbers of the members `ms[..done]` into `keys`, and `done`, as
+    /// [`super::CellGrid::member_cell`] and the numbering `(z ny + y) nx + x` give them:
+    /// `min(trunc(u), d - 1) = trunc(min(u, d - 1))` for the cell coordinate `u >= 0`, and the
+    /// numbers fit 32 bits.
     #[target_feature(enable = "avx2,avx512f,avx512vl")]
     pub(super) unsafe fn dense_keys(
         keys: &mut [u32],
@@ -168,7 +167,7 @@ mod gathers {
         lo: Vec3,
         inv: f64,
         dims: [i64; 3],
-    ) {
+    ) -> usize {
         assert_eq!(keys.len(), ms.len());
         let inv_v = _mm512_set1_pd(inv);
         let lo_v = lo.map(|x| _mm512_set1_pd(x));
@@ -190,21 +189,17 @@ mod gathers {
             );
             _mm256_storeu_si256(keys[t..t + 8].as_mut_ptr() as *mut __m256i, k);
         }
-        for t in whole..ms.len() {
-            let p = pos[ms[t] as usize];
-            let c = [0, 1, 2].map(|a| (((p[a] - lo[a]) * inv) as i64).min(dims[a] - 1));
-            keys[t] = ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as u32;
-        }
+        whole
     }
 
-    /// The filler of [`super::fill_by_axis`] for the single-precision copies: `fl32(p - lo)` by
-    /// axis (rounded to nearest, as `as f32`).
+    /// The single-precision copies `fl32(p - lo)` by axis (rounded to nearest, as `as f32`) of
+    /// a chunk's items `[..done]` ([`super::fill_by_axis`]), and `done`.
     #[target_feature(enable = "avx2,avx512f,avx512vl")]
     pub(super) unsafe fn narrow_copies(
         (((xs, ys), zs), its): super::AxisChunks<'_, f32>,
         pos: &[Vec3],
         lo: Vec3,
-    ) {
+    ) -> usize {
         let n = its.len();
         assert!(xs.len() == n && ys.len() == n && zs.len() == n);
         let lo_v = lo.map(|x| _mm512_set1_pd(x));
@@ -216,10 +211,33 @@ mod gathers {
                 _mm256_storeu_ps(out[t..t + 8].as_mut_ptr(), f);
             }
         }
-        for t in whole..n {
-            let p = pos[its[t] as usize];
-            [xs[t], ys[t], zs[t]] = [0, 1, 2].map(|a| (p[a] - lo[a]) as f32);
-        }
+        whole
+    }
+}
+
+/// Elsewhere there are no gathering passes: `usable` is false, and nothing else is called.
+#[cfg(not(target_arch = "x86_64"))]
+mod gathers {
+    use crate::forces::Vec3;
+
+    pub(super) fn usable(_: &[Vec3]) -> bool {
+        false
+    }
+    pub(super) unsafe fn bbox(_: &[Vec3], _: &[u32]) -> (usize, (Vec3, Vec3)) {
+        unreachable!()
+    }
+    pub(super) unsafe fn dense_keys(
+        _: &mut [u32],
+        _: &[u32],
+        _: &[Vec3],
+        _: Vec3,
+        _: f64,
+        _: [i64; 3],
+    ) -> usize {
+        unreachable!()
+    }
+    pub(super) unsafe fn narrow_copies(_: super::AxisChunks<'_, f32>, _: &[Vec3], _: Vec3) -> usize {
+        unreachable!()
     }
 }
 
@@ -316,18 +334,22 @@ impl CellGrid {
             return;
         }
         // The AVX-512 passes, where the caller asks for copies (its scan is the AVX-512 one).
-        #[cfg(target_arch = "x86_64")]
         let gather = narrow && gathers::usable(pos);
-        #[cfg(not(target_arch = "x86_64"))]
-        let gather = false;
         // Positions are finite (the world checks every round), so a plain comparison serves for
         // min and max; two boxes side by side halve the dependency chains through them.
+        let merge = |(l1, h1): (Vec3, Vec3), (l2, h2): (Vec3, Vec3)| {
+            (
+                [0, 1, 2].map(|a| l1[a].min(l2[a])),
+                [0, 1, 2].map(|a| h1[a].max(h2[a])),
+            )
+        };
         let bbox = |ms: &[u32]| {
-            #[cfg(target_arch = "x86_64")]
-            if gather {
-                // SAFETY: `usable` checked the CPU; chunks are never empty.
-                return unsafe { gathers::bbox(pos, ms) };
-            }
+            let (done, gathered) = match gather {
+                // SAFETY: `usable` checked the CPU.
+                true => unsafe { gathers::bbox(pos, ms) },
+                false => (0, ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3])),
+            };
+            let ms = &ms[done..];
             let mut lo = [[f64::INFINITY; 3]; 2];
             let mut hi = [[f64::NEG_INFINITY; 3]; 2];
             for two in ms.chunks(2) {
@@ -339,16 +361,7 @@ impl CellGrid {
                     }
                 }
             }
-            (
-                [0, 1, 2].map(|a| lo[0][a].min(lo[1][a])),
-                [0, 1, 2].map(|a| hi[0][a].max(hi[1][a])),
-            )
-        };
-        let merge = |(l1, h1): (Vec3, Vec3), (l2, h2): (Vec3, Vec3)| {
-            (
-                [0, 1, 2].map(|a| l1[a].min(l2[a])),
-                [0, 1, 2].map(|a| h1[a].max(h2[a])),
-            )
+            merge(gathered, merge((lo[0], hi[0]), (lo[1], hi[1])))
         };
         // min and max are exact in any order: the same box for any split.
         let (lo, hi) = match pool {
@@ -393,13 +406,12 @@ impl CellGrid {
         {
             let this = &*self;
             let keys = |(ks, ms): (&mut [u32], &[u32])| {
-                #[cfg(target_arch = "x86_64")]
-                if dense && gather {
+                let done = match dense && gather {
                     // SAFETY: `usable` checked the CPU.
-                    unsafe { gathers::dense_keys(ks, ms, pos, this.lo, this.inv, this.dims) };
-                    return;
-                }
-                for (k, &i) in ks.iter_mut().zip(ms) {
+                    true => unsafe { gathers::dense_keys(ks, ms, pos, this.lo, this.inv, this.dims) },
+                    false => 0,
+                };
+                for (k, &i) in ks[done..].iter_mut().zip(&ms[done..]) {
                     let p = pos[i as usize];
                     *k = if dense {
                         let c = this.member_cell(p);
@@ -476,14 +488,22 @@ impl CellGrid {
         let lo = self.lo;
         let axes = (&mut self.item_xf, &mut self.item_yf, &mut self.item_zf);
         let each = each_item(pos, |p| [0, 1, 2].map(|a| (p[a] - lo[a]) as f32));
-        fill_by_axis(axes, &self.items, pool, |chunk: AxisChunks<'_, f32>| {
-            #[cfg(target_arch = "x86_64")]
-            if gather {
-                // SAFETY: `usable` checked the CPU.
-                return unsafe { gathers::narrow_copies(chunk, pos, lo) };
-            }
-            each(chunk)
-        });
+        fill_by_axis(
+            axes,
+            &self.items,
+            pool,
+            |(((xs, ys), zs), its): AxisChunks<'_, f32>| {
+                let done = match gather {
+                    // SAFETY: `usable` checked the CPU.
+                    true => unsafe { gathers::narrow_copies((((xs, ys), zs), its), pos, lo) },
+                    false => 0,
+                };
+                each((
+                    ((&mut xs[done..], &mut ys[done..]), &mut zs[done..]),
+                    &its[done..],
+                ))
+            },
+        );
         let margin = 8.0 * (extent + cell + 1.0) * f64::from(f32::EPSILON) / 2.0;
         let bound = (cell + margin).powi(2) * (1.0 + 2f64.powi(-20));
         // Rounded up to the next f32, so that the bound only grows.
@@ -749,9 +769,13 @@ mod tests {
 
     #[test]
     fn the_gathering_passes_give_the_scalar_passes_grid() {
-        // A member count that is not a multiple of eight, gaps in the members, the top face.
-        let mut pos = scatter(40_003, 5, 90.0);
-        pos.push([90.0, 90.0, 90.0]);
+        // A box of three different lengths, a member count that is not a multiple of eight, gaps
+        // in the members, the top face.
+        let mut pos: Vec<Vec3> = scatter(40_003, 5, 90.0)
+            .into_iter()
+            .map(|p| [p[0], 0.6 * p[1], 1.4 * p[2]])
+            .collect();
+        pos.push([90.0, 54.0, 126.0]);
         let members: Vec<u32> = (0..pos.len() as u32).filter(|i| i % 7 != 3).collect();
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         for pl in [None, Some(&pool)] {
@@ -765,7 +789,8 @@ mod tests {
             let (ra, rb) = (a.items(), b.narrow_items().unwrap());
             assert_eq!(ra.atoms, rb.atoms);
             for t in 0..ra.atoms.len() {
-                let want = [0, 1, 2].map(|k| ([ra.x[t], ra.y[t], ra.z[t]][k] - a.lo[k]) as f32);
+                let p = [ra.x[t], ra.y[t], ra.z[t]];
+                let want = [0, 1, 2].map(|k| (p[k] - a.lo[k]) as f32);
                 assert_eq!([rb.x[t], rb.y[t], rb.z[t]], want, "member {t}");
             }
         }

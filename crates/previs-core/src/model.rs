@@ -77,7 +77,11 @@ pub struct Model {
 
 /// The value `v(i)` of every atom `i` that is not held, if they all have the same bits (`None` if
 /// they differ or every atom is held).
-fn common_to_free<T: Copy>(held: &[bool], v: impl Fn(usize) -> T, bits: impl Fn(T) -> [u64; 3]) -> Option<T> {
+fn common_to_free<T: Copy, B: PartialEq>(
+    held: &[bool],
+    v: impl Fn(usize) -> T,
+    bits: impl Fn(T) -> B,
+) -> Option<T> {
     let mut free = (0..held.len()).filter(|&i| !held[i]);
     let first = v(free.next()?);
     free.all(|i| bits(v(i)) == bits(first)).then_some(first)
@@ -227,7 +231,7 @@ impl Model {
             collides,
             any_damping: damping.iter().any(|&d| d != 0.0),
             any_gravity: gravity.iter().flatten().any(|g| g.to_bits() != 0),
-            free_damping: common_to_free(&held, |i| damping[i], |d| [d.to_bits(), 0, 0]),
+            free_damping: common_to_free(&held, |i| damping[i], f64::to_bits),
             free_gravity: common_to_free(&held, |i| gravity[i], |g| g.map(f64::to_bits)),
             damping,
             gravity,

@@ -303,9 +303,10 @@ unsafe fn gather_narrow_avx512(
         let (mut t, hi) = (lo as usize, hi as usize);
         assert!(hi <= n);
         // Each step stores sixteen indices, of which the first `count` are kept.
-        if out.capacity() - len < hi.saturating_sub(t) + 16 {
+        let room = hi.saturating_sub(t) + 16;
+        if out.capacity() - len < room {
             out.set_len(len);
-            out.reserve(hi - t + 16);
+            out.reserve(room);
             dst = out.as_mut_ptr();
         }
         while t < hi {

@@ -154,6 +154,17 @@ fn assert_same(a: &[Vec3], b: &[Vec3], what: &str) {
 
 const ROUNDS: usize = 60;
 
+/// The positions after `ROUNDS` rounds of `m` on `threads` threads, in the build `simd` /
+/// `wide`, profiled or not.
+fn positions_after(m: &Model, threads: usize, simd: bool, wide: bool, profiling: bool) -> Vec<Vec3> {
+    let mut w = World::new(m.clone(), Some(threads));
+    w.set_simd(simd);
+    w.set_wide(wide);
+    w.set_profiling(profiling);
+    w.step(ROUNDS as u64).unwrap();
+    w.positions().to_vec()
+}
+
 #[test]
 fn rounds_equal_brute_force_bit_for_bit_for_any_skin_threads_simd_profiling() {
     let m = busy_model();
@@ -173,13 +184,9 @@ fn rounds_equal_brute_force_bit_for_bit_for_any_skin_threads_simd_profiling() {
     for threads in [1, 2] {
         for (simd, wide) in [(true, true), (true, false)] {
             for profiling in [false, true] {
-                let mut w = World::new(by_pattern.clone(), Some(threads));
-                w.set_simd(simd);
-                w.set_wide(wide);
-                w.set_profiling(profiling);
-                w.step(ROUNDS as u64).unwrap();
+                let got = positions_after(&by_pattern, threads, simd, wide, profiling);
                 let what = format!("patterns, threads {threads} simd {simd} wide {wide}");
-                assert_same(w.positions(), &want, &what);
+                assert_same(&got, &want, &what);
             }
         }
     }
@@ -385,15 +392,8 @@ fn a_model_without_bonds_equals_brute_force_in_every_build() {
     let want = brute_run(&m, ROUNDS);
     for (simd, wide) in [(true, true), (true, false), (false, false)] {
         for threads in [1, 2] {
-            let mut w = World::new(m.clone(), Some(threads));
-            w.set_simd(simd);
-            w.set_wide(wide);
-            w.step(ROUNDS as u64).unwrap();
-            assert_same(
-                w.positions(),
-                &want,
-                &format!("simd {simd} wide {wide} threads {threads}"),
-            );
+            let got = positions_after(&m, threads, simd, wide, false);
+            assert_same(&got, &want, &format!("simd {simd} wide {wide} threads {threads}"));
         }
     }
 }
@@ -458,12 +458,9 @@ fn a_lattice_block_on_a_floor_equals_brute_force_in_every_build() {
     for patterns in [false, true] {
         let m = m.with_slot_patterns(patterns);
         for (simd, wide) in [(true, true), (true, false), (false, false)] {
-            let mut w = World::new(m.clone(), Some(1));
-            w.set_simd(simd);
-            w.set_wide(wide);
-            w.step(ROUNDS as u64).unwrap();
+            let got = positions_after(&m, 1, simd, wide, false);
             assert_same(
-                w.positions(),
+                &got,
                 &want,
                 &format!("simd {simd} wide {wide} patterns {patterns}"),
             );
