@@ -119,11 +119,13 @@ def child(args) -> None:
     world.step(1)
     first = time.perf_counter() - t0
     times = []
+    serial0 = world.serial_rounds
     for _ in range(args.reps):
         world.reset()
         t0 = time.perf_counter()
         world.step(w.rounds)
         times.append(time.perf_counter() - t0)
+    serial_share = (world.serial_rounds - serial0) / (args.reps * w.rounds)
     finite = bool(np.isfinite(world.positions).all())
     core = world._w
     phases = None
@@ -143,6 +145,7 @@ def child(args) -> None:
         "bonds": len(w.bonds),
         "rounds": w.rounds,
         "threads": world.threads,
+        "serial_share": serial_share,
         "setup_s": setup,
         "first_round_s": first,
         "times_s": times,
@@ -255,6 +258,15 @@ def run_peer(pdir: str, peer: str, name: str, atoms: int, reps: int, timeout: in
     return rec
 
 
+def threads_cell(r: dict) -> str:
+    """The pool's threads, and the share of the timed rounds that ran on one thread alone because
+    it measured faster (default threads only)."""
+    share = r.get("serial_share") or 0.0
+    if r["threads"] == 1 or share == 0.0:
+        return str(r["threads"])
+    return f"{r['threads']} ({100 * share:.0f}% on 1)"
+
+
 def lammps_installed(pdir: str) -> bool:
     py = os.path.join(pdir, ".venv", "bin", "python")
     if not os.path.exists(py):
@@ -337,7 +349,7 @@ def table(rows: list[dict], peer_names: list[str]) -> str:
         cells = [
             r["workload"],
             f"{r['atoms']:,}",
-            str(r["threads"]),
+            threads_cell(r),
             fmt_s(s),
             f"{1e3 * s / r['rounds']:.3g}",
             f"{r['atoms'] * r['rounds'] / s / 1e6:.3g}",

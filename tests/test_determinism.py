@@ -53,6 +53,23 @@ def test_bit_identical_for_1_2_and_8_threads():
         assert np.array_equal(p, states[0][0]) and np.array_equal(v, states[0][1])
 
 
+def test_default_threads_give_the_same_bits_and_a_given_count_is_kept():
+    # With no count given, a world of 8,000+ atoms may run rounds on one thread alone where that
+    # measures faster; the results cannot tell. A given count runs every round on the pool.
+    m = soft_block()
+    chosen, fixed = previs.World(m), previs.World(m, threads=2)
+    chosen.step(300)
+    fixed.step(300)
+    assert np.array_equal(chosen.positions, fixed.positions)
+    assert np.array_equal(chosen.velocities, fixed.velocities)
+    assert fixed.serial_rounds == 0
+    if chosen.threads > 1:
+        # At least its probes ran on one thread (three rounds after 16 measured ones).
+        assert 3 <= chosen.serial_rounds <= 300
+    else:
+        assert chosen.serial_rounds == 0
+
+
 def test_saved_and_restored_state_continues_identically():
     m = soft_block(8)
     a = previs.World(m)

@@ -40,7 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--every", type=int, help="rounds between trajectory frames (default: the scene's [record] every)"
     )
     p.add_argument(
-        "--threads", type=int, help="worker threads (default: 1 below 1,024 atoms, all cores above)"
+        "--threads",
+        type=int,
+        help="worker threads (default: 1 below 1,024 atoms; above, all cores or one, as measured)",
     )
     p.add_argument("--no-trajectory", action="store_true", help="write no trajectory (timing runs)")
     p.add_argument(

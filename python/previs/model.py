@@ -214,7 +214,9 @@ class World:
 
     ``threads``: worker threads for the rounds; by default 1 below 1,024 atoms (two blocks of 512:
     a smaller model cannot be split, and a parallel region stalls on a busy machine) and every core
-    above. Results are bit-identical for any thread count.
+    above, where each round runs on them or on one thread alone, whichever the world's timed
+    rounds say is faster now (on a busy machine one thread can be). A count given is used for every
+    round. Results are bit-identical for any thread count.
     """
 
     def __init__(self, model: Model, threads: int | None = None) -> None:
@@ -227,6 +229,10 @@ class World:
 
     round = property(lambda self: self._w.round, doc="Rounds computed since round 0.")
     threads = property(lambda self: self._w.threads, doc="Threads the rounds run on.")
+    serial_rounds = property(
+        lambda self: self._w.serial_rounds,
+        doc="Rounds run on one thread alone because it measured faster than the pool (default threads).",
+    )
 
     def step(self, rounds: int = 1) -> int:
         """Compute ``rounds`` rounds (GIL released; Ctrl-C stops between slices of ~50 ms, leaving a

@@ -60,6 +60,7 @@ pub mod forces;
 pub mod model;
 pub mod neighbours;
 pub mod stability;
+pub mod threads;
 pub mod world;
 
 pub use diagnostics::{momentum, Energy};

@@ -33,6 +33,7 @@ use crate::error::RunError;
 use crate::forces::{sub, Vec3, CONTACT2};
 use crate::model::Model;
 use crate::neighbours::{wide_available, BlockList, Neighbours, CHUNK, DEFAULT_SKIN};
+use crate::threads::PoolChoice;
 
 /// Past this coordinate (in atom radii) a state counts as runaway: f64 then resolves positions
 /// only to about 1e-4 radii, and no model of unit balls means it.
@@ -89,6 +90,10 @@ pub struct World {
     always_exact: bool,
     pool: Option<Arc<rayon::ThreadPool>>,
     threads: usize,
+    /// With a pool and no thread count given: whether each round uses the pool, by measurement.
+    choice: PoolChoice,
+    /// The round now running leaves the pool aside (`choice`).
+    serial_now: bool,
     simd: bool,
     /// With `simd`: compile the round for AVX-512 VL too (32 vector registers), where the CPU has
     /// it.
@@ -126,7 +131,10 @@ pub(crate) fn simd_available() -> bool {
 }
 
 impl World {
-    /// A world at round 0 of `model`, running on `threads` threads (`None`: [`default_threads`]).
+    /// A world at round 0 of `model`, running on `threads` threads. `None`: [`default_threads`],
+    /// and where that is more than one, each round runs on the pool or on the calling thread
+    /// alone, whichever its measured rounds say is faster now (`crate::threads`; the same bits
+    /// either way).
     pub fn new(model: Model, threads: Option<usize>) -> World {
         World::with_shared(Arc::new(model), threads)
     }
@@ -134,6 +142,7 @@ impl World {
     /// As [`World::new`], sharing `model` rather than taking it.
     pub fn with_shared(model: Arc<Model>, threads: Option<usize>) -> World {
         let n = model.n_atoms();
+        let chosen = threads.is_none();
         let threads = threads.unwrap_or_else(|| default_threads(n)).max(1);
         let pool = (threads > 1).then(|| {
             Arc::new(
@@ -154,6 +163,8 @@ impl World {
             neigh: Neighbours::new(&model, DEFAULT_SKIN),
             disp: Displacement::default(),
             always_exact: false,
+            choice: PoolChoice::new(chosen && pool.is_some()),
+            serial_now: false,
             pool,
             threads,
             simd: simd_available(),
@@ -170,9 +181,22 @@ impl World {
     pub fn model(&self) -> &Model {
         &self.model
     }
-    /// Threads used by [`World::step`].
+    /// Threads of the pool [`World::step`] uses (see [`World::new`] for when it leaves it aside).
     pub fn threads(&self) -> usize {
         self.threads
+    }
+    /// For tests: with a pool, the rounds take turns between the calling thread alone and the
+    /// pool, whatever their times.
+    #[doc(hidden)]
+    pub fn set_pool_alternating(&mut self) {
+        if self.pool.is_some() {
+            self.choice = PoolChoice::alternating();
+        }
+    }
+    /// Rounds run on the calling thread alone because it measured faster than the pool (and the
+    /// probes that measured it), since the world was built.
+    pub fn serial_rounds(&self) -> u64 {
+        self.choice.serial_rounds()
     }
     /// Rounds computed since round 0.
     pub fn round(&self) -> u64 {
@@ -301,14 +325,28 @@ impl World {
     }
 
     fn rounds(&mut self, rounds: u64) -> Result<(), RunError> {
+        if !self.choice.is_on() {
+            for _ in 0..rounds {
+                self.one_round()?;
+            }
+            return Ok(());
+        }
         for _ in 0..rounds {
-            self.one_round()?;
+            self.serial_now = self.choice.next_serial();
+            let (t, built) = (Instant::now(), self.neigh.rebuilds);
+            let done = self.one_round();
+            self.serial_now = false;
+            done?;
+            self.choice
+                .record(t.elapsed().as_secs_f64(), self.neigh.rebuilds != built);
         }
         Ok(())
     }
 
     fn one_round(&mut self) -> Result<(), RunError> {
         let t0 = self.profiling.then(Instant::now);
+        // The pool, unless this round runs on the calling thread alone.
+        let pool = self.pool.clone().filter(|_| !self.serial_now);
         // Is the list still good for the positions now, and must this round measure the
         // displacements since its build exactly?
         let mut exact = false;
@@ -322,13 +360,13 @@ impl World {
                 false
             } else {
                 // The bound says nothing more: measure (rare, see `Displacement`).
-                let out = displacements(&self.model, &self.pos, &self.neigh.ref_pos, self.pool.as_deref());
+                let out = displacements(&self.model, &self.pos, &self.neigh.ref_pos, pool.as_deref());
                 (d.exact, d.max2, d.second2) = (true, out.max_disp2, out.second_disp2);
                 self.neigh.stale(d.max2, d.second2)
             };
             if stale {
                 self.neigh
-                    .rebuild(&self.model, &self.pos, &self.vel, self.pool.as_deref(), self.simd);
+                    .rebuild(&self.model, &self.pos, &self.vel, pool.as_deref(), self.simd);
                 (d.exact, d.bound) = (false, 0.0);
                 if self.profiling {
                     self.profile.rebuilds += 1;
@@ -358,7 +396,7 @@ impl World {
                 &inp,
                 self.simd,
                 self.wide,
-                self.pool.as_deref(),
+                pool.as_deref(),
                 &mut self.jbuf,
                 &mut self.pos_next,
                 &mut self.vel_next,
@@ -367,7 +405,7 @@ impl World {
         } else {
             let (simd, wide) = (self.simd, self.wide);
             run_blocks(
-                self.pool.as_deref(),
+                pool.as_deref(),
                 &mut self.pos_next,
                 &mut self.vel_next,
                 |c, pn, vn| fused_block(simd, wide, &inp, c, pn, vn),

@@ -217,6 +217,48 @@ fn rounds_equal_brute_force_bit_for_bit_for_any_skin_threads_simd_profiling() {
     }
 }
 
+#[test]
+fn rounds_that_leave_the_pool_aside_give_the_same_bits() {
+    // A gas of three blocks' worth of atoms, some bound in pairs; rounds alternate between the
+    // calling thread alone and the pool (what a world whose thread count was not given does when
+    // its measurements say so), rebuilding the lists in both.
+    let mut r = rng(11);
+    let n = 1400;
+    let pos: Vec<Vec3> = (0..n).map(|_| [r() * 26.0, r() * 26.0, r() * 10.0]).collect();
+    let vel: Vec<Vec3> = (0..n).map(|_| [r() - 0.5, r() - 0.5, r() - 0.5]).collect();
+    let bonds = (0..n as i64 / 2 - 1)
+        .step_by(7)
+        .map(|i| [2 * i, 2 * i + 1])
+        .collect();
+    let m = Model::new(&ModelSpec {
+        positions: pos,
+        velocities: vel,
+        tau: 0.05,
+        bonds,
+        collide: vec![[0, 0]],
+        ..Default::default()
+    })
+    .unwrap();
+    let want = positions_after(&m, 1, true, true, false);
+    for (threads, skin) in [(2, 0.1), (2, 1.0), (8, 0.3)] {
+        let mut w = World::new(m.clone(), Some(threads));
+        w.set_skin(skin);
+        w.set_pool_alternating();
+        w.step(ROUNDS as u64).unwrap();
+        assert_eq!(w.serial_rounds(), ROUNDS as u64 / 2);
+        assert!(
+            w.neighbours().rebuilds > 2,
+            "skin {skin}: rebuilt {}",
+            w.neighbours().rebuilds
+        );
+        assert_same(
+            w.positions(),
+            &want,
+            &format!("threads {threads} skin {skin}, alternating"),
+        );
+    }
+}
+
 /// The lists' AVX2 build may only run where the CPU has it.
 fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]

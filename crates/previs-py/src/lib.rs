@@ -252,6 +252,10 @@ impl PyWorld {
         self.inner.threads()
     }
     #[getter]
+    fn serial_rounds(&self) -> u64 {
+        self.inner.serial_rounds()
+    }
+    #[getter]
     fn n_atoms(&self) -> usize {
         self.inner.model().n_atoms()
     }
