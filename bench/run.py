@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/run.py                              # every workload, default threads
     .venv/bin/python bench/run.py --workloads paper-rods,fluid-1000 --threads 1,2
+    .venv/bin/python bench/run.py --workloads scale --threads 1,2,default --busy 1   # beside a busy process
     .venv/bin/python bench/run.py --peers --json out.json      # numba, Taichi (and LAMMPS) too
     .venv/bin/python bench/run.py --peers --interleave 3       # previs and the peers in turn, 3 times
 
@@ -145,6 +146,7 @@ def child(args) -> None:
         "bonds": len(w.bonds),
         "rounds": w.rounds,
         "threads": world.threads,
+        "threads_given": threads is not None,
         "serial_share": serial_share,
         "setup_s": setup,
         "first_round_s": first,
@@ -259,12 +261,11 @@ def run_peer(pdir: str, peer: str, name: str, atoms: int, reps: int, timeout: in
 
 
 def threads_cell(r: dict) -> str:
-    """The pool's threads, and the share of the timed rounds that ran on one thread alone because
-    it measured faster (default threads only)."""
-    share = r.get("serial_share") or 0.0
-    if r["threads"] == 1 or share == 0.0:
+    """The pool's threads; for the World's own choice (no count given, a pool) also the share of
+    the timed rounds that ran on one thread alone because it measured faster."""
+    if r.get("threads_given", True) or r["threads"] == 1:
         return str(r["threads"])
-    return f"{r['threads']} ({100 * share:.0f}% on 1)"
+    return f"{r['threads']}, chosen ({100 * (r.get('serial_share') or 0.0):.0f}% on 1)"
 
 
 def lammps_installed(pdir: str) -> bool:
@@ -290,6 +291,7 @@ def merge_parts(parts: list[dict]) -> dict:
     r["times_s"] = [x for q in parts for x in q["times_s"]]
     r["median_s"] = statistics.median(r["times_s"])
     r["max_rss_mib"] = max(q["max_rss_mib"] for q in parts)
+    r["serial_share"] = statistics.mean(q.get("serial_share", 0.0) for q in parts)
     r["peers"], r["turn_speedups"] = {}, {}
     for p in parts[0]["peers"]:
         runs = [q["peers"][p] for q in parts]
@@ -401,10 +403,51 @@ def scaling(rows: list[dict]) -> dict:
     return out
 
 
+def run_all(args, names: list[str], threads: list, peer_names: list[str], rows: list[dict]) -> None:
+    """Each workload at each thread count: previs and then each peer, `--interleave` times in turn."""
+    for name in names:
+        for t in threads:
+            parts = []
+            for _ in range(args.interleave):
+                r = run_child(args.pdir, name, t, args.reps)
+                if "error" in r:
+                    parts = [r]
+                    break
+                r["peers"] = {}
+                for p in peer_names:
+                    r["peers"][p] = run_peer(
+                        args.pdir, p, name, r["atoms"], args.peer_reps, args.peer_timeout, args.peer_budget
+                    )
+                parts.append(r)
+            r = merge_parts(parts)
+            rows.append(r)
+            msg = r.get("error", "")[-300:] or (
+                f"{r['median_s']:.4g} s ({1e3 * r['median_s'] / r['rounds']:.3g} ms/round, "
+                f"{r['threads']} thr)"
+                + "".join(
+                    f"; {p} {pr.get('median_s', float('nan')):.4g} s"
+                    for p, pr in r["peers"].items()
+                    if "error" not in pr
+                )
+            )
+            print(f"[{time.strftime('%H:%M:%S')}] {name}: {msg}", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--workloads", default="all", help="comma list, 'all', 'paper' or 'scale'")
-    ap.add_argument("--threads", default="default", help="comma list of thread counts ('default': World's)")
+    ap.add_argument(
+        "--threads",
+        default="default",
+        help="comma list of thread counts; 'default': the World's own choice (by size, then by measurement)",
+    )
+    ap.add_argument(
+        "--busy",
+        type=int,
+        default=0,
+        help="run this many busy-looping processes beside the timings (a machine where another "
+        "process wants a core)",
+    )
     ap.add_argument("--reps", type=int, default=3, help="timed runs per workload (median reported)")
     ap.add_argument("--peers", action="store_true", help="run numba, Taichi and LAMMPS side by side")
     ap.add_argument("--peer-list", default="numba,taichi,lammps")
@@ -445,7 +488,12 @@ def main() -> None:
     unknown = [n for n in names if n not in W.ALL]
     if unknown:
         sys.exit(f"unknown workloads {unknown}; known: {W.ALL}")
-    threads = [None] if args.threads == "default" else [int(t) for t in args.threads.split(",")]
+    try:
+        threads = [None if t == "default" else int(t) for t in args.threads.split(",")]
+    except ValueError:
+        sys.exit(f"--threads takes thread counts and 'default', comma-separated; got {args.threads!r}")
+    if any(t is not None and t < 1 for t in threads) or args.busy < 0:
+        sys.exit("--threads counts must be at least 1, and --busy at least 0")
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     gate_res = []
     if not args.no_gate:
@@ -457,32 +505,13 @@ def main() -> None:
     if args.peers:
         peer_names = [p for p in args.peer_list.split(",") if p != "lammps" or lammps_installed(args.pdir)]
     rows = []
-    for name in names:
-        for t in threads:
-            parts = []
-            for _ in range(args.interleave):
-                r = run_child(args.pdir, name, t, args.reps)
-                if "error" in r:
-                    parts = [r]
-                    break
-                r["peers"] = {}
-                for p in peer_names:
-                    r["peers"][p] = run_peer(
-                        args.pdir, p, name, r["atoms"], args.peer_reps, args.peer_timeout, args.peer_budget
-                    )
-                parts.append(r)
-            r = merge_parts(parts)
-            rows.append(r)
-            msg = r.get("error", "")[-300:] or (
-                f"{r['median_s']:.4g} s ({1e3 * r['median_s'] / r['rounds']:.3g} ms/round, "
-                f"{r['threads']} thr)"
-                + "".join(
-                    f"; {p} {pr.get('median_s', float('nan')):.4g} s"
-                    for p, pr in r["peers"].items()
-                    if "error" not in pr
-                )
-            )
-            print(f"[{time.strftime('%H:%M:%S')}] {name}: {msg}", flush=True)
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.busy)]
+    try:
+        run_all(args, names, threads, peer_names, rows)
+    finally:
+        for b in busy:
+            b.kill()
+            b.wait()
     tab = table(rows, peer_names)
     print()
     print(
@@ -506,6 +535,7 @@ def main() -> None:
         "python": platform.python_version(),
         "load_avg_at_start": os.getloadavg(),
         "command": " ".join(sys.argv),
+        "busy_processes": args.busy,
     }
     if args.json:
         with open(args.json, "w") as f:
@@ -513,7 +543,8 @@ def main() -> None:
     if args.md:
         with open(args.md, "w") as f:
             load = meta["load_avg_at_start"][0]
-            f.write(f"`{meta['command']}` ({started}, load average at start {load:.1f})\n\n")
+            beside = f", {args.busy} busy-looping process(es) beside" if args.busy else ""
+            f.write(f"`{meta['command']}` ({started}, load average at start {load:.1f}{beside})\n\n")
             f.write(tab + "\n")
             if turns:
                 f.write("\n" + turns + "\n")

@@ -58,14 +58,14 @@ def test_default_threads_give_the_same_bits_and_a_given_count_is_kept():
     # measures faster; the results cannot tell. A given count runs every round on the pool.
     m = soft_block()
     chosen, fixed = previs.World(m), previs.World(m, threads=2)
-    chosen.step(300)
-    fixed.step(300)
+    chosen.step(1500)
+    fixed.step(1500)
     assert np.array_equal(chosen.positions, fixed.positions)
     assert np.array_equal(chosen.velocities, fixed.velocities)
     assert fixed.serial_rounds == 0
     if chosen.threads > 1:
-        # At least its probes ran on one thread (three rounds after 16 measured ones).
-        assert 3 <= chosen.serial_rounds <= 300
+        # 1,500 rounds take more than 0.1 s: at least one probe ran on one thread.
+        assert 1 <= chosen.serial_rounds <= 1500
     else:
         assert chosen.serial_rounds == 0
 

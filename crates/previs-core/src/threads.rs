@@ -10,27 +10,54 @@
 //! is faster now. Results are the same bits either way (every sum runs in an order fixed by the
 //! model), so the choice changes only the time.
 //!
-//! The policy: the rounds run in the chosen mode and update a running mean of its time. After
-//! `gap` such rounds three rounds run in the other mode (a probe), and the mean of the last two
-//! is its time: the first may wake the pool's sleeping threads (tens of microseconds, longer than
-//! a round of a thousand atoms), which would bias every probe against the pool, and one round
-//! alone is too noisy on a shared machine. A probe faster than
-//! [`SWITCH`] times the running mean switches modes and the gap starts again at [`FIRST_GAP`];
-//! otherwise the gap doubles, up to [`LAST_GAP`], so that on a steady machine the probes cost
-//! about 1% (a probe of a mode 1.8x slower every 256 rounds). Rounds that rebuilt the neighbour
-//! list (a few times the cost of the others) are not measured: a probe takes one round more for
-//! each timed round that rebuilt.
+//! The policy compares means over windows long enough to hold several time slices: a pool
+//! round's time on a busy machine is fast or stalled by turns of a few milliseconds, and a
+//! probe of two or three rounds mostly catches one or the other (measured: it switched modes
+//! back and forth and kept fluid-10648 on the pool most of the time, 0.63 ms a round against
+//! 0.41 on one thread). The rounds run in the chosen mode and their mean is kept. Once they have
+//! run [`FIRST_GAP_S`] (and at least [`MIN_ROUNDS`] rounds), the other mode is probed: one
+//! untimed round (it may wake the pool's sleeping threads, tens of microseconds, longer than a
+//! round of a thousand atoms), then rounds until [`PROBE_S`] and [`MIN_ROUNDS`] are timed, or
+//! only [`MIN_ROUNDS`] if their mean is plainly slower ([`REJECT`]: on a quiet machine, one
+//! thread against the pool). A probe mean under [`SWITCH`] times the chosen mode's switches
+//! modes and the wait starts again at [`FIRST_GAP_S`]; otherwise the wait doubles, up to
+//! [`LAST_GAP_S`], so that on a steady machine the probes cost well under 1%. Either way both
+//! means start again. Rounds that rebuilt the neighbour list (a few times the cost of the
+//! others) are not timed.
 
-/// Rounds measured before the first probe, and after a switch.
-pub const FIRST_GAP: u32 = 16;
-/// The longest wait between probes, in measured rounds.
-pub const LAST_GAP: u32 = 256;
-/// A probe switches modes if it took less than this fraction of the running mean.
+/// Seconds of timed rounds in the chosen mode before the first probe, and after a switch.
+pub const FIRST_GAP_S: f64 = 0.02;
+/// The longest wait between probes, in seconds of timed rounds.
+pub const LAST_GAP_S: f64 = 3.2;
+/// Seconds a probe times.
+pub const PROBE_S: f64 = 0.01;
+/// Rounds a probe times, and a window of the chosen mode holds, at the least.
+pub const MIN_ROUNDS: u32 = 4;
+/// A probe switches modes if its mean is below this fraction of the chosen mode's.
 pub const SWITCH: f64 = 0.9;
-/// Weight of a new round in the running mean.
-const WEIGHT: f64 = 0.25;
-/// Rounds a probe times in the other mode, after one that is not timed.
-const PROBE: u32 = 2;
+/// A probe ends early, after [`MIN_ROUNDS`], if its mean is above this multiple of the chosen
+/// mode's (on a quiet machine one thread is plainly slower: its probes cost a few rounds).
+pub const REJECT: f64 = 1.25;
+
+/// Timed rounds: their count and total seconds.
+#[derive(Debug, Clone, Copy, Default)]
+struct Window {
+    n: u32,
+    secs: f64,
+}
+
+impl Window {
+    fn add(&mut self, secs: f64) {
+        self.n += 1;
+        self.secs += secs;
+    }
+    fn holds(&self, secs: f64) -> bool {
+        self.n >= MIN_ROUNDS && self.secs >= secs
+    }
+    fn mean(&self) -> f64 {
+        self.secs / self.n as f64
+    }
+}
 
 /// The state of the choice between the pool and the calling thread.
 #[derive(Debug, Clone)]
@@ -39,18 +66,14 @@ pub struct PoolChoice {
     on: bool,
     /// The chosen mode: the calling thread alone.
     serial: bool,
-    /// The round now running is a probe of the other mode; the rounds it has still to time (all
-    /// of them while the first, untimed, runs), and the sum of those it timed.
+    /// The rounds now running probe the other mode; `warm`: its untimed first round is done.
     probing: bool,
     warm: bool,
-    probe_left: u32,
-    probe_sum: f64,
-    /// Seconds a round, by mode (`[pool, serial]`): the running mean of the chosen mode, the
-    /// last probe of the other; NaN until measured.
-    est: [f64; 2],
-    /// Rounds measured since the last probe, and how many before the next.
-    since: u32,
-    gap: u32,
+    /// The chosen mode's rounds since the last probe, and the probe's.
+    chosen: Window,
+    probe: Window,
+    /// Seconds of the chosen mode's rounds to wait for before the next probe.
+    gap: f64,
     /// Rounds that ran on the calling thread alone (by choice or probe).
     serial_rounds: u64,
     /// For tests: the modes take turns, round by round, whatever the times.
@@ -65,11 +88,9 @@ impl PoolChoice {
             serial: false,
             probing: false,
             warm: false,
-            probe_left: 0,
-            probe_sum: 0.0,
-            est: [f64::NAN; 2],
-            since: 0,
-            gap: FIRST_GAP,
+            chosen: Window::default(),
+            probe: Window::default(),
+            gap: FIRST_GAP_S,
             serial_rounds: 0,
             alternate: false,
         }
@@ -93,8 +114,8 @@ impl PoolChoice {
             self.serial_rounds += self.serial as u64;
             return self.serial;
         }
-        if !self.probing && self.since >= self.gap && !self.est[self.serial as usize].is_nan() {
-            (self.probing, self.warm, self.probe_left, self.probe_sum) = (true, false, PROBE, 0.0);
+        if !self.probing && self.chosen.holds(self.gap) {
+            (self.probing, self.warm, self.probe) = (true, false, Window::default());
         }
         let serial = self.serial ^ self.probing;
         self.serial_rounds += serial as u64;
@@ -102,12 +123,11 @@ impl PoolChoice {
     }
 
     /// The round just run (in the mode `next_serial` gave) took `secs`; `rebuilt`: it rebuilt the
-    /// neighbour list (then it is not measured).
+    /// neighbour list (then it is not timed).
     pub fn record(&mut self, secs: f64, rebuilt: bool) {
         if !self.on || self.alternate {
             return;
         }
-        let used = (self.serial ^ self.probing) as usize;
         if self.probing && !self.warm {
             // The untimed first round of a probe, whatever it did.
             self.warm = true;
@@ -116,31 +136,22 @@ impl PoolChoice {
         if rebuilt || !secs.is_finite() {
             return;
         }
-        if self.probing {
-            self.probe_sum += secs;
-            self.probe_left -= 1;
-            if self.probe_left > 0 {
-                return;
-            }
-            let secs = self.probe_sum / PROBE as f64;
-            self.est[used] = secs;
-            self.since = 0;
-            if secs < SWITCH * self.est[1 - used] {
-                self.serial = used == 1;
-                self.gap = FIRST_GAP;
-            } else {
-                self.gap = (self.gap * 2).min(LAST_GAP);
-            }
-            self.probing = false;
-        } else {
-            let e = &mut self.est[used];
-            *e = if e.is_nan() {
-                secs
-            } else {
-                *e + WEIGHT * (secs - *e)
-            };
-            self.since += 1;
+        if !self.probing {
+            self.chosen.add(secs);
+            return;
         }
+        self.probe.add(secs);
+        let plainly_slower = self.probe.n >= MIN_ROUNDS && self.probe.mean() > REJECT * self.chosen.mean();
+        if !self.probe.holds(PROBE_S) && !plainly_slower {
+            return;
+        }
+        if !plainly_slower && self.probe.mean() < SWITCH * self.chosen.mean() {
+            self.serial = !self.serial;
+            self.gap = FIRST_GAP_S;
+        } else {
+            self.gap = (2.0 * self.gap).min(LAST_GAP_S);
+        }
+        (self.probing, self.chosen) = (false, Window::default());
     }
 
     /// Does it measure and choose?
@@ -159,7 +170,7 @@ mod tests {
     use super::*;
 
     /// Run `n` rounds whose time is `t(serial)`; how many ran serially.
-    fn run(c: &mut PoolChoice, n: usize, t: impl Fn(bool) -> f64) -> usize {
+    fn run(c: &mut PoolChoice, n: usize, mut t: impl FnMut(bool) -> f64) -> usize {
         let mut k = 0;
         for _ in 0..n {
             let s = c.next_serial();
@@ -172,46 +183,68 @@ mod tests {
     #[test]
     fn the_pool_stays_while_it_is_faster_and_the_probes_thin_out() {
         let mut c = PoolChoice::new(true);
-        let serial = run(&mut c, 2000, |s| if s { 1.8e-4 } else { 1e-4 });
-        // Probes of three rounds after 16, 32, 64, 128, 256, 256, ... measured rounds: ten in
-        // 2000 (the first four end at round 252, the next six at 1806).
-        assert_eq!(serial, 3 * 10);
+        // Rounds of 1 ms on the pool, 1.8 ms alone: probes after 0.02, 0.04, 0.08, ... 2.56,
+        // then every 3.2 s of pool rounds, each an untimed round and four timed ones (plainly
+        // slower: it ends before its 10 ms).
+        let serial = run(&mut c, 20_000, |s| if s { 1.8e-3 } else { 1e-3 });
         assert!(!c.serial);
-        assert_eq!(c.gap, LAST_GAP);
+        assert_eq!(c.gap, LAST_GAP_S);
+        // 20 + 40 + ... + 2560 ms (5.1 s) and then every 3.2 s: 12 probes in 20 s.
+        assert_eq!(serial, 12 * 5);
+        assert!(
+            (serial as f64 * 1.8e-3) / 20.0 < 0.01,
+            "probes under 1% of the time"
+        );
     }
 
     #[test]
     fn a_busy_machine_moves_the_rounds_to_one_thread_and_a_quiet_one_back() {
         let mut c = PoolChoice::new(true);
         // Quiet: the pool wins.
-        run(&mut c, 100, |s| if s { 2.7e-4 } else { 1.6e-4 });
+        run(&mut c, 2000, |s| if s { 2.7e-4 } else { 1.6e-4 });
         assert!(!c.serial);
-        // Busy: the pool's rounds take 0.57 ms, one thread 0.41. The first probe after the change
-        // (at most LAST_GAP rounds later, here within 64 + 28) switches.
+        // Busy: pool rounds stall by turns (four of 0.27 ms, then four of 0.87: a mean of 0.57),
+        // one thread takes 0.41. The first probe after the change switches (the wait is at most
+        // 3.2 s of rounds).
+        let mut k = 0usize;
+        let busy = move |s: bool| {
+            k += 1;
+            if s {
+                4.1e-4
+            } else if k % 8 < 4 {
+                2.7e-4
+            } else {
+                8.7e-4
+            }
+        };
         let before = c.serial_rounds();
-        run(&mut c, 200, |s| if s { 4.1e-4 } else { 5.7e-4 });
+        run(&mut c, 20_000, busy);
         assert!(c.serial);
-        assert!(c.serial_rounds() - before > 100);
+        assert!(c.serial_rounds() - before > 10_000);
         // Quiet again: a probe of the pool switches back.
-        run(&mut c, 100, |s| if s { 2.7e-4 } else { 1.6e-4 });
+        run(&mut c, 20_000, |s| if s { 2.7e-4 } else { 1.6e-4 });
         assert!(!c.serial);
     }
 
     #[test]
-    fn rounds_that_rebuild_are_not_measured_and_a_probe_waits_for_one_that_does_not() {
+    fn rounds_that_rebuild_are_not_timed_nor_the_first_of_a_probe() {
         let mut c = PoolChoice::new(true);
-        run(&mut c, FIRST_GAP as usize, |_| 1e-4);
-        // The probe's first round is not timed (it may wake the pool); of the next, one rebuilds
-        // (ten times slower) and is not timed either, so the probe takes a round more.
-        for (secs, rebuilt) in [(1e-2, false), (4e-5, false), (1e-3, true)] {
+        run(&mut c, 20, |_| 1e-3);
+        // 20 ms of pool rounds: the probe starts. Its first round (slow: waking the pool) and a
+        // round that rebuilt (ten times slower) are not timed; the probe then needs 10 ms.
+        assert!(c.next_serial());
+        c.record(1.0, false);
+        assert!(c.next_serial());
+        c.record(1e-2, true);
+        for _ in 0..19 {
             assert!(c.next_serial());
-            c.record(secs, rebuilt);
+            c.record(5e-4, false);
             assert!(!c.serial);
         }
         assert!(c.next_serial());
-        c.record(6e-5, false);
+        c.record(5e-4, false);
         assert!(c.serial, "a probe twice as fast switches");
-        assert_eq!(c.gap, FIRST_GAP);
+        assert_eq!(c.gap, FIRST_GAP_S);
     }
 
     #[test]
