@@ -21,14 +21,22 @@
 //! only [`MIN_ROUNDS`] if their mean is plainly slower ([`REJECT`]: on a quiet machine, one
 //! thread against the pool). A probe mean under [`SWITCH`] times the chosen mode's switches
 //! modes and the wait starts again at [`FIRST_GAP_S`]; otherwise the wait doubles, up to
-//! [`LAST_GAP_S`], so that on a steady machine the probes cost well under 1%. Either way both
+//! [`LAST_GAP_S`], and is at least [`COST_FACTOR`] times what the probe lost, so that on a steady
+//! machine the probes cost about 1% at most, rounds of 40 ms included (measured before this
+//! rule: 17-20% of block-1M's and fluid-1M's 200 timed rounds were probes). Either way both
 //! means start again. Rounds that rebuilt the neighbour list (a few times the cost of the
 //! others) are not timed.
 
 /// Seconds of timed rounds in the chosen mode before the first probe, and after a switch.
 pub const FIRST_GAP_S: f64 = 0.02;
-/// The longest wait between probes, in seconds of timed rounds.
+/// The longest wait between probes that doubling reaches, in seconds of timed rounds.
 pub const LAST_GAP_S: f64 = 3.2;
+/// After a probe that did not switch, the wait is also at least this many times the time the
+/// probe lost (so that probes of long rounds cost at most 2%: at 10^6 atoms a probe of five
+/// rounds on one thread loses about 0.15 s, and the next waits 8 s), up to [`MAX_GAP_S`].
+pub const COST_FACTOR: f64 = 50.0;
+/// The longest wait between probes.
+pub const MAX_GAP_S: f64 = 30.0;
 /// Seconds a probe times.
 pub const PROBE_S: f64 = 0.01;
 /// Rounds a probe times, and a window of the chosen mode holds, at the least.
@@ -145,11 +153,17 @@ impl PoolChoice {
         if !self.probe.holds(PROBE_S) && !plainly_slower {
             return;
         }
-        if !plainly_slower && self.probe.mean() < SWITCH * self.chosen.mean() {
+        let (probed, chosen) = (self.probe.mean(), self.chosen.mean());
+        if !plainly_slower && probed < SWITCH * chosen {
             self.serial = !self.serial;
             self.gap = FIRST_GAP_S;
         } else {
-            self.gap = (2.0 * self.gap).min(LAST_GAP_S);
+            // The probe's rounds, its untimed first one included, against the chosen mode's.
+            let lost = (probed - chosen) * (self.probe.n + 1) as f64;
+            self.gap = (2.0 * self.gap)
+                .min(LAST_GAP_S)
+                .max(COST_FACTOR * lost)
+                .min(MAX_GAP_S);
         }
         (self.probing, self.chosen) = (false, Window::default());
     }
@@ -183,18 +197,29 @@ mod tests {
     #[test]
     fn the_pool_stays_while_it_is_faster_and_the_probes_thin_out() {
         let mut c = PoolChoice::new(true);
-        // Rounds of 1 ms on the pool, 1.8 ms alone: probes after 0.02, 0.04, 0.08, ... 2.56,
-        // then every 3.2 s of pool rounds, each an untimed round and four timed ones (plainly
-        // slower: it ends before its 10 ms).
+        // Rounds of 1 ms on the pool, 1.8 ms alone. Each probe is an untimed round and four
+        // timed ones (plainly slower: it ends before its 10 ms), and loses 5 x 0.8 ms: the waits
+        // are 20 ms, then 0.2 s (50 times that), 0.4, 0.8, 1.6 and 3.2 s of pool rounds.
         let serial = run(&mut c, 20_000, |s| if s { 1.8e-3 } else { 1e-3 });
         assert!(!c.serial);
         assert_eq!(c.gap, LAST_GAP_S);
-        // 20 + 40 + ... + 2560 ms (5.1 s) and then every 3.2 s: 12 probes in 20 s.
-        assert_eq!(serial, 12 * 5);
+        // Six probes by 0.02 + 0.2 + 0.4 + ... + 3.2 s (6.2 s), then one every 3.2 s: ten in 20 s.
+        assert_eq!(serial, 10 * 5);
         assert!(
-            (serial as f64 * 1.8e-3) / 20.0 < 0.01,
-            "probes under 1% of the time"
+            (serial as f64 * 0.8e-3) / 20.0 < 0.01,
+            "probes lose under 1% of the time"
         );
+    }
+
+    #[test]
+    fn probes_of_long_rounds_are_rare() {
+        // A million atoms: 40 ms a round on the pool, 72 alone. The first probe comes after four
+        // rounds, the next after 200 (50 times the 0.16 s it lost).
+        let mut c = PoolChoice::new(true);
+        let t = |s: bool| if s { 7.2e-2 } else { 4e-2 };
+        assert_eq!(run(&mut c, 200, t), 5);
+        assert_eq!(run(&mut c, 200, t), 5);
+        assert!(!c.serial);
     }
 
     #[test]
