@@ -197,8 +197,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     m = built.model
     print(f"scene       {label} ({path})")
     print(f"atoms       {m.n_atoms} in {m.n_groups} components ({', '.join(built.names)}), {m.n_bonds} bonds")
+    alone = f" ({world.serial_rounds} rounds on one, measured faster)" if world.serial_rounds else ""
     print(
-        f"rounds      {done} ({status}; now at round {world.round}), tau {m.tau:g}, {world.threads} thread(s)"
+        f"rounds      {done} ({status}; now at round {world.round}), tau {m.tau:g}, "
+        f"{world.threads} thread(s){alone}"
     )
     rate = f"{done / dt:,.0f} rounds/s" if dt > 0 else "-"
     print(f"time        {dt:.3f} s, {rate} ({cpu:.3f} s of CPU)")
