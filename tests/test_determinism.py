@@ -68,6 +68,15 @@ def test_default_threads_give_the_same_bits_and_a_given_count_is_kept():
         assert 1 <= chosen.serial_rounds <= 1500
     else:
         assert chosen.serial_rounds == 0
+    # A caller stepping one round at a time (a controller each round): the world enters its pool
+    # only for the rounds it runs there; the same bits.
+    small = soft_block(12)
+    one_by_one, whole = previs.World(small), previs.World(small, threads=1)
+    for _ in range(400):
+        one_by_one.step(1)
+    whole.step(400)
+    assert np.array_equal(one_by_one.positions, whole.positions)
+    assert np.array_equal(one_by_one.velocities, whole.velocities)
 
 
 def test_saved_and_restored_state_continues_identically():

@@ -84,6 +84,8 @@ pub struct PoolChoice {
     gap: f64,
     /// Rounds that ran on the calling thread alone (by choice or probe).
     serial_rounds: u64,
+    /// The untimed first round of a probe of the pool ran since the pool was last entered.
+    warm_in_entry: bool,
     /// For tests: the modes take turns, round by round, whatever the times.
     alternate: bool,
 }
@@ -100,6 +102,7 @@ impl PoolChoice {
             probe: Window::default(),
             gap: FIRST_GAP_S,
             serial_rounds: 0,
+            warm_in_entry: false,
             alternate: false,
         }
     }
@@ -139,6 +142,7 @@ impl PoolChoice {
         if self.probing && !self.warm {
             // The untimed first round of a probe, whatever it did.
             self.warm = true;
+            self.warm_in_entry = self.serial;
             return;
         }
         if rebuilt || !secs.is_finite() {
@@ -166,6 +170,22 @@ impl PoolChoice {
                 .min(MAX_GAP_S);
         }
         (self.probing, self.chosen) = (false, Window::default());
+    }
+
+    /// The pool was entered and left for rounds it ran, `secs` more than their own times (waking
+    /// its threads, then the caller): a cost of the pool's rounds. It counts in the chosen
+    /// mode's window where that is the pool, in a probe's where the pool is probed; not in the
+    /// entry that began a probe of the pool (its first round is untimed for the same reason).
+    pub fn entered_pool(&mut self, secs: f64) {
+        let began_probe = std::mem::take(&mut self.warm_in_entry);
+        if !self.on || self.alternate || began_probe || secs.is_nan() || secs <= 0.0 {
+            return;
+        }
+        if !self.serial {
+            self.chosen.secs += secs;
+        } else if self.probing && self.warm {
+            self.probe.secs += secs;
+        }
     }
 
     /// Does it measure and choose?
@@ -270,6 +290,32 @@ mod tests {
         c.record(5e-4, false);
         assert!(c.serial, "a probe twice as fast switches");
         assert_eq!(c.gap, FIRST_GAP_S);
+    }
+
+    #[test]
+    fn entering_the_pool_counts_against_it() {
+        // A caller stepping one round at a time: each pool round costs 20 us and entering the
+        // pool 70 us more; one thread takes 30 us. Counted, the entries move the rounds to one
+        // thread.
+        let mut c = PoolChoice::new(true);
+        for _ in 0..4000 {
+            let s = c.next_serial();
+            c.record(if s { 3e-5 } else { 2e-5 }, false);
+            if !s {
+                c.entered_pool(7e-5);
+            }
+        }
+        assert!(c.serial);
+        // Within long steps (one entry for many rounds) the pool stays.
+        let mut c = PoolChoice::new(true);
+        for k in 0..4000 {
+            let s = c.next_serial();
+            c.record(if s { 3e-5 } else { 2e-5 }, false);
+            if !s && k % 500 == 0 {
+                c.entered_pool(7e-5);
+            }
+        }
+        assert!(!c.serial);
     }
 
     #[test]

@@ -313,34 +313,70 @@ impl World {
 
     /// Compute `rounds` rounds. On a runaway the state stays at the last good round.
     ///
-    /// With a thread pool, all the rounds run inside one entry into it: the pool's other threads
-    /// stay awake between the rounds' parallel regions, instead of going to sleep after each and
-    /// being woken for the next (measured on a 2-core virtual machine: block-10648 on two threads
-    /// 0.20 -> 0.16 ms a round; docs/performance.md, fourth pass).
+    /// With a thread pool, the rounds on it run inside one entry into it: the pool's other
+    /// threads stay awake between the rounds' parallel regions, instead of going to sleep after
+    /// each and being woken for the next (measured on a 2-core virtual machine: block-10648 on
+    /// two threads 0.20 -> 0.16 ms a round; docs/performance.md, fourth pass). Where the world
+    /// chooses its mode round by round (no thread count given), the rounds it runs on one thread
+    /// do not enter the pool at all, and the cost of entering it (waking its threads: about
+    /// 70 us on a 2-core virtual machine, when a caller steps one round at a time) counts
+    /// against the pool's rounds.
     pub fn step(&mut self, rounds: u64) -> Result<(), RunError> {
-        match self.pool.clone() {
-            None => self.rounds(rounds),
-            Some(pool) => pool.install(|| self.rounds(rounds)),
-        }
-    }
-
-    fn rounds(&mut self, rounds: u64) -> Result<(), RunError> {
-        if !self.choice.is_on() {
-            for _ in 0..rounds {
-                self.one_round()?;
+        let pool = match self.pool.clone() {
+            None => return self.plain_rounds(rounds),
+            Some(pool) if !self.choice.is_on() => return pool.install(|| self.plain_rounds(rounds)),
+            Some(pool) => pool,
+        };
+        let mut left = rounds;
+        while left > 0 {
+            if self.choice.next_serial() {
+                left -= 1;
+                self.chosen_round(true)?;
+                continue;
             }
-            return Ok(());
-        }
-        for _ in 0..rounds {
-            self.serial_now = self.choice.next_serial();
-            let (t, built) = (Instant::now(), self.neigh.rebuilds);
-            let done = self.one_round();
-            self.serial_now = false;
+            // This round and the next ones the choice gives the pool, inside one entry.
+            let entered = Instant::now();
+            let (mut inside, mut timed) = (0.0, false);
+            let done = pool.install(|| -> Result<(), RunError> {
+                let mut serial = false;
+                loop {
+                    left -= 1;
+                    let (secs, rebuilt) = self.chosen_round(serial)?;
+                    inside += secs;
+                    timed |= !serial && !rebuilt;
+                    if left == 0 || serial {
+                        return Ok(());
+                    }
+                    serial = self.choice.next_serial();
+                }
+            });
+            // Rounds that rebuilt are not timed, nor the entries for them alone.
+            if timed {
+                self.choice.entered_pool(entered.elapsed().as_secs_f64() - inside);
+            }
             done?;
-            self.choice
-                .record(t.elapsed().as_secs_f64(), self.neigh.rebuilds != built);
         }
         Ok(())
+    }
+
+    fn plain_rounds(&mut self, rounds: u64) -> Result<(), RunError> {
+        for _ in 0..rounds {
+            self.one_round()?;
+        }
+        Ok(())
+    }
+
+    /// One round in the mode the choice just gave (`serial`: the calling thread alone), timed
+    /// and recorded; its seconds, and whether it rebuilt the lists.
+    fn chosen_round(&mut self, serial: bool) -> Result<(f64, bool), RunError> {
+        self.serial_now = serial;
+        let (t, built) = (Instant::now(), self.neigh.rebuilds);
+        let done = self.one_round();
+        self.serial_now = false;
+        done?;
+        let (secs, rebuilt) = (t.elapsed().as_secs_f64(), self.neigh.rebuilds != built);
+        self.choice.record(secs, rebuilt);
+        Ok((secs, rebuilt))
     }
 
     fn one_round(&mut self) -> Result<(), RunError> {
