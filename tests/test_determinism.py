@@ -64,7 +64,7 @@ def test_default_threads_give_the_same_bits_and_a_given_count_is_kept():
     assert np.array_equal(chosen.velocities, fixed.velocities)
     assert fixed.serial_rounds == 0
     if chosen.threads > 1:
-        # 1,500 rounds take more than 0.1 s: at least one probe ran on one thread.
+        # 1,500 rounds take more than the 20 ms before the first probe: at least one ran alone.
         assert 1 <= chosen.serial_rounds <= 1500
     else:
         assert chosen.serial_rounds == 0
