@@ -276,6 +276,9 @@ pub struct CellGrid {
     item_cell: Vec<[i64; 3]>,
     /// `(members,)`: scratch, the cell (dense) or bucket (hashed) of the t-th member as given.
     key: Vec<u32>,
+    /// Scratch of a parallel build, `(parts * buckets,)`: each part's count of members by cell,
+    /// then where its next member of each cell goes.
+    part_counts: Vec<u32>,
 }
 
 /// `floor(x)` as an integer, without a call into libm where the target lacks a rounding
@@ -433,22 +436,27 @@ impl CellGrid {
         self.key = key;
         self.start.clear();
         self.start.resize(buckets + 1, 0);
-        for &q in &self.key {
-            self.start[q as usize + 1] += 1;
-        }
-        for q in 0..buckets {
-            self.start[q + 1] += self.start[q];
-        }
         self.items.resize(m, 0);
-        for (t, &i) in members.iter().enumerate() {
-            let q = self.key[t] as usize;
-            self.items[self.start[q] as usize] = i;
-            self.start[q] += 1;
+        match pool {
+            None => {
+                for &q in &self.key {
+                    self.start[q as usize + 1] += 1;
+                }
+                for q in 0..buckets {
+                    self.start[q + 1] += self.start[q];
+                }
+                for (t, &i) in members.iter().enumerate() {
+                    let q = self.key[t] as usize;
+                    self.items[self.start[q] as usize] = i;
+                    self.start[q] += 1;
+                }
+                for q in (1..=buckets).rev() {
+                    self.start[q] = self.start[q - 1];
+                }
+                self.start[0] = 0;
+            }
+            Some(pl) => self.sort_in_parts(members, buckets, pl),
         }
-        for q in (1..=buckets).rev() {
-            self.start[q] = self.start[q - 1];
-        }
-        self.start[0] = 0;
         // Single-precision copies where asked and small enough; else double-precision ones. Reused
         // buffers: a build allocates nothing once the grid has seen as many members.
         let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
@@ -465,6 +473,67 @@ impl CellGrid {
                 self.item_cell.push(c);
             }
         }
+    }
+
+    /// The counting sort of the members by their cells (`key`) into `items` and `start`, in as
+    /// many parts of consecutive members as `pool` has threads: each part counts its members by
+    /// cell, and places them after the earlier parts' members of the same cell. So every cell
+    /// holds its members in the order given, as the serial sort leaves them, for any number of
+    /// parts.
+    fn sort_in_parts(&mut self, members: &[u32], buckets: usize, pool: &rayon::ThreadPool) {
+        /// The items' buffer, written by every part at slots no other part writes.
+        struct Slots(*mut u32);
+        // SAFETY: the parts write disjoint slots (below), and nothing reads them until all are done.
+        unsafe impl Sync for Slots {}
+        impl Slots {
+            /// SAFETY: `s` is within the buffer, and no other thread writes or reads slot `s`
+            /// meanwhile.
+            unsafe fn put(&self, s: usize, i: u32) {
+                unsafe { *self.0.add(s) = i };
+            }
+        }
+        let parts = pool.current_num_threads().max(1);
+        let per = members.len().div_ceil(parts);
+        let counts = &mut self.part_counts;
+        counts.clear();
+        counts.resize(parts * buckets, 0);
+        let key = &self.key;
+        pool.install(|| {
+            counts
+                .par_chunks_mut(buckets)
+                .zip(key.par_chunks(per))
+                .for_each(|(c, ks)| ks.iter().for_each(|&q| c[q as usize] += 1))
+        });
+        // Cell by cell, part by part: where each part's first member of each cell goes.
+        let mut next = 0u32;
+        for q in 0..buckets {
+            self.start[q] = next;
+            for p in 0..parts {
+                let c = counts[p * buckets + q];
+                counts[p * buckets + q] = next;
+                next += c;
+            }
+        }
+        self.start[buckets] = next;
+        debug_assert_eq!(next as usize, members.len());
+        let slots = Slots(self.items.as_mut_ptr());
+        let m = self.items.len();
+        pool.install(|| {
+            counts
+                .par_chunks_mut(buckets)
+                .zip(key.par_chunks(per).zip(members.par_chunks(per)))
+                .for_each(|(at, (ks, ms))| {
+                    for (&q, &i) in ks.iter().zip(ms) {
+                        let s = at[q as usize] as usize;
+                        at[q as usize] += 1;
+                        assert!(s < m);
+                        // SAFETY: the slots of part `p`'s members of cell `q` are the `c[p][q]`
+                        // from its offset above, which no other part's members of any cell
+                        // share; `s` is within `items` (asserted).
+                        unsafe { slots.put(s, i) };
+                    }
+                })
+        });
     }
 
     /// The single-precision copies of a dense build whose box is `extent` across, and the squared
@@ -738,7 +807,17 @@ mod tests {
 
     #[test]
     fn a_parallel_build_gives_the_same_grid() {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+        // The counting sort runs in as many parts as the pool has threads.
+        for threads in [2, 3] {
+            parallel_build_gives_the_same_grid(threads);
+        }
+    }
+
+    fn parallel_build_gives_the_same_grid(threads: usize) {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         for far in [false, true] {
             let mut pos = scatter(40_000, 11, 120.0);
             if far {

@@ -442,6 +442,7 @@ unsafe fn merge16(v: std::arch::x86_64::__m512i) -> std::arch::x86_64::__m512i {
 /// models; longer ones use the standard sort). Unused lanes hold `u32::MAX` and sort last.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
+#[inline]
 unsafe fn sort32_avx512(a: &mut [u32]) {
     use std::arch::x86_64::*;
     let n = a.len();
@@ -473,6 +474,18 @@ unsafe fn sort32_avx512(a: &mut [u32]) {
     _mm512_mask_storeu_epi32(p.add(16), m, merge16(b16));
 }
 
+/// Sort one atom's list: with `WIDE` (the CPU has AVX-512) in registers where it holds up to 32.
+#[inline(always)]
+fn sort_list<const WIDE: bool>(got: &mut [u32]) {
+    #[cfg(target_arch = "x86_64")]
+    if WIDE && got.len() <= 32 {
+        // SAFETY: `WIDE` builds run only where the CPU has AVX-512.
+        unsafe { sort32_avx512(got) };
+        return;
+    }
+    got.sort_unstable();
+}
+
 #[inline(always)]
 fn fill_block_body<const WIDE: bool>(
     m: &Model,
@@ -491,6 +504,7 @@ fn fill_block_body<const WIDE: bool>(
     list.start.push(0);
     let mut runs = [(0u32, 0u32); 25];
     let mut widest = 0;
+    let mut behind = 0..0;
     for i in base..end {
         if listed(m, i) {
             let from = list.partner.len();
@@ -512,20 +526,16 @@ fn fill_block_body<const WIDE: bool>(
                     gather_near::<WIDE, true>(grid, p, rc2, &mut runs, &mut list.partner, own, |_| true);
                 }
             }
-            let got = &mut list.partner[from..];
-            #[cfg(target_arch = "x86_64")]
-            if WIDE && got.len() <= 32 {
-                // SAFETY: `WIDE` builds run only where the CPU has AVX-512.
-                unsafe { sort32_avx512(got) };
-            } else {
-                got.sort_unstable();
-            }
-            #[cfg(not(target_arch = "x86_64"))]
-            got.sort_unstable();
-            widest = widest.max(got.len());
+            // The previous atom's list is sorted now, one atom behind its scan: its entries were
+            // stored sixteen at a time, and reading them back while those stores are in flight
+            // stalls (they cannot be forwarded to a load that spans several of them).
+            sort_list::<WIDE>(&mut list.partner[behind.clone()]);
+            behind = from..list.partner.len();
+            widest = widest.max(behind.len());
         }
         list.start.push(list.partner.len() as u32);
     }
+    sort_list::<WIDE>(&mut list.partner[behind]);
     // Padding: a round walks four lists side by side for as many steps as the longest, reading
     // past the end of the shorter ones (and masking what it reads) without a bounds check.
     list.partner.extend(std::iter::repeat_n(base as u32, widest));
