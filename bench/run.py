@@ -26,6 +26,7 @@ their runs (the machine these figures come from is shared, and its speed moves w
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import os
 import platform
@@ -378,13 +379,19 @@ def table(rows: list[dict], peer_names: list[str]) -> str:
 def turn_lines(rows: list[dict]) -> str:
     """With `--interleave`: the speed-up over the fastest peer in each turn, per workload."""
     out = []
+    runs_of = collections.Counter(r["workload"] for r in rows)
     for r in rows:
         per = r.get("turn_speedups") or {}
         ok = {p: v for p, v in per.items() if "error" not in r["peers"][p]}
         if ok:
             best = min(ok, key=lambda p: r["peers"][p]["median_s"])
             turns = ", ".join(f"{x:.2f}" for x in ok[best])
-            out.append(f"- {r['workload']}: over {best}, turn by turn {turns}")
+            # Where a workload ran at several thread counts, which row this is.
+            which = ""
+            if runs_of[r["workload"]] > 1:
+                given = r.get("threads_given", True)
+                which = f" (threads {'' if given else 'default: '}{threads_cell(r)})"
+            out.append(f"- {r['workload']}{which}: over {best}, turn by turn {turns}")
     return ("Speed-up in each turn:\n" + "\n".join(out)) if out else ""
 
 
@@ -404,22 +411,33 @@ def scaling(rows: list[dict]) -> dict:
 
 
 def run_all(args, names: list[str], threads: list, peer_names: list[str], rows: list[dict]) -> None:
-    """Each workload at each thread count: previs and then each peer, `--interleave` times in turn."""
+    """Each workload: previs at each thread count and then each peer, `--interleave` times in
+    turn (so the thread counts, too, see the same spells of load), each peer's runs shared by
+    every thread count's row."""
     for name in names:
-        for t in threads:
-            parts = []
-            for _ in range(args.interleave):
+        parts: dict = {t: [] for t in threads}
+        for _ in range(args.interleave):
+            atoms = None
+            for t in threads:
+                if parts[t] and "error" in parts[t][0]:
+                    continue
                 r = run_child(args.pdir, name, t, args.reps)
                 if "error" in r:
-                    parts = [r]
-                    break
-                r["peers"] = {}
-                for p in peer_names:
-                    r["peers"][p] = run_peer(
-                        args.pdir, p, name, r["atoms"], args.peer_reps, args.peer_timeout, args.peer_budget
-                    )
-                parts.append(r)
-            r = merge_parts(parts)
+                    parts[t] = [r]
+                    continue
+                parts[t].append(r)
+                atoms = r["atoms"]
+            if atoms is None:
+                break
+            peers = {
+                p: run_peer(args.pdir, p, name, atoms, args.peer_reps, args.peer_timeout, args.peer_budget)
+                for p in peer_names
+            }
+            for t in threads:
+                if "error" not in parts[t][0]:
+                    parts[t][-1]["peers"] = peers
+        for t in threads:
+            r = merge_parts(parts[t])
             rows.append(r)
             msg = r.get("error", "")[-300:] or (
                 f"{r['median_s']:.4g} s ({1e3 * r['median_s'] / r['rounds']:.3g} ms/round, "
@@ -464,8 +482,8 @@ def main() -> None:
         "--interleave",
         type=int,
         default=1,
-        help="run previs and then each peer this many times in turn, and take the medians over all "
-        "(on a shared machine, both then see the same spells of load)",
+        help="run previs (at each thread count) and then each peer this many times in turn, and take "
+        "the medians over all (on a shared machine, all then see the same spells of load)",
     )
     ap.add_argument("--peers-dir", default=None)
     ap.add_argument("--json", default=None, help="write every record here")
