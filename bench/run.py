@@ -263,7 +263,7 @@ def run_peer(pdir: str, peer: str, name: str, atoms: int, reps: int, timeout: in
 
 def threads_cell(r: dict) -> str:
     """The pool's threads; for the World's own choice (no count given, a pool) also the share of
-    the timed rounds that ran on one thread alone because it measured faster."""
+    the timed rounds that ran on one thread alone (where it measured faster, and its probes)."""
     if r.get("threads_given", True) or r["threads"] == 1:
         return str(r["threads"])
     return f"{r['threads']}, chosen ({100 * (r.get('serial_share') or 0.0):.0f}% on 1)"

@@ -197,7 +197,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     m = built.model
     print(f"scene       {label} ({path})")
     print(f"atoms       {m.n_atoms} in {m.n_groups} components ({', '.join(built.names)}), {m.n_bonds} bonds")
-    alone = f" ({world.serial_rounds} rounds on one, measured faster)" if world.serial_rounds else ""
+    alone = f" ({world.serial_rounds} of them on one thread, by measurement)" if world.serial_rounds else ""
     print(
         f"rounds      {done} ({status}; now at round {world.round}), tau {m.tau:g}, "
         f"{world.threads} thread(s){alone}"

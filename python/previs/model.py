@@ -231,7 +231,8 @@ class World:
     threads = property(lambda self: self._w.threads, doc="Threads the rounds run on.")
     serial_rounds = property(
         lambda self: self._w.serial_rounds,
-        doc="Rounds run on one thread alone because it measured faster than the pool (default threads).",
+        doc="Rounds run on one thread alone (default threads): where it measured faster than the pool, "
+        "and the probes that measured it.",
     )
 
     def step(self, rounds: int = 1) -> int:

@@ -437,26 +437,7 @@ impl CellGrid {
         self.start.clear();
         self.start.resize(buckets + 1, 0);
         self.items.resize(m, 0);
-        match pool {
-            None => {
-                for &q in &self.key {
-                    self.start[q as usize + 1] += 1;
-                }
-                for q in 0..buckets {
-                    self.start[q + 1] += self.start[q];
-                }
-                for (t, &i) in members.iter().enumerate() {
-                    let q = self.key[t] as usize;
-                    self.items[self.start[q] as usize] = i;
-                    self.start[q] += 1;
-                }
-                for q in (1..=buckets).rev() {
-                    self.start[q] = self.start[q - 1];
-                }
-                self.start[0] = 0;
-            }
-            Some(pl) => self.sort_in_parts(members, buckets, pl),
-        }
+        self.counting_sort(members, buckets, pool);
         // Single-precision copies where asked and small enough; else double-precision ones. Reused
         // buffers: a build allocates nothing once the grid has seen as many members.
         let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
@@ -475,12 +456,11 @@ impl CellGrid {
         }
     }
 
-    /// The counting sort of the members by their cells (`key`) into `items` and `start`, in as
-    /// many parts of consecutive members as `pool` has threads: each part counts its members by
-    /// cell, and places them after the earlier parts' members of the same cell. So every cell
-    /// holds its members in the order given, as the serial sort leaves them, for any number of
-    /// parts.
-    fn sort_in_parts(&mut self, members: &[u32], buckets: usize, pool: &rayon::ThreadPool) {
+    /// The counting sort of the members by their cells (`key`) into `items` and `start`: on this
+    /// thread, or in as many parts of consecutive members as `pool` has threads. Each part counts
+    /// its members by cell, and places them after the earlier parts' members of the same cell. So
+    /// every cell holds its members in the order given, for any number of parts.
+    fn counting_sort(&mut self, members: &[u32], buckets: usize, pool: Option<&rayon::ThreadPool>) {
         /// The items' buffer, written by every part at slots no other part writes.
         struct Slots(*mut u32);
         // SAFETY: the parts write disjoint slots (below), and nothing reads them until all are done.
@@ -492,18 +472,22 @@ impl CellGrid {
                 unsafe { *self.0.add(s) = i };
             }
         }
-        let parts = pool.current_num_threads().max(1);
+        let parts = pool.map_or(1, |p| p.current_num_threads().max(1));
         let per = members.len().div_ceil(parts);
         let counts = &mut self.part_counts;
         counts.clear();
         counts.resize(parts * buckets, 0);
         let key = &self.key;
-        pool.install(|| {
-            counts
-                .par_chunks_mut(buckets)
-                .zip(key.par_chunks(per))
-                .for_each(|(c, ks)| ks.iter().for_each(|&q| c[q as usize] += 1))
-        });
+        let count = |(c, ks): (&mut [u32], &[u32])| ks.iter().for_each(|&q| c[q as usize] += 1);
+        match pool {
+            None => count((&mut counts[..], &key[..])),
+            Some(pl) => pl.install(|| {
+                counts
+                    .par_chunks_mut(buckets)
+                    .zip(key.par_chunks(per))
+                    .for_each(count)
+            }),
+        }
         // Cell by cell, part by part: where each part's first member of each cell goes.
         let mut next = 0u32;
         for q in 0..buckets {
@@ -518,22 +502,26 @@ impl CellGrid {
         debug_assert_eq!(next as usize, members.len());
         let slots = Slots(self.items.as_mut_ptr());
         let m = self.items.len();
-        pool.install(|| {
-            counts
-                .par_chunks_mut(buckets)
-                .zip(key.par_chunks(per).zip(members.par_chunks(per)))
-                .for_each(|(at, (ks, ms))| {
-                    for (&q, &i) in ks.iter().zip(ms) {
-                        let s = at[q as usize] as usize;
-                        at[q as usize] += 1;
-                        assert!(s < m);
-                        // SAFETY: the slots of part `p`'s members of cell `q` are the `c[p][q]`
-                        // from its offset above, which no other part's members of any cell
-                        // share; `s` is within `items` (asserted).
-                        unsafe { slots.put(s, i) };
-                    }
-                })
-        });
+        let place = |(at, (ks, ms)): (&mut [u32], (&[u32], &[u32]))| {
+            for (&q, &i) in ks.iter().zip(ms) {
+                let s = at[q as usize] as usize;
+                at[q as usize] += 1;
+                assert!(s < m);
+                // SAFETY: the slots of part `p`'s members of cell `q` are the `c[p][q]` from its
+                // offset above, which no other part's members of any cell share; `s` is within
+                // `items` (asserted).
+                unsafe { slots.put(s, i) };
+            }
+        };
+        match pool {
+            None => place((&mut counts[..], (&key[..], members))),
+            Some(pl) => pl.install(|| {
+                counts
+                    .par_chunks_mut(buckets)
+                    .zip(key.par_chunks(per).zip(members.par_chunks(per)))
+                    .for_each(place)
+            }),
+        }
     }
 
     /// The single-precision copies of a dense build whose box is `extent` across, and the squared
