@@ -131,28 +131,40 @@ mod gathers {
         _mm512_i32gather_pd::<8>(off, (pos.as_ptr() as *const f64).add(a))
     }
 
-    /// The bounding box of the positions of `ms[..done]`, and `done` (min and max are exact, so
-    /// any order gives the scalar pass's box).
+    /// The two smallest and two largest coordinates per axis ([`super::Extremes`]) of the
+    /// positions of `ms[..done]`, and `done` (min and max are exact, so any order gives the
+    /// scalar pass's).
     #[target_feature(enable = "avx2,avx512f,avx512vl")]
-    pub(super) unsafe fn bbox(pos: &[Vec3], ms: &[u32]) -> (usize, (Vec3, Vec3)) {
-        let mut lo = [_mm512_set1_pd(f64::INFINITY); 3];
-        let mut hi = [_mm512_set1_pd(f64::NEG_INFINITY); 3];
+    pub(super) unsafe fn extremes(pos: &[Vec3], ms: &[u32]) -> (usize, super::Extremes) {
+        let inf = _mm512_set1_pd(f64::INFINITY);
+        let (mut lo, mut lo2) = ([inf; 3], [inf; 3]);
+        let ninf = _mm512_set1_pd(f64::NEG_INFINITY);
+        let (mut hi, mut hi2) = ([ninf; 3], [ninf; 3]);
         let whole = ms.len() / 8 * 8;
         for t in (0..whole).step_by(8) {
             let off = offsets(ms, t, pos.len());
             for a in 0..3 {
                 let v = axis(pos, off, a);
+                lo2[a] = _mm512_min_pd(lo2[a], _mm512_max_pd(lo[a], v));
                 lo[a] = _mm512_min_pd(lo[a], v);
+                hi2[a] = _mm512_max_pd(hi2[a], _mm512_min_pd(hi[a], v));
                 hi[a] = _mm512_max_pd(hi[a], v);
             }
         }
-        (
-            whole,
-            (
-                lo.map(|v| _mm512_reduce_min_pd(v)),
-                hi.map(|v| _mm512_reduce_max_pd(v)),
-            ),
-        )
+        let mut e = super::Extremes::NONE;
+        let lanes = |v: __m512d| {
+            let mut x = [0.0; 8];
+            _mm512_storeu_pd(x.as_mut_ptr(), v);
+            x
+        };
+        for a in 0..3 {
+            let (l, l2, h, h2) = (lanes(lo[a]), lanes(lo2[a]), lanes(hi[a]), lanes(hi2[a]));
+            for k in 0..8 {
+                e.lo[a] = super::least2(e.lo[a], [l[k], l2[k]]);
+                e.hi[a] = super::most2(e.hi[a], [h[k], h2[k]]);
+            }
+        }
+        (whole, e)
     }
 
     /// The dense cell numbers of the members `ms[..done]` into `keys`, and `done`, as
@@ -241,6 +253,97 @@ mod gathers {
     }
 }
 
+/// The two smallest and the two largest coordinates per axis of some positions, with
+/// multiplicity (two members at the smallest give it twice): what the bounding box of all members
+/// but one is made of.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Extremes {
+    /// Per axis: the smallest and the second smallest coordinate (`+inf` where there are fewer).
+    lo: [[f64; 2]; 3],
+    /// Per axis: the largest and the second largest coordinate (`-inf` where there are fewer).
+    hi: [[f64; 2]; 3],
+}
+
+impl Default for Extremes {
+    fn default() -> Extremes {
+        Extremes::NONE
+    }
+}
+
+impl Extremes {
+    const NONE: Extremes = Extremes {
+        lo: [[f64::INFINITY; 2]; 3],
+        hi: [[f64::NEG_INFINITY; 2]; 3],
+    };
+
+    #[inline(always)]
+    fn insert(&mut self, p: Vec3) {
+        for a in 0..3 {
+            self.lo[a] = least2(self.lo[a], [p[a], f64::INFINITY]);
+            self.hi[a] = most2(self.hi[a], [p[a], f64::NEG_INFINITY]);
+        }
+    }
+
+    fn merge(self, o: Extremes) -> Extremes {
+        Extremes {
+            lo: [0, 1, 2].map(|a| least2(self.lo[a], o.lo[a])),
+            hi: [0, 1, 2].map(|a| most2(self.hi[a], o.hi[a])),
+        }
+    }
+}
+
+// Plain comparisons (positions are finite: the world checks every round): no NaN-aware min / max
+// in the grid's pass over its members.
+#[inline(always)]
+fn lesser(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn greater(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The two smallest of `a` and `b`, each its two smallest ascending.
+#[inline(always)]
+fn least2(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [
+        lesser(a[0], b[0]),
+        lesser(greater(a[0], b[0]), lesser(a[1], b[1])),
+    ]
+}
+
+/// The two largest of `a` and `b`, each its two largest descending.
+#[inline(always)]
+fn most2(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [
+        greater(a[0], b[0]),
+        greater(lesser(a[0], b[0]), greater(a[1], b[1])),
+    ]
+}
+
+/// The distance from `p` to the box `[lo, hi]` (0 inside; infinite for an empty box, `lo > hi`
+/// along some axis).
+fn gap_to_box(p: Vec3, lo: Vec3, hi: Vec3) -> f64 {
+    let mut s2 = 0.0;
+    for a in 0..3 {
+        if lo[a] > hi[a] {
+            return f64::INFINITY;
+        }
+        let g = (lo[a] - p[a]).max(p[a] - hi[a]).max(0.0);
+        s2 += g * g;
+    }
+    s2.sqrt()
+}
+
 /// A cell grid of some atoms. Buffers are kept between builds.
 #[derive(Debug, Clone, Default)]
 pub struct CellGrid {
@@ -249,6 +352,8 @@ pub struct CellGrid {
     /// Bounding box of the members.
     lo: Vec3,
     hi: Vec3,
+    /// The members' extremes, for the box of all members but one ([`CellGrid::others_distance`]).
+    extremes: Extremes,
     /// Dense: cells per axis, and how many cells along an axis a query reaches (the cell size is
     /// the cutoff divided by it).
     dims: [i64; 3],
@@ -338,46 +443,32 @@ impl CellGrid {
         }
         // The AVX-512 passes, where the caller asks for copies (its scan is the AVX-512 one).
         let gather = narrow && gathers::usable(pos);
-        // Positions are finite (the world checks every round), so a plain comparison serves for
-        // min and max; two boxes side by side halve the dependency chains through them.
-        let merge = |(l1, h1): (Vec3, Vec3), (l2, h2): (Vec3, Vec3)| {
-            (
-                [0, 1, 2].map(|a| l1[a].min(l2[a])),
-                [0, 1, 2].map(|a| h1[a].max(h2[a])),
-            )
-        };
-        let bbox = |ms: &[u32]| {
+        let extremes = |ms: &[u32]| {
             let (done, gathered) = match gather {
                 // SAFETY: `usable` checked the CPU.
-                true => unsafe { gathers::bbox(pos, ms) },
-                false => (0, ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3])),
+                true => unsafe { gathers::extremes(pos, ms) },
+                false => (0, Extremes::NONE),
             };
-            let ms = &ms[done..];
-            let mut lo = [[f64::INFINITY; 3]; 2];
-            let mut hi = [[f64::NEG_INFINITY; 3]; 2];
-            for two in ms.chunks(2) {
-                for (h, &i) in two.iter().enumerate() {
-                    let p = pos[i as usize];
-                    for a in 0..3 {
-                        lo[h][a] = if p[a] < lo[h][a] { p[a] } else { lo[h][a] };
-                        hi[h][a] = if p[a] > hi[h][a] { p[a] } else { hi[h][a] };
-                    }
-                }
+            let mut e = Extremes::NONE;
+            for &i in &ms[done..] {
+                e.insert(pos[i as usize]);
             }
-            merge(gathered, merge((lo[0], hi[0]), (lo[1], hi[1])))
+            gathered.merge(e)
         };
-        // min and max are exact in any order: the same box for any split.
-        let (lo, hi) = match pool {
-            None => bbox(members),
+        // min and max are exact in any order: the same extremes for any split.
+        let e = match pool {
+            None => extremes(members),
             Some(pl) => pl.install(|| {
                 members
                     .par_chunks(PAR_MIN)
-                    .map(bbox)
-                    .reduce(|| ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]), merge)
+                    .map(extremes)
+                    .reduce(|| Extremes::NONE, Extremes::merge)
             }),
         };
+        let (lo, hi) = ([0, 1, 2].map(|a| e.lo[a][0]), [0, 1, 2].map(|a| e.hi[a][0]));
         self.lo = lo;
         self.hi = hi;
+        self.extremes = e;
         let m = members.len();
         let cap = (DENSE_CELLS_PER_MEMBER * m + DENSE_SLACK) as f64;
         let mut dense = false;
@@ -593,6 +684,29 @@ impl CellGrid {
     #[inline(always)]
     pub fn out_of_reach(&self, p: Vec3, r: f64) -> bool {
         self.layout == Layout::Empty || (0..3).any(|a| p[a] < self.lo[a] - r || p[a] > self.hi[a] + r)
+    }
+
+    /// The distance from `p` to the members' bounding box at the build (0 inside it): no member
+    /// was nearer. Infinite for an empty grid.
+    pub fn box_distance(&self, p: Vec3) -> f64 {
+        if self.layout == Layout::Empty {
+            return f64::INFINITY;
+        }
+        gap_to_box(p, self.lo, self.hi)
+    }
+
+    /// The distance from a member at `p` to the bounding box of the other members at the build,
+    /// from their extremes: along an axis where `p` holds the smallest (largest) coordinate,
+    /// the others' box starts at the second smallest (ends at the second largest). No other member
+    /// was nearer. Infinite if there is no other member.
+    pub fn others_distance(&self, p: Vec3) -> f64 {
+        if self.layout == Layout::Empty {
+            return f64::INFINITY;
+        }
+        let e = &self.extremes;
+        let lo = [0, 1, 2].map(|a| e.lo[a][(p[a] == e.lo[a][0]) as usize]);
+        let hi = [0, 1, 2].map(|a| e.hi[a][(p[a] == e.hi[a][0]) as usize]);
+        gap_to_box(p, lo, hi)
     }
 
     /// Dense layout only: the runs `items[lo..hi]` that hold every member in the cells around
@@ -861,6 +975,51 @@ mod tests {
                 assert_eq!([rb.x[t], rb.y[t], rb.z[t]], want, "member {t}");
             }
         }
+    }
+
+    #[test]
+    fn the_others_box_is_the_box_of_every_other_member() {
+        // Members sharing the smallest or largest coordinate (multiplicity), a lone member, and
+        // the scalar, gathered and parallel passes.
+        let mut pos = scatter(20_011, 9, 60.0);
+        pos[17] = [-80.0, 0.0, 2.0];
+        pos[18] = [-80.0, 1.0, 3.0];
+        pos[19] = [0.0, 95.0, 1.0];
+        pos.push([5.0, 5.0, 40.0]);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let want_box = |ms: &[u32], p: Vec3, own: u32| {
+            let others = ms.iter().filter(|&&k| k != own).map(|&k| pos[k as usize]);
+            let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+            for q in others {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(q[a]);
+                    hi[a] = hi[a].max(q[a]);
+                }
+            }
+            gap_to_box(p, lo, hi)
+        };
+        let n = pos.len() as u32;
+        let some = (0..n)
+            .filter(|&i| i % 3 != 1 || i < 40 || i == n - 1)
+            .collect::<Vec<u32>>();
+        for members in [some, vec![19]] {
+            for (narrow, pl) in [(false, None), (true, None), (true, Some(&pool))] {
+                let mut g = CellGrid::default();
+                g.build_with(&pos, &members, 3.0, 1, narrow, pl);
+                for &i in members.iter().filter(|&&i| i < 40 || i == n - 1) {
+                    let p = pos[i as usize];
+                    assert_eq!(g.others_distance(p), want_box(&members, p, i), "member {i}");
+                }
+                let far = [200.0, 0.0, 0.0];
+                assert_eq!(g.box_distance(far), want_box(&members, far, u32::MAX));
+            }
+        }
+        // Two members at the lowest x: each one's others' box still starts there.
+        let mut g = CellGrid::default();
+        g.build(&pos, &(0..n).collect::<Vec<u32>>(), 3.0);
+        assert_eq!(g.others_distance(pos[17]), 0.0);
+        assert!(g.others_distance(pos[n as usize - 1]) > 30.0);
+        assert_eq!(CellGrid::default().others_distance([0.0; 3]), f64::INFINITY);
     }
 
     #[test]

@@ -6,6 +6,13 @@
 //! force law's own `|d| < 2` test. The list is rebuilt when they add up to more, or the positions
 //! were set from outside.
 //!
+//! Far atoms are the exception: a listed atom whose list is empty and which was farther than
+//! `2 + c` from every atom it may collide with (`c`, its clearance, bounded from the bounding boxes
+//! of those atoms' components, at least twice the skin). Its displacement is left out of the two
+//! largest; its own pairs are safe while its displacement plus the largest of all is below `c`.
+//! So an atom that falls past the floor or is thrown far away does not make every list rebuild
+//! every round (paper-balls past its 4000 rounds: from every round to one in a hundred).
+//!
 //! Built from one [`CellGrid`] per component (cells of size `2 + skin`); an atom queries only the
 //! grids of components it may collide with, and only if it is within reach of their bounding box.
 //! Held atoms get no list: their impulse is cancelled anyway. Lists are stored per block of
@@ -32,6 +39,8 @@ pub const DEFAULT_SKIN: f64 = 1.0;
 pub struct BlockList {
     pub(crate) start: Vec<u32>,
     pub(crate) partner: Vec<u32>,
+    /// The block's far atoms at the build (see [`Neighbours`]' `far`): `(atom, clearance)`.
+    far: Vec<(u32, f64)>,
 }
 
 /// The Verlet list of a model and what it needs to rebuild itself.
@@ -56,6 +65,20 @@ pub struct Neighbours {
     targets: Vec<Vec<usize>>,
     /// `(ceil(n_atoms / CHUNK),)`: the lists, block by block.
     pub(crate) blocks: Vec<BlockList>,
+    /// `(n_atoms,)`, empty if no atom has a list: does the atom's displacement count in the two
+    /// largest that decide a rebuild (it may collide and is not far)?
+    pub(crate) tracked: Vec<bool>,
+    /// The far atoms of the last build, `(atom, clearance)`: listed atoms with an empty list that
+    /// were farther than `2 + clearance` from every atom they may collide with, with a clearance
+    /// of at least twice the skin (at most [`FAR_MOST`], the fastest at the build, so that
+    /// checking them costs next to nothing). Their displacements do not count in the two
+    /// largest; instead each far atom's list stands while its displacement plus the largest of
+    /// all is below its clearance ([`Neighbours::far_stale`]). So one fast atom far from
+    /// everything (a ball thrown away, an atom falling past the floor) does not make every list
+    /// rebuild every round.
+    far: Vec<(u32, f64)>,
+    /// Look for far atoms at all (tests turn it off to compare).
+    far_on: bool,
     /// Builds since the world was made.
     pub rebuilds: u64,
     /// Use the AVX-512 build where `simd` builds are asked for (the CPU must have it).
@@ -111,6 +134,9 @@ impl Neighbours {
             frozen: vec![false; g],
             targets,
             blocks: vec![BlockList::default(); n.div_ceil(CHUNK)],
+            tracked: if any { m.collides.clone() } else { vec![] },
+            far: vec![],
+            far_on: true,
             rebuilds: 0,
             wide: wide_available(),
         }
@@ -162,6 +188,36 @@ impl Neighbours {
         !self.valid || 2.0 * bound >= 0.999 * self.skin
     }
 
+    /// Must the list be rebuilt for a far atom, at positions `pos` where every other atom may have
+    /// moved up to `near` since the build? A pair of far atom `f` and any atom `k` it may collide
+    /// with was at least `2 + c_f` apart (its clearance), so it is now at least
+    /// `2 + c_f - d_f - d_k` apart: not in contact while `d_f + max_k d_k < c_f`, with `max_k d_k`
+    /// at most the larger of `near` and the far atoms' own displacements (measured here, exactly).
+    pub fn far_stale(&self, pos: &[Vec3], near: f64) -> bool {
+        if self.far.is_empty() {
+            return false;
+        }
+        let moved = |f: u32| {
+            let d = sub(pos[f as usize], self.ref_pos[f as usize]);
+            dot(d, d).sqrt()
+        };
+        let largest = self.far.iter().fold(near, |d, &(f, _)| d.max(moved(f)));
+        // 0.999: as in `stale`.
+        self.far.iter().any(|&(f, c)| moved(f) + largest >= 0.999 * c)
+    }
+
+    /// The far atoms of the last build (see [`Neighbours`]' `far`), for tests and diagnostics.
+    pub fn far_atoms(&self) -> impl Iterator<Item = usize> + '_ {
+        self.far.iter().map(|&(f, _)| f as usize)
+    }
+
+    /// Look for far atoms at builds (the default), or count every colliding atom's displacement
+    /// in the two largest (tests): the same results either way, more rebuilds without.
+    pub fn set_far(&mut self, on: bool) {
+        self.far_on = on;
+        self.invalidate();
+    }
+
     /// Is the list built for the current state (not invalidated since)?
     pub fn valid(&self) -> bool {
         self.valid
@@ -209,8 +265,14 @@ impl Neighbours {
             }),
         }
         let (grids, targets) = (&self.grids, &self.targets);
-        let fill =
-            |c: usize, list: &mut BlockList| fill_block(simd, wide, m, pos, grids, targets, rc, c, list);
+        let far_min = if self.far_on {
+            2.0 * self.skin
+        } else {
+            f64::INFINITY
+        };
+        let fill = |c: usize, list: &mut BlockList| {
+            fill_block(simd, wide, m, pos, vel, grids, targets, rc, far_min, c, list)
+        };
         match pool {
             None => self.blocks.iter_mut().enumerate().for_each(|(c, l)| fill(c, l)),
             Some(p) => p.install(|| {
@@ -220,8 +282,24 @@ impl Neighbours {
                     .for_each(|(c, l)| fill(c, l))
             }),
         }
+        self.gather_far(vel);
         self.valid = true;
         self.rebuilds += 1;
+    }
+
+    /// The far atoms of the build just made, from its blocks': at most [`FAR_MOST`], the fastest,
+    /// so that checking them every round costs next to nothing.
+    fn gather_far(&mut self, vel: &[Vec3]) {
+        for &(f, _) in &self.far {
+            self.tracked[f as usize] = true;
+        }
+        self.far.clear();
+        self.far
+            .extend(self.blocks.iter().flat_map(|b| b.far.iter().copied()));
+        keep_fastest(&mut self.far, vel, FAR_MOST);
+        for &(f, _) in &self.far {
+            self.tracked[f as usize] = false;
+        }
     }
 
     /// The listed partners of atom `i` (for tests).
@@ -486,13 +564,25 @@ fn sort_list<const WIDE: bool>(got: &mut [u32]) {
     got.sort_unstable();
 }
 
+/// The most far atoms a block keeps (its fastest at the build).
+const FAR_PER_BLOCK: usize = 8;
+
+/// The most far atoms of a build (its fastest).
+const FAR_MOST: usize = 64;
+
+/// Fill block `c`'s lists at `pos` (velocities `vel`); with `far_min` finite, also its far atoms
+/// (see [`Neighbours`]' `far`): up to [`FAR_PER_BLOCK`] of the fastest with a clearance of at least
+/// `far_min`.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn fill_block_body<const WIDE: bool>(
     m: &Model,
     pos: &[Vec3],
+    vel: &[Vec3],
     grids: &[CellGrid],
     targets: &[Vec<usize>],
     rc: f64,
+    far_min: f64,
     c: usize,
     list: &mut BlockList,
 ) {
@@ -501,6 +591,7 @@ fn fill_block_body<const WIDE: bool>(
     let end = (base + CHUNK).min(pos.len());
     list.start.clear();
     list.partner.clear();
+    list.far.clear();
     list.start.push(0);
     let mut runs = [(0u32, 0u32); 25];
     let mut widest = 0;
@@ -532,13 +623,47 @@ fn fill_block_body<const WIDE: bool>(
             sort_list::<WIDE>(&mut list.partner[behind.clone()]);
             behind = from..list.partner.len();
             widest = widest.max(behind.len());
+            if behind.is_empty() && far_min.is_finite() {
+                let clear = clearance(grids, &targets[gi], gi, p);
+                if clear >= far_min && clear > 0.0 {
+                    list.far.push((i as u32, clear));
+                }
+            }
         }
         list.start.push(list.partner.len() as u32);
     }
     sort_list::<WIDE>(&mut list.partner[behind]);
+    keep_fastest(&mut list.far, vel, FAR_PER_BLOCK);
     // Padding: a round walks four lists side by side for as many steps as the longest, reading
     // past the end of the shorter ones (and masking what it reads) without a bounds check.
     list.partner.extend(std::iter::repeat_n(base as u32, widest));
+}
+
+/// A lower bound on how much farther than contact (2) the atom at `p` of component `own` was from
+/// every atom it may collide with (the members of the components `targets`): the distance to
+/// each one's bounding box, or to the box of its other members for `own` itself.
+fn clearance(grids: &[CellGrid], targets: &[usize], own: usize, p: Vec3) -> f64 {
+    let nearest = targets
+        .iter()
+        .map(|&h| match h == own {
+            true => grids[h].others_distance(p),
+            false => grids[h].box_distance(p),
+        })
+        .fold(f64::INFINITY, f64::min);
+    nearest - CONTACT
+}
+
+/// Keep the `most` fastest of the far atoms `far` (at velocities `vel`; ties by index), in
+/// ascending atom order.
+fn keep_fastest(far: &mut Vec<(u32, f64)>, vel: &[Vec3], most: usize) {
+    if far.len() > most {
+        let speed2 = |f: u32| dot(vel[f as usize], vel[f as usize]);
+        far.select_nth_unstable_by(most, |a, b| {
+            speed2(b.0).total_cmp(&speed2(a.0)).then(a.0.cmp(&b.0))
+        });
+        far.truncate(most);
+        far.sort_unstable_by_key(|&(f, _)| f);
+    }
 }
 
 // The list build in three builds; only the AVX-512 one scans sixteen candidates at a time (`WIDE`).
@@ -546,9 +671,11 @@ cpu_builds!(
     fn fill_block(
         m: &Model,
         pos: &[Vec3],
+        vel: &[Vec3],
         grids: &[CellGrid],
         targets: &[Vec<usize>],
         rc: f64,
+        far_min: f64,
         c: usize,
         list: &mut BlockList,
     ) -> () = fill_block_body::<false, false, true>

@@ -237,8 +237,8 @@ impl World {
     }
 
     /// The Verlet skin (atom radii): the collision list holds the pairs closer than `2 + skin` and
-    /// is rebuilt once the two largest displacements since the build add up to `skin`. Results
-    /// do not depend on it beyond rounding.
+    /// is rebuilt once the two largest displacements since the build add up to `skin` (far atoms
+    /// aside: see [`Neighbours`]). Results do not depend on it beyond rounding.
     pub fn skin(&self) -> f64 {
         self.neigh.skin()
     }
@@ -263,6 +263,12 @@ impl World {
     #[doc(hidden)]
     pub fn set_exact_displacements(&mut self, on: bool) {
         self.always_exact = on;
+    }
+    /// Keep far atoms' displacements out of the two largest (the default; see [`Neighbours`]), or
+    /// count every colliding atom's (tests): the same results, more rebuilds without.
+    #[doc(hidden)]
+    pub fn set_far_atoms(&mut self, on: bool) {
+        self.neigh.set_far(on);
     }
     /// The collision neighbour list (for tests and diagnostics).
     pub fn neighbours(&self) -> &Neighbours {
@@ -391,14 +397,19 @@ impl World {
             let stale = if !self.neigh.valid() {
                 true
             } else if d.exact {
-                self.neigh.stale(d.max2, d.second2)
-            } else if !self.neigh.stale_within(d.bound) {
+                self.neigh.stale(d.max2, d.second2) || self.neigh.far_stale(&self.pos, d.max2.sqrt())
+            } else if !self.neigh.stale_within(d.bound) && !self.neigh.far_stale(&self.pos, d.bound) {
                 false
             } else {
                 // The bound says nothing more: measure (rare, see `Displacement`).
-                let out = displacements(&self.model, &self.pos, &self.neigh.ref_pos, pool.as_deref());
+                let out = displacements(
+                    &self.pos,
+                    &self.neigh.ref_pos,
+                    &self.neigh.tracked,
+                    pool.as_deref(),
+                );
                 (d.exact, d.max2, d.second2) = (true, out.max_disp2, out.second_disp2);
-                self.neigh.stale(d.max2, d.second2)
+                self.neigh.stale(d.max2, d.second2) || self.neigh.far_stale(&self.pos, d.max2.sqrt())
             };
             if stale {
                 self.neigh
@@ -420,6 +431,7 @@ impl World {
             vel: &self.vel,
             extra: self.has_extra.then_some(&self.extra[..]),
             blocks: if self.neigh.any() { &self.neigh.blocks } else { &[] },
+            tracked: &self.neigh.tracked,
             disp_from: match (self.neigh.any(), exact) {
                 (false, _) => &[],
                 (true, true) => &self.neigh.ref_pos,
@@ -497,6 +509,9 @@ struct RoundIn<'a> {
     extra: Option<&'a [Vec3]>,
     /// The collision lists by block; empty when no collision can act.
     blocks: &'a [BlockList],
+    /// `(n_atoms,)`, empty when no collision can act: the atoms whose displacements count in the
+    /// two largest ([`Neighbours`]' `tracked`: colliding atoms that are not far).
+    tracked: &'a [bool],
     /// The positions that colliding atoms' displacements are measured from: the list's reference
     /// positions (the displacements since its build), or `pos` (this round's steps); empty when
     /// no collision can act.
@@ -539,11 +554,12 @@ fn runs_of<'a>(inp: &RoundIn<'a>, c: usize, len: usize, whole: &'a mut [(u32, u3
     }
 }
 
-/// How far the colliding atoms may have moved since the collision list's build. Measuring it
-/// exactly reads the list's reference positions (24 MB a round at a million atoms, a fifth of a
-/// memory-bound round's traffic). So a round measures only the largest step a colliding atom
-/// takes (from the positions it has read anyway), and their sum since the build bounds every
-/// displacement: the two largest add up to at most twice the sum. While twice the sum is below
+/// How far the tracked atoms (those that may collide, less the far ones, whose displacements
+/// `Neighbours::far_stale` measures exactly in every round) may have moved since the collision
+/// list's build. Measuring it exactly reads the list's reference positions (24 MB a round at a
+/// million atoms, a fifth of a memory-bound round's traffic). So a round measures only the
+/// largest step a tracked atom takes (from the positions it has read anyway), and their sum since
+/// the build bounds every displacement: the two largest add up to at most twice the sum. While twice the sum is below
 /// the skin, the list stands. From the round whose sum, two more such steps on, might not be,
 /// the rounds measure the displacements exactly again, so that the rebuild comes when it would
 /// have; a bound that runs out between two rounds anyway (a sudden push) is followed by one
@@ -562,13 +578,18 @@ struct Displacement {
     step: f64,
 }
 
-/// The two largest squared displacements of colliding atoms from `from` to `pos` (as a round
+/// The two largest squared displacements of the `tracked` atoms from `from` to `pos` (as a round
 /// measures them), on `pool` if given.
-fn displacements(m: &Model, pos: &[Vec3], from: &[Vec3], pool: Option<&rayon::ThreadPool>) -> BlockOut {
+fn displacements(
+    pos: &[Vec3],
+    from: &[Vec3],
+    tracked: &[bool],
+    pool: Option<&rayon::ThreadPool>,
+) -> BlockOut {
     let block = |c: usize| {
         let mut out = BlockOut::default();
         for i in c * CHUNK..(c * CHUNK + CHUNK).min(pos.len()) {
-            if m.collides[i] {
+            if tracked[i] {
                 top_two(&mut out, norm2(sub(pos[i], from[i])));
             }
         }
@@ -922,7 +943,7 @@ fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut BlockOut) -
     };
     let p = [pi[0] + m.tau * v[0], pi[1] + m.tau * v[1], pi[2] + m.tau * v[2]];
     out.bad |= !sound(p, v);
-    if m.collides[i] && !inp.disp_from.is_empty() {
+    if !inp.disp_from.is_empty() && inp.tracked[i] {
         top_two(out, norm2(sub(p, inp.disp_from[i])));
     }
     (p, v)
@@ -1400,7 +1421,7 @@ unsafe fn row_integrate(
             let mut d = [0.0f64; 4];
             _mm256_storeu_pd(d.as_mut_ptr(), d2);
             for (l, &d2) in d.iter().enumerate() {
-                if m.collides[i + l] {
+                if inp.tracked[i + l] {
                     top_two(out, d2);
                 }
             }

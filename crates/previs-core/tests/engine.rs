@@ -424,6 +424,143 @@ fn the_displacement_bound_rebuilds_when_exact_displacements_would() {
 }
 
 #[test]
+fn far_fast_atoms_rebuild_less_and_still_meet_every_contact() {
+    // The busy model and five atoms far from it: one thrown at it from high above (it arrives
+    // within the rounds and hits), one of the gap-rule component thrown at it from the side, one
+    // flying away, and a pair far off that closes in on itself. Far atoms' displacements do not
+    // count in the two largest: far fewer rebuilds, and still every contact in time (the results
+    // are the brute force's, bit for bit).
+    let mut spec = busy_spec();
+    let far: [(Vec3, Vec3, i64); 5] = [
+        ([7.0, 7.0, 48.0], [0.0, 0.0, -20.0], 0),
+        ([-36.0, 6.0, 4.0], [16.0, 0.0, 0.0], 1),
+        ([20.0, -30.0, 3.0], [0.0, -18.0, 0.0], 0),
+        ([200.0, 0.0, 0.0], [-5.0, 0.0, 0.0], 0),
+        ([188.0, 0.0, 0.0], [5.0, 0.0, 0.0], 0),
+    ];
+    for (p, v, g) in far {
+        spec.positions.push(p);
+        spec.velocities.push(v);
+        spec.groups.push(g);
+        spec.held.push(false);
+        spec.damping.push(0.0);
+        spec.gravity.push([0.0, 0.0, -0.003]);
+    }
+    let m = Model::new(&spec).unwrap();
+    const LONGER: usize = 90;
+    let want = brute_run(&m, LONGER);
+    let n = m.n_atoms();
+    let hit = |p: &[Vec3]| {
+        // The thrown atoms met the cloud: they no longer fly on undisturbed.
+        let free = |i: usize, t: f64| {
+            let (p0, v0) = (spec.positions[i], spec.velocities[i]);
+            [0, 1, 2].map(|a| p0[a] + v0[a] * t)
+        };
+        let t = LONGER as f64 * 0.05;
+        let off = |i: usize| sub(p[i], free(i, t)).iter().map(|x| x.abs()).fold(0.0, f64::max);
+        (off(n - 5), off(n - 4), off(n - 3))
+    };
+    let (down, side, away) = hit(&want);
+    assert!(
+        down > 5.0 && side > 5.0,
+        "the thrown atoms should have hit: {down} {side}"
+    );
+    assert!(away < 1.0, "the atom flying away should fly on: {away}");
+    for threads in [1, 2] {
+        for skin in [0.3, 1.0, 2.0] {
+            for exact in [false, true] {
+                let run = |far_on: bool| {
+                    let mut w = World::new(m.clone(), Some(threads));
+                    w.set_skin(skin);
+                    w.set_exact_displacements(exact);
+                    w.set_far_atoms(far_on);
+                    let mut seen = 0;
+                    for _ in 0..LONGER {
+                        w.step(1).unwrap();
+                        seen = seen.max(w.neighbours().far_atoms().count());
+                    }
+                    (w.positions().to_vec(), w.neighbours().rebuilds, seen)
+                };
+                let what = format!("threads {threads} skin {skin} exact {exact}");
+                let (p, _, seen) = run(true);
+                let (q, _, none) = run(false);
+                assert_same(&p, &want, &format!("{what}, far atoms"));
+                assert_same(&q, &want, &format!("{what}, without"));
+                assert!(seen >= 3 && none == 0, "{what}: far atoms {seen} / {none}");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_calm_model_with_atoms_flying_off_rebuilds_rarely() {
+    // A resting lattice on a held floor, and what the paper's balls do past their rounds: an atom
+    // falling ever faster below the floor, another flying away. Their displacements, far from
+    // everything, do not make the lattice's lists rebuild.
+    let mut r = rng(13);
+    let mut spec = ModelSpec {
+        tau: 0.05,
+        collide: vec![[0, 0], [0, 1]],
+        ..Default::default()
+    };
+    let mut add = |p: Vec3, v: Vec3, group: i64, held: bool, gravity: Vec3| {
+        spec.positions.push(p);
+        spec.velocities.push(v);
+        spec.groups.push(group);
+        spec.held.push(held);
+        spec.gravity.push(gravity);
+    };
+    for c in 0..3 {
+        for b in 0..6 {
+            for a in 0..6 {
+                let p = [2.05 * a as f64, 2.05 * b as f64, 2.05 * c as f64 + 2.0];
+                let v = [r() * 0.1 - 0.05, r() * 0.1 - 0.05, r() * 0.1 - 0.05];
+                add(p, v, 0, false, [0.0; 3]);
+            }
+        }
+    }
+    for b in 0..7 {
+        for a in 0..7 {
+            add(
+                [2.0 * a as f64 - 1.0, 2.0 * b as f64 - 1.0, 0.0],
+                [0.0; 3],
+                1,
+                true,
+                [0.0; 3],
+            );
+        }
+    }
+    for (p, v) in [
+        ([5.0, 5.0, -30.0], [0.0, 0.0, -4.0]),
+        ([40.0, 5.0, 4.0], [12.0, 3.0, 0.0]),
+    ] {
+        add(p, v, 0, false, [0.0, 0.0, -0.2]);
+    }
+    let m = Model::new(&spec).unwrap();
+    let want = brute_run(&m, ROUNDS);
+    for skin in [0.3, 1.0] {
+        let run = |far_on: bool| {
+            let mut w = World::new(m.clone(), Some(1));
+            w.set_skin(skin);
+            w.set_far_atoms(far_on);
+            w.step(ROUNDS as u64).unwrap();
+            assert_same(w.positions(), &want, &format!("skin {skin}, far atoms {far_on}"));
+            (
+                w.neighbours().rebuilds,
+                w.neighbours().far_atoms().collect::<Vec<_>>(),
+            )
+        };
+        let ((n_far, far), (n_all, _)) = (run(true), run(false));
+        let n = m.n_atoms();
+        assert_eq!(far, [n - 2, n - 1], "skin {skin}");
+        assert!(
+            n_all >= 40 && n_far <= 4,
+            "skin {skin}: {n_far} rebuilds with far atoms, {n_all} without"
+        );
+    }
+}
+
+#[test]
 fn a_model_without_bonds_equals_brute_force_in_every_build() {
     // The fluid's case: every row of four has no bond slots.
     let m = Model::new(&ModelSpec {
