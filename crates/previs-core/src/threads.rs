@@ -15,12 +15,13 @@
 //! probe of two or three rounds mostly catches one or the other (measured: it switched modes
 //! back and forth and kept fluid-10648 on the pool most of the time, 0.63 ms a round against
 //! 0.41 on one thread). The rounds run in the chosen mode and their mean is kept. Once they have
-//! run [`FIRST_GAP_S`] (and at least [`MIN_ROUNDS`] rounds), the other mode is probed: one
-//! untimed round (it may wake the pool's sleeping threads, tens of microseconds, longer than a
-//! round of a thousand atoms), then rounds until [`PROBE_S`] and [`MIN_ROUNDS`] are timed, or
-//! only [`MIN_ROUNDS`] if their mean is plainly slower ([`REJECT`]: on a quiet machine, one
-//! thread against the pool). A probe mean under [`SWITCH`] times the chosen mode's switches
-//! modes and the wait starts again at [`FIRST_GAP_S`]; otherwise the wait doubles, up to
+//! run [`FIRST_GAP_S`] (and at least [`MIN_ROUNDS`] rounds), the other mode is probed: for the
+//! pool, one untimed round first (it may wake the pool's sleeping threads, tens of microseconds,
+//! longer than a round of a thousand atoms); then rounds until [`PROBE_S`] and [`MIN_ROUNDS`] are
+//! timed, or only until one of the two is if their mean is plainly slower ([`REJECT`]: on a quiet
+//! machine, one thread against the pool; at 10^6 atoms one round is 30-70 ms, several time
+//! slices, so such a probe is one round). A probe mean under [`SWITCH`] times the chosen mode's
+//! switches modes and the wait starts again at [`FIRST_GAP_S`]; otherwise the wait doubles, up to
 //! [`LAST_GAP_S`], and is at least [`COST_FACTOR`] times what the probe lost, so that on a steady
 //! machine the probes cost about 1% at most, rounds of 40 ms included (measured before this
 //! rule: 17-20% of block-1M's and fluid-1M's 200 timed rounds were probes). Either way both
@@ -32,8 +33,8 @@ pub const FIRST_GAP_S: f64 = 0.02;
 /// The longest wait between probes that doubling reaches, in seconds of timed rounds.
 pub const LAST_GAP_S: f64 = 3.2;
 /// After a probe that did not switch, the wait is also at least this many times the time the
-/// probe lost (so that probes of long rounds cost at most 2%: at 10^6 atoms a probe of five
-/// rounds on one thread loses about 0.15 s, and the next waits 8 s), up to [`MAX_GAP_S`].
+/// probe lost (so that probes of long rounds cost at most 2%: at 10^6 atoms a probe of one round
+/// on one thread loses about 0.03 s, and the next waits at least 1.6 s), up to [`MAX_GAP_S`].
 pub const COST_FACTOR: f64 = 50.0;
 /// The longest wait between probes.
 pub const MAX_GAP_S: f64 = 30.0;
@@ -126,7 +127,9 @@ impl PoolChoice {
             return self.serial;
         }
         if !self.probing && self.chosen.holds(self.gap) {
-            (self.probing, self.warm, self.probe) = (true, false, Window::default());
+            // A probe of the pool begins with an untimed round (waking its threads); one of the
+            // calling thread alone has nothing to wake.
+            (self.probing, self.warm, self.probe) = (true, !self.serial, Window::default());
         }
         let serial = self.serial ^ self.probing;
         self.serial_rounds += serial as u64;
@@ -153,7 +156,10 @@ impl PoolChoice {
             return;
         }
         self.probe.add(secs);
-        let plainly_slower = self.probe.n >= MIN_ROUNDS && self.probe.mean() > REJECT * self.chosen.mean();
+        // Plainly slower after MIN_ROUNDS rounds or PROBE_S seconds, whichever comes first (a
+        // round of 10^6 atoms spans several time slices on its own); a switch needs both.
+        let enough = self.probe.n >= MIN_ROUNDS || self.probe.secs >= PROBE_S;
+        let plainly_slower = enough && self.probe.mean() > REJECT * self.chosen.mean();
         if !self.probe.holds(PROBE_S) && !plainly_slower {
             return;
         }
@@ -162,8 +168,10 @@ impl PoolChoice {
             self.serial = !self.serial;
             self.gap = FIRST_GAP_S;
         } else {
-            // The probe's rounds, its untimed first one included, against the chosen mode's.
-            let lost = (probed - chosen) * (self.probe.n + 1) as f64;
+            // The probe's rounds, the untimed first one of a probe of the pool included, against
+            // the chosen mode's.
+            let untimed = self.serial as u32;
+            let lost = (probed - chosen) * (self.probe.n + untimed) as f64;
             self.gap = (2.0 * self.gap)
                 .min(LAST_GAP_S)
                 .max(COST_FACTOR * lost)
@@ -217,14 +225,15 @@ mod tests {
     #[test]
     fn the_pool_stays_while_it_is_faster_and_the_probes_thin_out() {
         let mut c = PoolChoice::new(true);
-        // Rounds of 1 ms on the pool, 1.8 ms alone. Each probe is an untimed round and four
-        // timed ones (plainly slower: it ends before its 10 ms), and loses 5 x 0.8 ms: the waits
-        // are 20 ms, then 0.2 s (50 times that), 0.4, 0.8, 1.6 and 3.2 s of pool rounds.
+        // Rounds of 1 ms on the pool, 1.8 ms alone. Each probe is four rounds alone (plainly
+        // slower: it ends before its 10 ms; a probe of the calling thread has no untimed round)
+        // and loses 4 x 0.8 ms: the waits are 20 ms, then 0.16 s (50 times that), 0.32, 0.64,
+        // 1.28, 2.56 and 3.2 s of pool rounds.
         let serial = run(&mut c, 20_000, |s| if s { 1.8e-3 } else { 1e-3 });
         assert!(!c.serial);
         assert_eq!(c.gap, LAST_GAP_S);
-        // Six probes by 0.02 + 0.2 + 0.4 + ... + 3.2 s (6.2 s), then one every 3.2 s: ten in 20 s.
-        assert_eq!(serial, 10 * 5);
+        // Seven probes by 0.02 + 0.16 + ... + 3.2 s (8.2 s), then one every 3.2 s: ten in 20 s.
+        assert_eq!(serial, 10 * 4);
         assert!(
             (serial as f64 * 0.8e-3) / 20.0 < 0.01,
             "probes lose under 1% of the time"
@@ -232,13 +241,14 @@ mod tests {
     }
 
     #[test]
-    fn probes_of_long_rounds_are_rare() {
-        // A million atoms: 40 ms a round on the pool, 72 alone. The first probe comes after four
-        // rounds, the next after 200 (50 times the 0.16 s it lost).
+    fn probes_of_long_rounds_are_rare_and_short() {
+        // A million atoms: 40 ms a round on the pool, 72 alone. A probe is one round (it spans
+        // the probe's 10 ms and is plainly slower); the first comes after four rounds, the next
+        // after 40 (50 times the 32 ms it lost), then after 80 (3.2 s).
         let mut c = PoolChoice::new(true);
         let t = |s: bool| if s { 7.2e-2 } else { 4e-2 };
-        assert_eq!(run(&mut c, 200, t), 5);
-        assert_eq!(run(&mut c, 200, t), 5);
+        assert_eq!(run(&mut c, 100, t), 2);
+        assert_eq!(run(&mut c, 300, t), 4);
         assert!(!c.serial);
     }
 
@@ -272,24 +282,35 @@ mod tests {
     }
 
     #[test]
-    fn rounds_that_rebuild_are_not_timed_nor_the_first_of_a_probe() {
-        let mut c = PoolChoice::new(true);
-        run(&mut c, 20, |_| 1e-3);
-        // 20 ms of pool rounds: the probe starts. Its first round (slow: waking the pool) and a
-        // round that rebuilt (ten times slower) are not timed; the probe then needs 10 ms.
-        assert!(c.next_serial());
+    fn rounds_that_rebuild_are_not_timed_nor_the_first_of_a_probe_of_the_pool() {
+        // On one thread by choice: after 20 ms of its rounds the pool is probed. Its first
+        // round (slow: waking the pool) and a round that rebuilt (ten times slower) are not
+        // timed; the probe then needs 10 ms.
+        let mut c = PoolChoice {
+            serial: true,
+            ..PoolChoice::new(true)
+        };
+        assert_eq!(run(&mut c, 20, |_| 1e-3), 20);
+        assert!(!c.next_serial());
         c.record(1.0, false);
-        assert!(c.next_serial());
+        assert!(!c.next_serial());
         c.record(1e-2, true);
         for _ in 0..19 {
-            assert!(c.next_serial());
+            assert!(!c.next_serial());
             c.record(5e-4, false);
-            assert!(!c.serial);
+            assert!(c.serial);
         }
-        assert!(c.next_serial());
+        assert!(!c.next_serial());
         c.record(5e-4, false);
-        assert!(c.serial, "a probe twice as fast switches");
+        assert!(!c.serial, "a probe twice as fast switches");
         assert_eq!(c.gap, FIRST_GAP_S);
+        // A probe of the calling thread times its first round, not one that rebuilt.
+        assert_eq!(run(&mut c, 20, |_| 1e-3), 0);
+        assert!(c.next_serial());
+        c.record(1e-2, true);
+        assert!(c.next_serial());
+        c.record(1.3e-3, false);
+        assert_eq!((c.probing, c.probe.n), (true, 1));
     }
 
     #[test]
