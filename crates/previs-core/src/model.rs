@@ -2,8 +2,6 @@
 //! component, damping, gravity and held atoms. Built from a [`ModelSpec`] by [`Model::new`], which
 //! validates everything and reports the first problem as a [`ModelError`].
 
-use std::collections::HashMap;
-
 use crate::cells::CellGrid;
 use crate::error::ModelError;
 use crate::forces::{dot, sub, Vec3, CONTACT, CONTACT2};
@@ -427,36 +425,42 @@ fn check_bonds(
     positions: &[Vec3],
 ) -> Result<(Vec<[u32; 2]>, Vec<f64>), ModelError> {
     let n = positions.len();
+    // The first row with a problem is reported: rows are checked in order for their atoms, and
+    // the well-formed rows before the first bad one for a pair bonded twice.
     let mut bonds = Vec::with_capacity(given.len());
-    let mut seen: HashMap<(u32, u32), usize> = HashMap::with_capacity(given.len());
-    for (row, &[a, b]) in given.iter().enumerate() {
+    let mut bad = None;
+    'rows: for (row, &[a, b]) in given.iter().enumerate() {
         for atom in [a, b] {
             if atom < 0 || atom as usize >= n {
-                return Err(ModelError::AtomIndex {
+                bad = Some(ModelError::AtomIndex {
                     what: "bond",
                     row,
                     atom,
                     n_atoms: n,
                 });
+                break 'rows;
             }
         }
         if a == b {
-            return Err(ModelError::SelfBond {
+            bad = Some(ModelError::SelfBond {
                 bond: row,
                 atom: a as usize,
             });
+            break;
         }
-        let key = (a.min(b) as u32, a.max(b) as u32);
-        if let Some(&first) = seen.get(&key) {
-            return Err(ModelError::DuplicateBond {
-                bond: row,
-                first,
-                i: a as usize,
-                k: b as usize,
-            });
-        }
-        seen.insert(key, row);
-        bonds.push([key.0, key.1]);
+        bonds.push([a.min(b) as u32, a.max(b) as u32]);
+    }
+    if let Some((bond, first)) = first_repeat(&bonds, n) {
+        let [i, k] = given[bond];
+        return Err(ModelError::DuplicateBond {
+            bond,
+            first,
+            i: i as usize,
+            k: k as usize,
+        });
+    }
+    if let Some(e) = bad {
+        return Err(e);
     }
     let desired = match desired {
         Some(r) => {
@@ -484,6 +488,44 @@ fn check_bonds(
             .collect(),
     };
     Ok((bonds, desired))
+}
+
+/// The first row of `bonds` (pairs `[low, high]` of atoms below `n`) that binds a pair an earlier
+/// row already binds, and that earlier row. Linear in the bonds (a counting sort by the lower atom,
+/// then each atom's few bonds sorted), where a hash set of 12.7 M pairs took a second and 350 MB.
+fn first_repeat(bonds: &[[u32; 2]], n: usize) -> Option<(usize, usize)> {
+    // Rows fit 32 bits: the bond rows count their slots in 32 bits too.
+    assert!(bonds.len() <= u32::MAX as usize, "more than 2^32 bonds");
+    let mut start = vec![0u32; n + 1];
+    for &[a, _] in bonds {
+        start[a as usize + 1] += 1;
+    }
+    for a in 0..n {
+        start[a + 1] += start[a];
+    }
+    // Each atom's bonds to higher atoms as (higher atom, row), rows ascending as placed.
+    let mut at = start.clone();
+    let mut by_low = vec![(0u32, 0u32); bonds.len()];
+    for (row, &[a, b]) in bonds.iter().enumerate() {
+        by_low[at[a as usize] as usize] = (b, row as u32);
+        at[a as usize] += 1;
+    }
+    let mut found: Option<(usize, usize)> = None;
+    for a in 0..n {
+        let mine = &mut by_low[start[a] as usize..start[a + 1] as usize];
+        if mine.len() < 2 {
+            continue;
+        }
+        mine.sort_unstable();
+        for w in mine.windows(2) {
+            // The same pair: the later row repeats the earlier (of three, the second is the
+            // first repeat).
+            if w[0].0 == w[1].0 && found.is_none_or(|(r, _)| (w[1].1 as usize) < r) {
+                found = Some((w[1].1 as usize, w[0].1 as usize));
+            }
+        }
+    }
+    found
 }
 
 /// Every atom's bonds from both ends, sorted by partner, stored in **rows of four atoms** so that
@@ -695,6 +737,77 @@ mod tests {
         assert_eq!((m.free_damping, m.free_gravity), (None, None));
         let m = Model::new(&spec(vec![], vec![])).unwrap();
         assert_eq!((m.free_damping, m.free_gravity), (Some(0.0), Some([0.0; 3])));
+    }
+
+    #[test]
+    fn the_first_bad_bond_row_is_reported_as_a_plain_scan_finds_it() {
+        // The reference: rows in order, a hash set of the pairs seen so far.
+        fn plain(given: &[[i64; 2]], n: usize) -> Option<String> {
+            let mut seen = std::collections::HashMap::new();
+            for (row, &[a, b]) in given.iter().enumerate() {
+                if a < 0 || b < 0 || a as usize >= n || b as usize >= n {
+                    return Some(format!("index {row}"));
+                }
+                if a == b {
+                    return Some(format!("self {row}"));
+                }
+                if let Some(first) = seen.insert((a.min(b), a.max(b)), row) {
+                    return Some(format!("repeat {row} of {first}"));
+                }
+            }
+            None
+        }
+        let mut s = 99u64;
+        let mut r = |m: u64| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 33) % m) as i64
+        };
+        let n = 40;
+        let positions: Vec<Vec3> = (0..n).map(|i| [3.0 * i as f64, 0.0, 0.0]).collect();
+        let mut kinds = [0; 4];
+        for _ in 0..400 {
+            let rows = 1 + r(120) as usize;
+            let mut given: Vec<[i64; 2]> = (0..rows).map(|_| [r(n as u64), r(n as u64)]).collect();
+            // Mostly well-formed rows; now and then an atom out of range.
+            for g in given.iter_mut() {
+                if g[0] == g[1] && r(3) > 0 {
+                    g[1] = (g[1] + 1) % n as i64;
+                }
+                if r(200) == 0 {
+                    g[r(2) as usize] = if r(2) == 0 { -1 } else { n as i64 };
+                }
+            }
+            let spec = ModelSpec {
+                positions: positions.clone(),
+                tau: 0.1,
+                bonds: given.clone(),
+                ..Default::default()
+            };
+            let got = match Model::new(&spec) {
+                Ok(_) => None,
+                Err(ModelError::AtomIndex { row, .. }) => Some(format!("index {row}")),
+                Err(ModelError::SelfBond { bond, .. }) => Some(format!("self {bond}")),
+                Err(ModelError::DuplicateBond { bond, first, i, k }) => {
+                    assert_eq!([i as i64, k as i64], given[bond]);
+                    Some(format!("repeat {bond} of {first}"))
+                }
+                Err(e) => panic!("unexpected {e}"),
+            };
+            let want = plain(&given, n);
+            kinds[match want.as_deref().map(|w| w.split(' ').next().unwrap()) {
+                None => 0,
+                Some("index") => 1,
+                Some("self") => 2,
+                _ => 3,
+            }] += 1;
+            assert_eq!(got, want, "{given:?}");
+        }
+        assert!(
+            kinds.iter().all(|&k| k > 10),
+            "every case is exercised: {kinds:?}"
+        );
     }
 
     /// A `n^3` lattice of spacing 1, every pair closer than 1.8 bonded (faces and diagonals).
