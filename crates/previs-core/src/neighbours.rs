@@ -39,8 +39,8 @@ pub const DEFAULT_SKIN: f64 = 1.0;
 pub struct BlockList {
     pub(crate) start: Vec<u32>,
     pub(crate) partner: Vec<u32>,
-    /// The block's far atoms at the build (see [`Neighbours`]' `far`): `(atom, clearance)`.
-    far: Vec<(u32, f64)>,
+    /// The block's far atoms at the build (see [`Neighbours`]' `far`).
+    far: Vec<Far>,
 }
 
 /// The Verlet list of a model and what it needs to rebuild itself.
@@ -70,19 +70,33 @@ pub struct Neighbours {
     pub(crate) tracked: Vec<bool>,
     /// The far atoms of the last build, `(atom, clearance)`: listed atoms with an empty list that
     /// were farther than `2 + clearance` from every atom they may collide with, with a clearance
-    /// of at least twice the skin (at most [`FAR_MOST`], the fastest at the build, so that
-    /// checking them costs next to nothing). Their displacements do not count in the two
+    /// of at least twice the skin, faster than `far_speed` (at most [`FAR_MOST`], the fastest,
+    /// so that checking them costs next to nothing). Their displacements do not count in the two
     /// largest; instead each far atom's list stands while its displacement plus the largest of
     /// all is below its clearance ([`Neighbours::far_stale`]). So one fast atom far from
     /// everything (a ball thrown away, an atom falling past the floor) does not make every list
     /// rebuild every round.
     far: Vec<(u32, f64)>,
+    /// The smallest clearance of the far atoms.
+    far_least: f64,
     /// Look for far atoms at all (tests turn it off to compare).
     far_on: bool,
+    /// Only atoms faster than this at the build become far ([`Neighbours::set_far_speed`]).
+    far_speed: f64,
     /// Builds since the world was made.
     pub rebuilds: u64,
     /// Use the AVX-512 build where `simd` builds are asked for (the CPU must have it).
     wide: bool,
+}
+
+/// What is known of the far atoms' displacements (see [`Neighbours::far_stale`]): each has moved
+/// at most `moved` since it was last measured (or the build), when the largest was `most` and the
+/// largest `d_f - 0.999 c_f` was `worst`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FarSince {
+    pub moved: f64,
+    pub worst: f64,
+    pub most: f64,
 }
 
 /// Does atom `i` get a list: it may collide and is not held.
@@ -136,7 +150,9 @@ impl Neighbours {
             blocks: vec![BlockList::default(); n.div_ceil(CHUNK)],
             tracked: if any { m.collides.clone() } else { vec![] },
             far: vec![],
+            far_least: f64::INFINITY,
             far_on: true,
+            far_speed: 0.0,
             rebuilds: 0,
             wide: wide_available(),
         }
@@ -191,24 +207,63 @@ impl Neighbours {
     /// Must the list be rebuilt for a far atom, at positions `pos` where every other atom may have
     /// moved up to `near` since the build? A pair of far atom `f` and any atom `k` it may collide
     /// with was at least `2 + c_f` apart (its clearance), so it is now at least
-    /// `2 + c_f - d_f - d_k` apart: not in contact while `d_f + max_k d_k < c_f`, with `max_k d_k`
-    /// at most the larger of `near` and the far atoms' own displacements (measured here, exactly).
-    pub fn far_stale(&self, pos: &[Vec3], near: f64) -> bool {
-        if self.far.is_empty() {
+    /// `2 + c_f - d_f - d_k` apart: not in contact while `d_f + max_k d_k < c_f`. While `since`
+    /// shows that for every far atom (each moved at most `since.moved` more than when last
+    /// measured), nothing is read; otherwise their displacements are measured, and `since`
+    /// starts again from them.
+    pub fn far_stale(&self, pos: &[Vec3], near: f64, since: &mut FarSince) -> bool {
+        let FarSince { moved, worst, most } = *since;
+        // 0.999: as in `stale` (`worst` holds it).
+        if self.far.is_empty() || worst + moved + near.max(most + moved) < 0.0 {
             return false;
         }
-        let moved = |f: u32| {
+        let mut moved2 = [0.0f64; FAR_MOST];
+        let mut most2 = 0.0f64;
+        for (m2, &(f, _)) in moved2.iter_mut().zip(&self.far) {
             let d = sub(pos[f as usize], self.ref_pos[f as usize]);
-            dot(d, d).sqrt()
+            *m2 = dot(d, d);
+            most2 = most2.max(*m2);
+        }
+        let most = most2.sqrt();
+        let largest = near.max(most);
+        let mut worst = f64::NEG_INFINITY;
+        for (&(_, c), &m2) in self.far.iter().zip(&moved2) {
+            // `d_f + largest >= 0.999 c_f`?
+            let d = m2.sqrt();
+            if d + largest >= 0.999 * c {
+                return true;
+            }
+            worst = worst.max(d - 0.999 * c);
+        }
+        *since = FarSince {
+            moved: 0.0,
+            worst,
+            most,
         };
-        let largest = self.far.iter().fold(near, |d, &(f, _)| d.max(moved(f)));
-        // 0.999: as in `stale`.
-        self.far.iter().any(|&(f, c)| moved(f) + largest >= 0.999 * c)
+        false
+    }
+
+    /// What [`Neighbours::far_stale`] starts from at a build: no far atom has moved.
+    pub fn far_at_build(&self) -> FarSince {
+        FarSince {
+            moved: 0.0,
+            worst: -0.999 * self.far_least,
+            most: 0.0,
+        }
     }
 
     /// The far atoms of the last build (see [`Neighbours`]' `far`), for tests and diagnostics.
     pub fn far_atoms(&self) -> impl Iterator<Item = usize> + '_ {
         self.far.iter().map(|&(f, _)| f as usize)
+    }
+
+    /// At the next builds, only atoms faster than `speed` become far. Leaving a slow atom out of
+    /// the two largest gains nothing, and costs: the round then compares more steps against a
+    /// lower second largest (paper-balls, whose sheet atoms far from the balls had been far,
+    /// ran 3-4% slower). The world gives half the speed of its fastest tracked atom in the last
+    /// round it measured, so that a fast atom stays far and atoms at rest never are.
+    pub fn set_far_speed(&mut self, speed: f64) {
+        self.far_speed = speed;
     }
 
     /// Look for far atoms at builds (the default), or count every colliding atom's displacement
@@ -270,8 +325,21 @@ impl Neighbours {
         } else {
             f64::INFINITY
         };
+        let far_speed2 = self.far_speed * self.far_speed;
         let fill = |c: usize, list: &mut BlockList| {
-            fill_block(simd, wide, m, pos, vel, grids, targets, rc, far_min, c, list)
+            fill_block(
+                simd,
+                wide,
+                m,
+                pos,
+                vel,
+                grids,
+                targets,
+                rc,
+                (far_min, far_speed2),
+                c,
+                list,
+            )
         };
         match pool {
             None => self.blocks.iter_mut().enumerate().for_each(|(c, l)| fill(c, l)),
@@ -282,23 +350,25 @@ impl Neighbours {
                     .for_each(|(c, l)| fill(c, l))
             }),
         }
-        self.gather_far(vel);
+        self.gather_far();
         self.valid = true;
         self.rebuilds += 1;
     }
 
     /// The far atoms of the build just made, from its blocks': at most [`FAR_MOST`], the fastest,
     /// so that checking them every round costs next to nothing.
-    fn gather_far(&mut self, vel: &[Vec3]) {
+    fn gather_far(&mut self) {
         for &(f, _) in &self.far {
             self.tracked[f as usize] = true;
         }
+        let mut all: Vec<Far> = self.blocks.iter().flat_map(|b| b.far.iter().copied()).collect();
+        keep_fastest(&mut all, FAR_MOST);
         self.far.clear();
-        self.far
-            .extend(self.blocks.iter().flat_map(|b| b.far.iter().copied()));
-        keep_fastest(&mut self.far, vel, FAR_MOST);
-        for &(f, _) in &self.far {
+        self.far.extend(all.iter().map(|f| (f.atom, f.clear)));
+        self.far_least = f64::INFINITY;
+        for &(f, c) in &self.far {
             self.tracked[f as usize] = false;
+            self.far_least = self.far_least.min(c);
         }
     }
 
@@ -564,14 +634,13 @@ fn sort_list<const WIDE: bool>(got: &mut [u32]) {
     got.sort_unstable();
 }
 
-/// The most far atoms a block keeps (its fastest at the build).
-const FAR_PER_BLOCK: usize = 8;
-
-/// The most far atoms of a build (its fastest).
+/// The most far atoms of a build, and of a block (its fastest). Up to that many, none are
+/// sorted: choosing the fastest at every build had cost a ring of 20 atoms 5% of its rounds.
 const FAR_MOST: usize = 64;
 
 /// Fill block `c`'s lists at `pos` (velocities `vel`); with `far_min` finite, also its far atoms
-/// (see [`Neighbours`]' `far`): up to [`FAR_PER_BLOCK`] of the fastest with a clearance of at least
+/// (see [`Neighbours`]' `far`): of its atoms with an empty list faster than `sqrt(far_speed2)`,
+/// the [`FAR_MOST`] fastest, and of those the ones with a clearance of at least
 /// `far_min`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -582,7 +651,7 @@ fn fill_block_body<const WIDE: bool>(
     grids: &[CellGrid],
     targets: &[Vec<usize>],
     rc: f64,
-    far_min: f64,
+    (far_min, far_speed2): (f64, f64),
     c: usize,
     list: &mut BlockList,
 ) {
@@ -624,16 +693,27 @@ fn fill_block_body<const WIDE: bool>(
             behind = from..list.partner.len();
             widest = widest.max(behind.len());
             if behind.is_empty() && far_min.is_finite() {
-                let clear = clearance(grids, &targets[gi], gi, p);
-                if clear >= far_min && clear > 0.0 {
-                    list.far.push((i as u32, clear));
+                // Only an atom with an empty list reads its velocity here.
+                let speed2 = dot(vel[i], vel[i]);
+                if speed2 > far_speed2 {
+                    list.far.push(Far {
+                        atom: i as u32,
+                        speed2,
+                        clear: 0.0,
+                    });
                 }
             }
         }
         list.start.push(list.partner.len() as u32);
     }
     sort_list::<WIDE>(&mut list.partner[behind]);
-    keep_fastest(&mut list.far, vel, FAR_PER_BLOCK);
+    // The fastest of the atoms with an empty list, then those of them far enough.
+    keep_fastest(&mut list.far, FAR_MOST);
+    list.far.retain_mut(|f| {
+        let (i, g) = (f.atom as usize, m.group[f.atom as usize] as usize);
+        f.clear = clearance(grids, &targets[g], g, pos[i]);
+        f.clear >= far_min && f.clear > 0.0
+    });
     // Padding: a round walks four lists side by side for as many steps as the longest, reading
     // past the end of the shorter ones (and masking what it reads) without a bounds check.
     list.partner.extend(std::iter::repeat_n(base as u32, widest));
@@ -653,16 +733,24 @@ fn clearance(grids: &[CellGrid], targets: &[usize], own: usize, p: Vec3) -> f64 
     nearest - CONTACT
 }
 
-/// Keep the `most` fastest of the far atoms `far` (at velocities `vel`; ties by index), in
-/// ascending atom order.
-fn keep_fastest(far: &mut Vec<(u32, f64)>, vel: &[Vec3], most: usize) {
+/// A far atom (or a candidate) of a block's build.
+#[derive(Debug, Clone, Copy)]
+struct Far {
+    atom: u32,
+    /// Its squared speed at the build.
+    speed2: f64,
+    /// Its clearance (once computed).
+    clear: f64,
+}
+
+/// Keep the `most` fastest of `far` (ties by index), in ascending atom order.
+fn keep_fastest(far: &mut Vec<Far>, most: usize) {
     if far.len() > most {
-        let speed2 = |f: u32| dot(vel[f as usize], vel[f as usize]);
         far.select_nth_unstable_by(most, |a, b| {
-            speed2(b.0).total_cmp(&speed2(a.0)).then(a.0.cmp(&b.0))
+            b.speed2.total_cmp(&a.speed2).then(a.atom.cmp(&b.atom))
         });
         far.truncate(most);
-        far.sort_unstable_by_key(|&(f, _)| f);
+        far.sort_unstable_by_key(|f| f.atom);
     }
 }
 
@@ -675,7 +763,7 @@ cpu_builds!(
         grids: &[CellGrid],
         targets: &[Vec<usize>],
         rc: f64,
-        far_min: f64,
+        far: (f64, f64),
         c: usize,
         list: &mut BlockList,
     ) -> () = fill_block_body::<false, false, true>

@@ -32,7 +32,7 @@ use rayon::prelude::*;
 use crate::error::RunError;
 use crate::forces::{sub, Vec3, CONTACT2};
 use crate::model::Model;
-use crate::neighbours::{wide_available, BlockList, Neighbours, CHUNK, DEFAULT_SKIN};
+use crate::neighbours::{wide_available, BlockList, FarSince, Neighbours, CHUNK, DEFAULT_SKIN};
 use crate::threads::PoolChoice;
 
 /// Past this coordinate (in atom radii) a state counts as runaway: f64 then resolves positions
@@ -397,8 +397,11 @@ impl World {
             let stale = if !self.neigh.valid() {
                 true
             } else if d.exact {
-                self.neigh.stale(d.max2, d.second2) || self.neigh.far_stale(&self.pos, d.max2.sqrt())
-            } else if !self.neigh.stale_within(d.bound) && !self.neigh.far_stale(&self.pos, d.bound) {
+                self.neigh.stale(d.max2, d.second2)
+                    || self.neigh.far_stale(&self.pos, d.max2.sqrt(), &mut d.far)
+            } else if !self.neigh.stale_within(d.bound)
+                && !self.neigh.far_stale(&self.pos, d.bound, &mut d.far)
+            {
                 false
             } else {
                 // The bound says nothing more: measure (rare, see `Displacement`).
@@ -409,12 +412,15 @@ impl World {
                     pool.as_deref(),
                 );
                 (d.exact, d.max2, d.second2) = (true, out.max_disp2, out.second_disp2);
-                self.neigh.stale(d.max2, d.second2) || self.neigh.far_stale(&self.pos, d.max2.sqrt())
+                self.neigh.stale(d.max2, d.second2)
+                    || self.neigh.far_stale(&self.pos, d.max2.sqrt(), &mut d.far)
             };
             if stale {
+                self.neigh.set_far_speed(0.5 * d.step / self.model.tau);
                 self.neigh
                     .rebuild(&self.model, &self.pos, &self.vel, pool.as_deref(), self.simd);
                 (d.exact, d.bound) = (false, 0.0);
+                d.far = self.neigh.far_at_build();
                 if self.profiling {
                     self.profile.rebuilds += 1;
                 }
@@ -462,11 +468,19 @@ impl World {
         if out.bad {
             return Err(self.runaway());
         }
+        // Untracked atoms that did not reach the running top two moved no more than the largest.
+        let far = out.far_disp2.max(out.max_disp2).sqrt();
         if exact {
             (self.disp.exact, self.disp.max2, self.disp.second2) = (true, out.max_disp2, out.second_disp2);
+            // A bound since the build: as if nothing were known since.
+            self.disp.far = FarSince {
+                moved: far,
+                ..self.neigh.far_at_build()
+            };
         } else {
             self.disp.step = out.max_disp2.sqrt();
             self.disp.bound += self.disp.step;
+            self.disp.far.moved += far;
         }
         if self.moving.is_none() {
             self.moving = Some(moving_runs(&self.model, &self.vel_next));
@@ -576,6 +590,8 @@ struct Displacement {
     bound: f64,
     /// The largest step of a colliding atom in the last round that measured steps.
     step: f64,
+    /// The far atoms (see `Neighbours`) since they were last measured (or the build).
+    far: FarSince,
 }
 
 /// The two largest squared displacements of the `tracked` atoms from `from` to `pos` (as a round
@@ -635,6 +651,9 @@ struct BlockOut {
     /// The two largest squared displacements, of two different atoms.
     max_disp2: f64,
     second_disp2: f64,
+    /// A bound on the squared displacements of the atoms that are not tracked (the far ones):
+    /// the largest of those that exceeded the running second largest (the others did not).
+    far_disp2: f64,
     list_terms: u64,
     contact_terms: u64,
     bond_terms: u64,
@@ -644,6 +663,7 @@ fn merge(a: BlockOut, b: BlockOut) -> BlockOut {
     BlockOut {
         bad: a.bad | b.bad,
         max_disp2: a.max_disp2.max(b.max_disp2),
+        far_disp2: a.far_disp2.max(b.far_disp2),
         second_disp2: a
             .max_disp2
             .min(b.max_disp2)
@@ -943,8 +963,13 @@ fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut BlockOut) -
     };
     let p = [pi[0] + m.tau * v[0], pi[1] + m.tau * v[1], pi[2] + m.tau * v[2]];
     out.bad |= !sound(p, v);
-    if !inp.disp_from.is_empty() && inp.tracked[i] {
-        top_two(out, norm2(sub(p, inp.disp_from[i])));
+    if !inp.disp_from.is_empty() {
+        let d2 = norm2(sub(p, inp.disp_from[i]));
+        if inp.tracked[i] {
+            top_two(out, d2);
+        } else if d2 > out.far_disp2 {
+            out.far_disp2 = d2;
+        }
     }
     (p, v)
 }
@@ -1423,6 +1448,8 @@ unsafe fn row_integrate(
             for (l, &d2) in d.iter().enumerate() {
                 if inp.tracked[i + l] {
                     top_two(out, d2);
+                } else if d2 > out.far_disp2 {
+                    out.far_disp2 = d2;
                 }
             }
         }
