@@ -1,0 +1,210 @@
+//! The neighbour search timed on its own, for changes of a few percent that whole rounds on a
+//! shared machine cannot resolve (docs/performance.md). Run the old and the new build of this
+//! example in turn, several times, and compare minima:
+//!
+//!     cargo run --release --example build_time -- fill 97336    # list builds, one thread
+//!     cargo run --release --example build_time -- grid 1000000  # grid builds, two threads
+//!     cargo run --release --example build_time -- far           # far atoms off and on
+//!
+//! `fill` and `grid` use a fluid like the benchmark's `fluid-N` (a lattice of spacing 1.9 with
+//! offsets, released hot) after 30 rounds; `far` times paper-ring's and paper-balls' models with
+//! far atoms off and on in one process.
+
+use std::time::Instant;
+
+use previs_core::cells::CellGrid;
+use previs_core::{Model, ModelSpec, Neighbours, Vec3, World};
+
+fn rng(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// A fluid of about `n` atoms after 30 rounds, and its model.
+fn fluid(n: usize) -> (Model, Vec<Vec3>) {
+    let side = (n as f64).cbrt().round() as usize;
+    let mut r = rng(42);
+    let mut positions = vec![];
+    let mut velocities = vec![];
+    for c in 0..side {
+        for b in 0..side {
+            for a in 0..side {
+                let p = [a, b, c].map(|k| 1.9 * k as f64 + 0.1 * (r() - 0.5));
+                positions.push(p);
+                velocities.push(std::array::from_fn(|_| 0.2 * (r() - 0.5)));
+            }
+        }
+    }
+    let m = Model::new(&ModelSpec {
+        positions,
+        velocities,
+        tau: 0.1,
+        collide: vec![[0, 0]],
+        ..Default::default()
+    })
+    .expect("a valid fluid");
+    let mut w = World::new(m.clone(), Some(1));
+    w.step(30).expect("a sound fluid");
+    let pos = w.positions().to_vec();
+    (m, pos)
+}
+
+/// Median and minimum of `reps` timings of `f`, in seconds.
+fn time(reps: usize, mut f: impl FnMut()) -> (f64, f64) {
+    f();
+    let mut ts: Vec<f64> = (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .collect();
+    ts.sort_by(f64::total_cmp);
+    (ts[reps / 2], ts[0])
+}
+
+fn fill(n: usize) {
+    let (m, pos) = fluid(n);
+    let vel = vec![[0.0; 3]; pos.len()];
+    let mut nb = Neighbours::new(&m, 1.0);
+    let (med, min) = time(21, || nb.rebuild(&m, &pos, &vel, None, true));
+    let per = 1e9 / pos.len() as f64;
+    println!(
+        "fill {}: list build on one thread, median {:.1} ns an atom, min {:.1}",
+        pos.len(),
+        med * per,
+        min * per
+    );
+}
+
+fn grid(n: usize) {
+    let (_, pos) = fluid(n);
+    let members: Vec<u32> = (0..pos.len() as u32).collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .expect("a pool");
+    let mut g = CellGrid::default();
+    let (med, min) = time(41, || g.build_with(&pos, &members, 3.0, 1, true, Some(&pool)));
+    println!(
+        "grid {}: grid build on two threads, median {:.2} ms, min {:.2}",
+        pos.len(),
+        med * 1e3,
+        min * 1e3
+    );
+}
+
+/// paper-ring's model (workloads.py): a bonded ring of 20 falling on a held surface of 289.
+fn ring() -> Model {
+    let mut positions: Vec<Vec3> = (0..20)
+        .map(|i| {
+            let th = i as f64 * std::f64::consts::PI / 10.0;
+            [4.0 * th.cos() - 4.3, 6.0 + 4.0 * th.sin(), 0.0]
+        })
+        .collect();
+    for y in 0..17 {
+        for x in 0..17 {
+            let x = x as f64 - 8.0;
+            positions.push([2.6 * x, 0.1 * x, 2.0 * (y as f64 - 8.0)]);
+        }
+    }
+    let n = positions.len();
+    let mut bonds = std::collections::BTreeSet::new();
+    for i in 0..20i64 {
+        for dj in 1..10 {
+            let k = (i + dj) % 20;
+            bonds.insert([i.min(k), i.max(k)]);
+        }
+    }
+    Model::new(&ModelSpec {
+        positions,
+        tau: 0.05,
+        bonds: bonds.into_iter().collect(),
+        groups: (0..n).map(|i| (i >= 20) as i64).collect(),
+        collide: vec![[0, 1]],
+        held: (0..n).map(|i| i >= 20).collect(),
+        gravity: (0..n)
+            .map(|i| if i < 20 { [0.0, -0.005, 0.0] } else { [0.0; 3] })
+            .collect(),
+        ..Default::default()
+    })
+    .expect("paper-ring's model")
+}
+
+/// paper-balls' model (workloads.py): two balls falling on a bonded sheet of 25 x 25.
+fn balls() -> Model {
+    let mut positions = vec![];
+    for y in 0..25 {
+        for x in 0..25 {
+            positions.push([x as f64 - 12.0, y as f64 - 12.0, 0.0]);
+        }
+    }
+    let mut bonds = vec![];
+    for i in 0..625usize {
+        for k in i + 1..625 {
+            let (dx, dy) = (
+                positions[k][0] - positions[i][0],
+                positions[k][1] - positions[i][1],
+            );
+            if dx * dx + dy * dy < 4.0 {
+                bonds.push([i as i64, k as i64]);
+            }
+        }
+    }
+    positions.push([3.0, 2.0, 4.0]);
+    positions.push([-4.0, -3.0, 7.0]);
+    let n = positions.len();
+    Model::new(&ModelSpec {
+        positions,
+        tau: 0.05,
+        bonds,
+        groups: (0..n).map(|i| (i >= 625) as i64).collect(),
+        collide: vec![[0, 1], [1, 1]],
+        gravity: (0..n)
+            .map(|i| if i < 625 { [0.0; 3] } else { [0.0, 0.0, -0.002] })
+            .collect(),
+        ..Default::default()
+    })
+    .expect("paper-balls' model")
+}
+
+fn far() {
+    for (name, m) in [("paper-ring", ring()), ("paper-balls", balls())] {
+        let mut got = [vec![], vec![]];
+        let mut rebuilds = [0; 2];
+        for _ in 0..15 {
+            for (k, on) in [(0, false), (1, true)] {
+                let mut w = World::new(m.clone(), Some(1));
+                w.set_far_atoms(on);
+                w.step(1).expect("a sound model");
+                let t = Instant::now();
+                w.step(4000).expect("a sound model");
+                got[k].push(t.elapsed().as_secs_f64() / 4000.0 * 1e9);
+                rebuilds[k] = w.neighbours().rebuilds;
+            }
+        }
+        for g in got.iter_mut() {
+            g.sort_by(f64::total_cmp);
+        }
+        println!(
+            "{name}: far atoms off / on: {} / {} rebuilds, ns a round median {:.0} / {:.0}, min {:.0} / {:.0}",
+            rebuilds[0], rebuilds[1], got[0][7], got[1][7], got[0][0], got[1][0]
+        );
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let n = |d: usize| args.get(1).map_or(d, |s| s.parse().expect("a number of atoms"));
+    match args.first().map(String::as_str) {
+        Some("fill") => fill(n(97_336)),
+        Some("grid") => grid(n(1_000_000)),
+        Some("far") => far(),
+        _ => eprintln!("usage: build_time fill [N] | grid [N] | far"),
+    }
+}
