@@ -588,9 +588,14 @@ unsafe fn merge16(v: std::arch::x86_64::__m512i) -> std::arch::x86_64::__m512i {
 
 /// Sort up to 32 atom indices ascending with a bitonic network (lists are that short in most
 /// models; longer ones use the standard sort). Unused lanes hold `u32::MAX` and sort last.
+///
+/// # Safety
+/// The CPU must have AVX-512 F. Always inlined, into the AVX-512 build of the list fill (which
+/// enables the feature), not compiled with it on its own: with `#[target_feature]` it stayed a
+/// call of its own for every list (perf showed it apart from the fill); inlined, the build is
+/// about 1% faster (`examples/build_time.rs`, minima of six alternations, 10^4 and 10^5 atoms).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-#[inline]
+#[inline(always)]
 unsafe fn sort32_avx512(a: &mut [u32]) {
     use std::arch::x86_64::*;
     let n = a.len();
