@@ -15,28 +15,24 @@ use std::time::Instant;
 use previs_core::cells::CellGrid;
 use previs_core::{Model, ModelSpec, Neighbours, Vec3, World};
 
-fn rng(seed: u64) -> impl FnMut() -> f64 {
-    let mut s = seed;
-    move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    }
+/// A value in [-0.5, 0.5) for `(i, axis)`, scattered (Weyl sequences): offsets and velocities.
+fn jitter(i: usize, axis: usize) -> f64 {
+    let x = (i as f64 * 0.618_033_988_749_895 + axis as f64 * 0.414_213_562_373_095).fract();
+    x - 0.5
 }
 
 /// A fluid of about `n` atoms after 30 rounds, and its model.
 fn fluid(n: usize) -> (Model, Vec<Vec3>) {
     let side = (n as f64).cbrt().round() as usize;
-    let mut r = rng(42);
     let mut positions = vec![];
     let mut velocities = vec![];
     for c in 0..side {
         for b in 0..side {
             for a in 0..side {
-                let p = [a, b, c].map(|k| 1.9 * k as f64 + 0.1 * (r() - 0.5));
-                positions.push(p);
-                velocities.push(std::array::from_fn(|_| 0.2 * (r() - 0.5)));
+                let i = positions.len();
+                let (lattice, k) = ([a, b, c], [0, 1, 2]);
+                positions.push(k.map(|x| 1.9 * lattice[x] as f64 + 0.1 * jitter(i, x)));
+                velocities.push(k.map(|x| 0.2 * jitter(3 * i + 1, x + 3)));
             }
         }
     }
