@@ -40,6 +40,14 @@ pub enum ModelError {
         n_atoms: usize,
     },
 
+    /// More atoms or bonds than the engine's 32-bit indices and slot counts hold.
+    #[error("the model has {got} {what}; previs holds at most {most}")]
+    TooMany {
+        what: &'static str,
+        got: usize,
+        most: usize,
+    },
+
     /// A bond from an atom to itself.
     #[error("bond {bond} binds atom {atom} to itself")]
     SelfBond { bond: usize, atom: usize },

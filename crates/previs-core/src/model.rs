@@ -425,6 +425,7 @@ fn check_bonds(
     positions: &[Vec3],
 ) -> Result<(Vec<[u32; 2]>, Vec<f64>), ModelError> {
     let n = positions.len();
+    check_counts(n, given.len())?;
     // The first row with a problem is reported: rows are checked in order for their atoms, and
     // the well-formed rows before the first bad one for a pair bonded twice.
     let mut bonds = Vec::with_capacity(given.len());
@@ -490,12 +491,27 @@ fn check_bonds(
     Ok((bonds, desired))
 }
 
+/// The most atoms a model holds: atom indices are 32-bit in the lists and bond rows.
+pub const MAX_ATOMS: usize = u32::MAX as usize;
+/// The most bonds a model holds: the bond rows count their slots (two a bond at most) in 32 bits.
+pub const MAX_BONDS: usize = (u32::MAX / 2) as usize;
+
+/// Are there few enough atoms and bonds for the engine's 32-bit indices and counts?
+fn check_counts(atoms: usize, bonds: usize) -> Result<(), ModelError> {
+    for (what, got, most) in [("atoms", atoms, MAX_ATOMS), ("bonds", bonds, MAX_BONDS)] {
+        if got > most {
+            return Err(ModelError::TooMany { what, got, most });
+        }
+    }
+    Ok(())
+}
+
 /// The first row of `bonds` (pairs `[low, high]` of atoms below `n`) that binds a pair an earlier
 /// row already binds, and that earlier row. Linear in the bonds (a counting sort by the lower atom,
 /// then each atom's few bonds sorted), where a hash set of 12.7 M pairs took a second and 350 MB.
 fn first_repeat(bonds: &[[u32; 2]], n: usize) -> Option<(usize, usize)> {
-    // Rows fit 32 bits: the bond rows count their slots in 32 bits too.
-    assert!(bonds.len() <= u32::MAX as usize, "more than 2^32 bonds");
+    // Rows fit 32 bits (`check_counts`).
+    debug_assert!(bonds.len() <= MAX_BONDS);
     let mut start = vec![0u32; n + 1];
     for &[a, _] in bonds {
         start[a as usize + 1] += 1;
@@ -737,6 +753,24 @@ mod tests {
         assert_eq!((m.free_damping, m.free_gravity), (None, None));
         let m = Model::new(&spec(vec![], vec![])).unwrap();
         assert_eq!((m.free_damping, m.free_gravity), (Some(0.0), Some([0.0; 3])));
+    }
+
+    #[test]
+    fn more_atoms_or_bonds_than_32_bits_hold_are_refused_by_name() {
+        assert!(check_counts(MAX_ATOMS, MAX_BONDS).is_ok());
+        let e = check_counts(MAX_ATOMS, MAX_BONDS + 1).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            format!(
+                "the model has {} bonds; previs holds at most {MAX_BONDS}",
+                MAX_BONDS + 1
+            )
+        );
+        let e = check_counts(MAX_ATOMS + 1, 0).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!("the model has {} atoms", MAX_ATOMS + 1)),
+            "{e}"
+        );
     }
 
     #[test]
