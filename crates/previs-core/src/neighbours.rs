@@ -68,7 +68,7 @@ pub struct Neighbours {
     /// `(n_atoms,)`, empty if no atom has a list: does the atom's displacement count in the two
     /// largest that decide a rebuild (it may collide and is not far)?
     pub(crate) tracked: Vec<bool>,
-    /// The far atoms of the last build, `(atom, clearance)`: listed atoms with an empty list that
+    /// The far atoms of the last build, ascending: listed atoms with an empty list that
     /// were farther than `2 + clearance` from every atom they may collide with, with a clearance
     /// of at least twice the skin, faster than `far_speed` (at most [`FAR_MOST`], the fastest,
     /// so that checking them costs next to nothing). Their displacements do not count in the two
@@ -76,7 +76,7 @@ pub struct Neighbours {
     /// all is below its clearance ([`Neighbours::far_stale`]). So one fast atom far from
     /// everything (a ball thrown away, an atom falling past the floor) does not make every list
     /// rebuild every round.
-    far: Vec<(u32, f64)>,
+    far: Vec<Far>,
     /// The smallest clearance of the far atoms.
     far_least: f64,
     /// Look for far atoms at all (tests turn it off to compare).
@@ -219,21 +219,21 @@ impl Neighbours {
         }
         let mut moved2 = [0.0f64; FAR_MOST];
         let mut most2 = 0.0f64;
-        for (m2, &(f, _)) in moved2.iter_mut().zip(&self.far) {
-            let d = sub(pos[f as usize], self.ref_pos[f as usize]);
+        for (m2, f) in moved2.iter_mut().zip(&self.far) {
+            let d = sub(pos[f.atom as usize], self.ref_pos[f.atom as usize]);
             *m2 = dot(d, d);
             most2 = most2.max(*m2);
         }
         let most = most2.sqrt();
         let largest = near.max(most);
         let mut worst = f64::NEG_INFINITY;
-        for (&(_, c), &m2) in self.far.iter().zip(&moved2) {
+        for (f, &m2) in self.far.iter().zip(&moved2) {
             // `d_f + largest >= 0.999 c_f`?
             let d = m2.sqrt();
-            if d + largest >= 0.999 * c {
+            if d + largest >= 0.999 * f.clear {
                 return true;
             }
-            worst = worst.max(d - 0.999 * c);
+            worst = worst.max(d - 0.999 * f.clear);
         }
         *since = FarSince {
             moved: 0.0,
@@ -254,7 +254,7 @@ impl Neighbours {
 
     /// The far atoms of the last build (see [`Neighbours`]' `far`), for tests and diagnostics.
     pub fn far_atoms(&self) -> impl Iterator<Item = usize> + '_ {
-        self.far.iter().map(|&(f, _)| f as usize)
+        self.far.iter().map(|f| f.atom as usize)
     }
 
     /// At the next builds, only atoms faster than `speed` become far. Leaving a slow atom out of
@@ -358,17 +358,17 @@ impl Neighbours {
     /// The far atoms of the build just made, from its blocks': at most [`FAR_MOST`], the fastest,
     /// so that checking them every round costs next to nothing.
     fn gather_far(&mut self) {
-        for &(f, _) in &self.far {
-            self.tracked[f as usize] = true;
+        for f in &self.far {
+            self.tracked[f.atom as usize] = true;
         }
-        let mut all: Vec<Far> = self.blocks.iter().flat_map(|b| b.far.iter().copied()).collect();
-        keep_fastest(&mut all, FAR_MOST);
         self.far.clear();
-        self.far.extend(all.iter().map(|f| (f.atom, f.clear)));
+        self.far
+            .extend(self.blocks.iter().flat_map(|b| b.far.iter().copied()));
+        keep_fastest(&mut self.far, FAR_MOST);
         self.far_least = f64::INFINITY;
-        for &(f, c) in &self.far {
-            self.tracked[f as usize] = false;
-            self.far_least = self.far_least.min(c);
+        for f in &self.far {
+            self.tracked[f.atom as usize] = false;
+            self.far_least = self.far_least.min(f.clear);
         }
     }
 
@@ -738,7 +738,7 @@ fn clearance(grids: &[CellGrid], targets: &[usize], own: usize, p: Vec3) -> f64 
     nearest - CONTACT
 }
 
-/// A far atom (or a candidate) of a block's build.
+/// A far atom (or, in a block's build, a candidate).
 #[derive(Debug, Clone, Copy)]
 struct Far {
     atom: u32,

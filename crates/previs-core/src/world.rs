@@ -468,7 +468,7 @@ impl World {
         if out.bad {
             return Err(self.runaway());
         }
-        // Untracked atoms that did not reach the running top two moved no more than the largest.
+        // Far atoms that did not reach the running top two moved no more than the largest.
         let far = out.far_disp2.max(out.max_disp2).sqrt();
         if exact {
             (self.disp.exact, self.disp.max2, self.disp.second2) = (true, out.max_disp2, out.second_disp2);
@@ -568,13 +568,13 @@ fn runs_of<'a>(inp: &RoundIn<'a>, c: usize, len: usize, whole: &'a mut [(u32, u3
     }
 }
 
-/// How far the tracked atoms (those that may collide, less the far ones, whose displacements
-/// `Neighbours::far_stale` measures exactly in every round) may have moved since the collision
-/// list's build. Measuring it exactly reads the list's reference positions (24 MB a round at a
-/// million atoms, a fifth of a memory-bound round's traffic). So a round measures only the
-/// largest step a tracked atom takes (from the positions it has read anyway), and their sum since
-/// the build bounds every displacement: the two largest add up to at most twice the sum. While twice the sum is below
-/// the skin, the list stands. From the round whose sum, two more such steps on, might not be,
+/// How far the tracked atoms (those that may collide, less the far ones, which
+/// `Neighbours::far_stale` checks on their own) may have moved since the collision list's build.
+/// Measuring it exactly reads the list's reference positions (24 MB a round at a million atoms, a
+/// fifth of a memory-bound round's traffic). So a round measures only the largest step a tracked
+/// atom takes (from the positions it has read anyway), and their sum since the build bounds
+/// every displacement: the two largest add up to at most twice the sum. While twice the sum is
+/// below the skin, the list stands. From the round whose sum, two more such steps on, might not be,
 /// the rounds measure the displacements exactly again, so that the rebuild comes when it would
 /// have; a bound that runs out between two rounds anyway (a sudden push) is followed by one
 /// exact pass before the next round. Either way the list is rebuilt only where it could miss a
@@ -651,8 +651,8 @@ struct BlockOut {
     /// The two largest squared displacements, of two different atoms.
     max_disp2: f64,
     second_disp2: f64,
-    /// A bound on the squared displacements of the atoms that are not tracked (the far ones):
-    /// the largest of those that exceeded the running second largest (the others did not).
+    /// A bound on the squared displacements of the far atoms (colliding, not tracked): the
+    /// largest of those that exceeded the running second largest (the others did not).
     far_disp2: f64,
     list_terms: u64,
     contact_terms: u64,
@@ -963,7 +963,7 @@ fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut BlockOut) -
     };
     let p = [pi[0] + m.tau * v[0], pi[1] + m.tau * v[1], pi[2] + m.tau * v[2]];
     out.bad |= !sound(p, v);
-    if !inp.disp_from.is_empty() {
+    if m.collides[i] && !inp.disp_from.is_empty() {
         let d2 = norm2(sub(p, inp.disp_from[i]));
         if inp.tracked[i] {
             top_two(out, d2);
@@ -1448,7 +1448,7 @@ unsafe fn row_integrate(
             for (l, &d2) in d.iter().enumerate() {
                 if inp.tracked[i + l] {
                     top_two(out, d2);
-                } else if d2 > out.far_disp2 {
+                } else if m.collides[i + l] && d2 > out.far_disp2 {
                     out.far_disp2 = d2;
                 }
             }
