@@ -6,6 +6,9 @@
 //!     cargo run --release --example build_time -- grid 1000000  # grid builds, two threads
 //!     cargo run --release --example build_time -- far           # far atoms off and on
 //!
+//! `THREADS=k` sets the threads of `fill` (1 by default) and `grid` (2). `fill` times the lists
+//! found atom by atom and a cell at a time in turn, after checking that they are the same.
+//!
 //! `fill` and `grid` use a fluid like the benchmark's `fluid-N` (a lattice of spacing 1.9 with
 //! offsets, released hot) after 30 rounds; `far` times paper-ring's and paper-balls' models with
 //! far atoms off and on in one process.
@@ -64,31 +67,53 @@ fn time(reps: usize, mut f: impl FnMut()) -> (f64, f64) {
     (ts[reps / 2], ts[0])
 }
 
+/// `THREADS` from the environment (`default` if unset), and a pool of that many (none for one).
+fn threads(default: usize) -> (usize, Option<rayon::ThreadPool>) {
+    let t = std::env::var("THREADS").map_or(default, |s| s.parse().expect("THREADS: a number"));
+    let pool = (t > 1).then(|| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .expect("a pool")
+    });
+    (t, pool)
+}
+
+/// List builds of the fluid, atom by atom and a cell at a time in turn (the same lists, checked).
 fn fill(n: usize) {
     let (m, pos) = fluid(n);
     let vel = vec![[0.0; 3]; pos.len()];
-    let mut nb = Neighbours::new(&m, 1.0);
-    let (med, min) = time(21, || nb.rebuild(&m, &pos, &vel, None, true));
+    let mut nb = [Neighbours::new(&m, 1.0), Neighbours::new(&m, 1.0)];
+    nb[0].set_cell_scan(false);
+    for b in nb.iter_mut() {
+        b.rebuild(&m, &pos, &vel, None, true);
+    }
+    for i in 0..pos.len() {
+        assert_eq!(nb[0].partners(i), nb[1].partners(i), "atom {i}");
+    }
+    let (threads, pool) = threads(1);
     let per = 1e9 / pos.len() as f64;
-    println!(
-        "fill {}: list build on one thread, median {:.1} ns an atom, min {:.1}",
-        pos.len(),
-        med * per,
-        min * per
-    );
+    for _ in 0..3 {
+        let [a, c] = [0, 1].map(|k| time(21, || nb[k].rebuild(&m, &pos, &vel, pool.as_ref(), true)));
+        println!(
+            "fill {}: list build on {threads} thread(s), ns an atom, median (min): atom by atom {:.1} ({:.1}), a cell at a time {:.1} ({:.1})",
+            pos.len(),
+            a.0 * per,
+            a.1 * per,
+            c.0 * per,
+            c.1 * per
+        );
+    }
 }
 
 fn grid(n: usize) {
     let (_, pos) = fluid(n);
     let members: Vec<u32> = (0..pos.len() as u32).collect();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .expect("a pool");
+    let (threads, pool) = threads(2);
     let mut g = CellGrid::default();
-    let (med, min) = time(41, || g.build_with(&pos, &members, 3.0, 1, true, Some(&pool)));
+    let (med, min) = time(41, || g.build_with(&pos, &members, 3.0, 1, true, pool.as_ref()));
     println!(
-        "grid {}: grid build on two threads, median {:.2} ms, min {:.2}",
+        "grid {}: grid build on {threads} thread(s), median {:.2} ms, min {:.2}",
         pos.len(),
         med * 1e3,
         min * 1e3

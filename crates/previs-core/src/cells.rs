@@ -741,6 +741,22 @@ impl CellGrid {
         }
     }
 
+    /// Dense layout with whole-cutoff cells only: where each cell's members begin in
+    /// [`CellGrid::items`] (`(cells + 1,)`, cell `(x, y, z)` is `(z * ny + y) * nx + x`), and the
+    /// cells per axis `[nx, ny, nz]`. A member's cell holds the point it was built from, so the
+    /// cells around it are the same 3 x 3 x 3 for every member of one cell.
+    pub(crate) fn whole_cells(&self) -> Option<(&[u32], [i64; 3])> {
+        (self.layout == Layout::Dense && self.reach == 1).then_some((&self.start[..], self.dims))
+    }
+
+    /// Dense layout only: the cell (as in [`CellGrid::whole_cells`]) of the `t`-th member as
+    /// given to the build.
+    #[inline(always)]
+    pub(crate) fn member_cell_index(&self, t: usize) -> usize {
+        debug_assert!(self.layout == Layout::Dense);
+        self.key[t] as usize
+    }
+
     /// Every member, sorted by cell, with its position at the build (only where the build made no
     /// single-precision copies: [`CellGrid::narrow_items`]).
     #[inline(always)]

@@ -17,7 +17,11 @@
 //! grids of components it may collide with, and only if it is within reach of their bounding box.
 //! Held atoms get no list: their impulse is cancelled anyway. Lists are stored per block of
 //! [`CHUNK`] atoms, so that a parallel build writes each block's list on its own and a round reads
-//! it back block by block; a list's content depends on positions only, never on threads.
+//! it back block by block; a list's content depends on positions only, never on threads. Where
+//! a component collides only with itself (a fluid), the AVX-512 build finds the lists of up to
+//! four members of a cell in one scan of the cells around it, within a task of consecutive blocks.
+
+use std::sync::Mutex;
 
 use rayon::prelude::*;
 
@@ -65,6 +69,17 @@ pub struct Neighbours {
     targets: Vec<Vec<usize>>,
     /// `(ceil(n_atoms / CHUNK),)`: the lists, block by block.
     pub(crate) blocks: Vec<BlockList>,
+    /// Per component, at the last build: were its atoms' lists found a cell at a time (its only
+    /// target is itself, every member may collide with every other, and the AVX-512 scan has its
+    /// single-precision copies in whole-cutoff cells)? The candidates around a cell are then
+    /// loaded once for up to four of its members in the same task of the fill, not once for
+    /// each (docs/performance.md). The lists are the same.
+    grouped: Vec<bool>,
+    /// Find lists a cell at a time where it can ([`Neighbours::set_cell_scan`]).
+    cell_scan: bool,
+    /// The lists a task found a cell at a time: one for each thread of the last pool, and one
+    /// for the caller (only one task at a time takes each).
+    caches: Caches,
     /// `(n_atoms,)`, empty if no atom has a list: does the atom's displacement count in the two
     /// largest that decide a rebuild (it may collide and is not far)?
     pub(crate) tracked: Vec<bool>,
@@ -148,6 +163,9 @@ impl Neighbours {
             frozen: vec![false; g],
             targets,
             blocks: vec![BlockList::default(); n.div_ceil(CHUNK)],
+            grouped: vec![false; g],
+            cell_scan: true,
+            caches: Caches::default(),
             tracked: if any { m.collides.clone() } else { vec![] },
             far: vec![],
             far_least: f64::INFINITY,
@@ -167,6 +185,13 @@ impl Neighbours {
     /// the lists are the same either way.
     pub fn set_wide(&mut self, on: bool) {
         self.wide = on && wide_available();
+        self.invalidate();
+    }
+
+    /// Find the lists of a component that collides only with itself a cell at a time where the
+    /// AVX-512 build can (the default), or atom by atom (tests): the lists are the same.
+    pub fn set_cell_scan(&mut self, on: bool) {
+        self.cell_scan = on;
         self.invalidate();
     }
 
@@ -319,35 +344,65 @@ impl Neighbours {
                     .for_each(|(r, q)| r.copy_from_slice(q))
             }),
         }
-        let (grids, targets) = (&self.grids, &self.targets);
+        for g in 0..self.grids.len() {
+            let grid = &self.grids[g];
+            self.grouped[g] = wide
+                && self.cell_scan
+                && self.used[g]
+                && self.targets[g] == [g]
+                && m.self_gap[g] == 1
+                && grid.narrow_items().is_some()
+                && grid.whole_cells().is_some();
+        }
+        let (grids, targets, grouped) = (&self.grids, &self.targets, &self.grouped[..]);
         let far_min = if self.far_on {
             2.0 * self.skin
         } else {
             f64::INFINITY
         };
         let far_speed2 = self.far_speed * self.far_speed;
-        let fill = |c: usize, list: &mut BlockList| {
-            fill_block(
-                simd,
-                wide,
-                m,
-                pos,
-                vel,
-                grids,
-                targets,
-                rc,
-                (far_min, far_speed2),
-                c,
-                list,
-            )
+        let fill = |c: usize, blocks: &mut [BlockList], cache: &mut CellCache| {
+            cache.start(c * CHUNK, blocks.len() * CHUNK);
+            for (k, list) in blocks.iter_mut().enumerate() {
+                fill_block(
+                    simd,
+                    wide,
+                    m,
+                    pos,
+                    vel,
+                    grids,
+                    targets,
+                    rc,
+                    (far_min, far_speed2),
+                    (grouped, &mut *cache),
+                    c + k,
+                    list,
+                )
+            }
+        };
+        let threads = pool.map_or(1, |p| p.current_num_threads());
+        let task = task_blocks(self.blocks.len(), threads);
+        // A cache for each thread of the pool and one for the caller, kept between builds.
+        if self.caches.0.len() < threads + 1 {
+            self.caches.0.resize_with(threads + 1, Default::default);
+        }
+        let caches = &self.caches.0;
+        let mine = || {
+            let t = rayon::current_thread_index().map_or(threads, |t| t.min(threads - 1));
+            caches[t].0.lock().unwrap_or_else(|e| e.into_inner())
         };
         match pool {
-            None => self.blocks.iter_mut().enumerate().for_each(|(c, l)| fill(c, l)),
+            None => {
+                let mut cache = mine();
+                for (t, b) in self.blocks.chunks_mut(task).enumerate() {
+                    fill(t * task, b, &mut cache)
+                }
+            }
             Some(p) => p.install(|| {
                 self.blocks
-                    .par_iter_mut()
+                    .par_chunks_mut(task)
                     .enumerate()
-                    .for_each(|(c, l)| fill(c, l))
+                    .for_each(|(t, b)| fill(t * task, b, &mut mine()))
             }),
         }
         self.gather_far();
@@ -639,6 +694,253 @@ fn sort_list<const WIDE: bool>(got: &mut [u32]) {
     got.sort_unstable();
 }
 
+/// Blocks a task of the list fill takes together, for `blocks` in all on `threads`: the members
+/// of a cell in one task share its scan (see [`Neighbours`]' `grouped`), and a cell of a fluid
+/// in lattice order holds atoms of two of its layers (10^4 atoms apart at 10^6 atoms), so the
+/// more blocks the better, up to 128 (64 Ki atoms, whose lists a cache keeps); but at least four
+/// tasks a thread where the blocks allow, so that the threads share them evenly. The lists do
+/// not depend on it.
+fn task_blocks(blocks: usize, threads: usize) -> usize {
+    (blocks / (4 * threads)).clamp(2, 128)
+}
+
+/// The lists a task of the fill found a cell at a time: atom `base + o`'s is
+/// `lists[span[o][0]..][..span[o][1]]`, or not found yet where `span[o][1]` is [`NOT_YET`].
+#[derive(Debug, Default)]
+struct CellCache {
+    base: usize,
+    lists: Vec<u32>,
+    span: Vec<[u32; 2]>,
+    /// Up to four lists being gathered, side by side.
+    scratch: Vec<u32>,
+}
+
+const NOT_YET: u32 = u32::MAX;
+
+/// [`Neighbours`]' caches (scratch: a clone starts without), each on cache lines of its own: a
+/// task writes its cache's lengths at every list, and two threads' caches sharing a line made
+/// the fill of 10^4 atoms on two threads 1.4x slower.
+#[derive(Debug, Default)]
+struct Caches(Vec<Lines<Mutex<CellCache>>>);
+
+/// A value on 128-byte lines of its own (two, where the prefetcher fetches pairs of lines).
+#[derive(Debug, Default)]
+#[repr(align(128))]
+struct Lines<T>(T);
+
+impl Clone for Caches {
+    fn clone(&self) -> Self {
+        Caches::default()
+    }
+}
+
+impl CellCache {
+    /// Start a task of the atoms `base..base + n`.
+    fn start(&mut self, base: usize, n: usize) {
+        self.base = base;
+        self.lists.clear();
+        self.span.clear();
+        self.span.resize(n, [0, NOT_YET]);
+    }
+
+    /// Where atom `i`'s list is in `lists` (of the task, in a grouped component of `grid`): found
+    /// now with the other listed members of its cell in the task if not before.
+    #[inline(always)]
+    fn list_of<const WIDE: bool>(&mut self, m: &Model, grid: &CellGrid, i: usize) -> [u32; 2] {
+        let o = i - self.base;
+        if self.span[o][1] == NOT_YET {
+            #[cfg(target_arch = "x86_64")]
+            if WIDE {
+                // SAFETY: `grouped` components need `wide`, set only where the CPU has AVX-512.
+                unsafe { self.scan_cell(m, grid, i) };
+            }
+            assert!(
+                self.span[o][1] != NOT_YET,
+                "a grouped component needs the AVX-512 build"
+            );
+        }
+        self.span[o]
+    }
+
+    /// The lists of the listed members of atom `i`'s cell of `grid` (whole-cutoff cells with
+    /// single-precision copies) that are in this task, sorted: its 3 x 3 x 3 cells' candidates are
+    /// loaded sixteen at a time and tested against up to four members at once. Each member gets
+    /// what [`gather_narrow_avx512`] would give it: the same runs (a member's cell is the cell of
+    /// the point it queries from), the same test, in the same order.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512 F and VL, POPCNT and BMI2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,popcnt,bmi2")]
+    unsafe fn scan_cell(&mut self, m: &Model, grid: &CellGrid, i: usize) {
+        let (Some(all), Some((start, [nx, ny, nz]))) = (grid.narrow_items(), grid.whole_cells()) else {
+            unreachable!("a grouped component has whole cells and copies");
+        };
+        let (_, rc2) = grid.narrow_query([0.0; 3]);
+        let q = grid.member_cell_index(m.local[i] as usize);
+        let (a, b) = (start[q] as usize, start[q + 1] as usize);
+        let c = q as i64;
+        let (cx, cy, cz) = (c % nx, c / nx % ny, c / (nx * ny));
+        let (x0, x1) = ((cx - 1).max(0), (cx + 2).min(nx));
+        let mut runs = [(0u32, 0u32); 9];
+        let (mut n, mut total) = (0, 0);
+        for z in (cz - 1).max(0)..(cz + 2).min(nz) {
+            for y in (cy - 1).max(0)..(cy + 2).min(ny) {
+                let row = (z * ny + y) * nx;
+                let r = (start[(row + x0) as usize], start[(row + x1) as usize]);
+                total += (r.1 - r.0) as usize;
+                runs[n] = r;
+                n += 1;
+            }
+        }
+        let runs = &runs[..n];
+        // Each step stores sixteen entries, of which at most the candidates' count are kept.
+        let stride = total + 16;
+        if self.scratch.len() < 4 * stride {
+            self.scratch.resize(4 * stride, 0);
+        }
+        let (lo, hi) = (self.base, self.base + self.span.len());
+        let mut ts = [0usize; 4];
+        let mut g = 0;
+        for t in a..b {
+            let k = all.atoms[t] as usize;
+            // Members of one cell are in ascending order: those of this task are together.
+            if k >= hi {
+                break;
+            }
+            if k >= lo && listed(m, k) {
+                ts[g] = t;
+                g += 1;
+                if g == 4 {
+                    self.scan::<4>(all, runs, rc2, stride, ts);
+                    g = 0;
+                }
+            }
+        }
+        match g {
+            1 => self.scan::<1>(all, runs, rc2, stride, ts),
+            2 => self.scan::<2>(all, runs, rc2, stride, ts),
+            3 => self.scan::<3>(all, runs, rc2, stride, ts),
+            _ => {}
+        }
+    }
+
+    /// The lists of the `G` members `items[ts[..G]]` of one cell, within `runs` of the copies
+    /// `all` and `rc2`: gathered into `scratch` side by side (`stride` apart), sorted, appended
+    /// to `lists`, and recorded in `span`.
+    ///
+    /// # Safety
+    /// As [`CellCache::scan_cell`]; always inlined into it.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn scan<const G: usize>(
+        &mut self,
+        all: Run<'_, f32>,
+        runs: &[(u32, u32)],
+        rc2: f32,
+        stride: usize,
+        ts: [usize; 4],
+    ) {
+        use std::arch::x86_64::*;
+        let Run { atoms, x, y, z } = all;
+        let n = atoms.len();
+        assert!(x.len() == n && y.len() == n && z.len() == n);
+        let (mut qx, mut qy, mut qz) = (
+            [_mm512_setzero_ps(); G],
+            [_mm512_setzero_ps(); G],
+            [_mm512_setzero_ps(); G],
+        );
+        let mut me = [_mm512_setzero_si512(); G];
+        for j in 0..G {
+            // A member's own copy is its query point (`narrow_query` of its position).
+            qx[j] = _mm512_set1_ps(x[ts[j]]);
+            qy[j] = _mm512_set1_ps(y[ts[j]]);
+            qz[j] = _mm512_set1_ps(z[ts[j]]);
+            me[j] = _mm512_set1_epi32(atoms[ts[j]] as i32);
+        }
+        let r2 = _mm512_set1_ps(rc2);
+        assert!(self.scratch.len() >= G * stride);
+        let dst = self.scratch.as_mut_ptr();
+        let mut len = [0usize; G];
+        for &(lo, hi) in runs {
+            let (mut t, hi) = (lo as usize, hi as usize);
+            assert!(hi <= n);
+            while t < hi {
+                let m = _bzhi_u32(0xffff, (hi - t) as u32) as __mmask16;
+                // SAFETY: masked loads read only lanes `t..hi` (asserted in bounds); member `j`'s
+                // store writes sixteen entries at `j * stride + len[j]`, and `len[j]` grows by
+                // at most the runs' candidates (`stride - 16` in all).
+                let cx = _mm512_maskz_loadu_ps(m, x.as_ptr().add(t));
+                let cy = _mm512_maskz_loadu_ps(m, y.as_ptr().add(t));
+                let cz = _mm512_maskz_loadu_ps(m, z.as_ptr().add(t));
+                let idx = _mm512_maskz_loadu_epi32(m, atoms.as_ptr().add(t) as *const i32);
+                for j in 0..G {
+                    let (dx, dy, dz) = (
+                        _mm512_sub_ps(cx, qx[j]),
+                        _mm512_sub_ps(cy, qy[j]),
+                        _mm512_sub_ps(cz, qz[j]),
+                    );
+                    let s2 = _mm512_add_ps(
+                        _mm512_add_ps(_mm512_mul_ps(dx, dx), _mm512_mul_ps(dy, dy)),
+                        _mm512_mul_ps(dz, dz),
+                    );
+                    let hit = _mm512_mask_cmp_ps_mask::<_CMP_LT_OQ>(
+                        _mm512_mask_cmpneq_epu32_mask(m, idx, me[j]),
+                        s2,
+                        r2,
+                    );
+                    _mm512_storeu_si512(
+                        dst.add(j * stride + len[j]) as *mut __m512i,
+                        _mm512_maskz_compress_epi32(hit, idx),
+                    );
+                    len[j] += hit.count_ones() as usize;
+                }
+                t += 16;
+            }
+        }
+        for j in 0..G {
+            let list = &mut self.scratch[j * stride..j * stride + len[j]];
+            sort_list::<true>(list);
+            let (o, at) = (atoms[ts[j]] as usize - self.base, self.lists.len());
+            assert!(
+                at + len[j] <= u32::MAX as usize,
+                "a task's lists exceed 2^32 entries"
+            );
+            self.span[o] = [at as u32, len[j] as u32];
+            append_list::<true>(&mut self.lists, list);
+        }
+    }
+}
+
+/// Append `list` to `out`: with `WIDE` (the CPU has AVX-512) by two masked 64-byte moves where it
+/// holds up to 32 entries (lists are that short in most models), not a call to `memcpy` each.
+#[inline(always)]
+fn append_list<const WIDE: bool>(out: &mut Vec<u32>, list: &[u32]) {
+    #[cfg(target_arch = "x86_64")]
+    if WIDE && list.len() <= 32 {
+        use std::arch::x86_64::*;
+        let n = list.len();
+        out.reserve(n);
+        let lanes = |k: usize| ((1u32 << k.min(16)) - 1) as __mmask16;
+        let (lo, hi) = (lanes(n), lanes(n.saturating_sub(16)));
+        // SAFETY: `WIDE` builds run only where the CPU has AVX-512; the masked loads
+        // read `list[..n]`, the masked stores write `out[len..len + n]`, reserved above (the
+        // second half's pointers, past the end where `n <= 16`, only with no lane set).
+        unsafe {
+            let (src, dst) = (
+                list.as_ptr() as *const i32,
+                out.as_mut_ptr().add(out.len()) as *mut i32,
+            );
+            _mm512_mask_storeu_epi32(dst, lo, _mm512_maskz_loadu_epi32(lo, src));
+            let (src, dst) = (src.wrapping_add(16), dst.wrapping_add(16));
+            _mm512_mask_storeu_epi32(dst, hi, _mm512_maskz_loadu_epi32(hi, src));
+            out.set_len(out.len() + n);
+        }
+        return;
+    }
+    out.extend_from_slice(list);
+}
+
 /// The most far atoms of a build, and of a block (its fastest). Up to that many, none are
 /// sorted: choosing the fastest at every build had cost a ring of 20 atoms 5% of its rounds.
 const FAR_MOST: usize = 64;
@@ -657,6 +959,7 @@ fn fill_block_body<const WIDE: bool>(
     targets: &[Vec<usize>],
     rc: f64,
     (far_min, far_speed2): (f64, f64),
+    (grouped, cache): (&[bool], &mut CellCache),
     c: usize,
     list: &mut BlockList,
 ) {
@@ -673,31 +976,38 @@ fn fill_block_body<const WIDE: bool>(
     for i in base..end {
         if listed(m, i) {
             let from = list.partner.len();
-            let p = pos[i];
             let gi = m.group[i] as usize;
-            for &h in &targets[gi] {
-                let grid = &grids[h];
-                if grid.out_of_reach(p, rc) {
-                    continue;
+            if grouped[gi] {
+                // Found with the other members of its cell in this task, sorted.
+                let [o, l] = cache.list_of::<WIDE>(m, &grids[gi], i).map(|x| x as usize);
+                append_list::<WIDE>(&mut list.partner, &cache.lists[o..o + l]);
+            } else {
+                let p = pos[i];
+                for &h in &targets[gi] {
+                    let grid = &grids[h];
+                    if grid.out_of_reach(p, rc) {
+                        continue;
+                    }
+                    // `i` itself (in its own component's grid, at distance 0) is left out.
+                    let own = if h == gi { i as u32 } else { u32::MAX };
+                    if h == gi && m.self_gap[gi] > 1 {
+                        // Within a component with a gap rule above 1, the rule decides.
+                        let keep = |k: u32| m.may_collide(i, k as usize);
+                        gather_near::<WIDE, false>(grid, p, rc2, &mut runs, &mut list.partner, own, keep);
+                    } else {
+                        // Every other member may collide with `i`.
+                        gather_near::<WIDE, true>(grid, p, rc2, &mut runs, &mut list.partner, own, |_| true);
+                    }
                 }
-                // `i` itself (in its own component's grid, at distance 0) is left out.
-                let own = if h == gi { i as u32 } else { u32::MAX };
-                if h == gi && m.self_gap[gi] > 1 {
-                    // Within a component with a gap rule above 1, the rule decides.
-                    let keep = |k: u32| m.may_collide(i, k as usize);
-                    gather_near::<WIDE, false>(grid, p, rc2, &mut runs, &mut list.partner, own, keep);
-                } else {
-                    // Every other member may collide with `i`.
-                    gather_near::<WIDE, true>(grid, p, rc2, &mut runs, &mut list.partner, own, |_| true);
-                }
+                // The previous scanned list is sorted now, one atom behind its scan: its entries
+                // were stored sixteen at a time, and reading them back while those stores are in
+                // flight stalls (they cannot be forwarded to a load that spans several of them).
+                sort_list::<WIDE>(&mut list.partner[behind.clone()]);
+                behind = from..list.partner.len();
             }
-            // The previous atom's list is sorted now, one atom behind its scan: its entries were
-            // stored sixteen at a time, and reading them back while those stores are in flight
-            // stalls (they cannot be forwarded to a load that spans several of them).
-            sort_list::<WIDE>(&mut list.partner[behind.clone()]);
-            behind = from..list.partner.len();
-            widest = widest.max(behind.len());
-            if behind.is_empty() && far_min.is_finite() {
+            let len = list.partner.len() - from;
+            widest = widest.max(len);
+            if len == 0 && far_min.is_finite() {
                 // Only an atom with an empty list reads its velocity here.
                 let speed2 = dot(vel[i], vel[i]);
                 if speed2 > far_speed2 {
@@ -769,6 +1079,7 @@ cpu_builds!(
         targets: &[Vec<usize>],
         rc: f64,
         far: (f64, f64),
+        cells: (&[bool], &mut CellCache),
         c: usize,
         list: &mut BlockList,
     ) -> () = fill_block_body::<false, false, true>
@@ -870,6 +1181,91 @@ mod tests {
             assert!(got.iter().all(|p| near.binary_search(p).is_ok()));
             if !wide {
                 assert_eq!(got, want, "the double-precision scans list exactly the pairs");
+            }
+        }
+    }
+
+    #[test]
+    fn finding_lists_a_cell_at_a_time_changes_no_list() {
+        if !super::wide_available() {
+            return;
+        }
+        let mut s = 11u64;
+        let mut r = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // Component 0: a jittered lattice of 20^3 in shuffled order (a cell's members far apart
+        // in index, across the fill's tasks), some held; it collides with itself only (found a
+        // cell at a time). Component 1: a cluster colliding with itself and with 0 (atom by
+        // atom). Component 2: colliding with itself only, but one member a billion radii away
+        // (a hashed grid: atom by atom). Component 3: a lattice in order, itself only (a cell at
+        // a time, its cells' members in one task).
+        let mut positions = vec![];
+        let mut groups = vec![];
+        let mut lattice: Vec<Vec3> = vec![];
+        for z in 0..20 {
+            for y in 0..20 {
+                for x in 0..20 {
+                    lattice.push([x, y, z].map(|c| 1.9 * c as f64 + 0.4 * r() - 0.2));
+                }
+            }
+        }
+        for t in (1..lattice.len()).rev() {
+            lattice.swap(t, (r() * (t + 1) as f64) as usize % (t + 1));
+        }
+        for p in lattice {
+            positions.push(p);
+            groups.push(0);
+        }
+        for _ in 0..300 {
+            positions.push([0, 1, 2].map(|_| 30.0 + 8.0 * r()));
+            groups.push(1);
+        }
+        for _ in 0..200 {
+            positions.push([0, 1, 2].map(|_| 34.0 + 10.0 * r()));
+            groups.push(2);
+        }
+        positions.push([1e9, 0.0, 0.0]);
+        groups.push(2);
+        for z in 0..12 {
+            for y in 0..12 {
+                for x in 0..12 {
+                    positions.push([x, y, z].map(|c| 80.0 + 1.7 * c as f64 + 0.3 * r()));
+                    groups.push(3);
+                }
+            }
+        }
+        let n = positions.len();
+        let held = (0..n).map(|i| groups[i] == 0 && i % 7 == 3).collect();
+        let m = Model::new(&ModelSpec {
+            positions: positions.clone(),
+            tau: 0.05,
+            groups,
+            collide: vec![[0, 0], [1, 1], [1, 2], [2, 2], [3, 3]],
+            held,
+            ..Default::default()
+        })
+        .unwrap();
+        let vel = vec![[0.0; 3]; n];
+        let lists = |nb: &Neighbours| (0..n).map(|i| nb.partners(i).to_vec()).collect::<Vec<_>>();
+        let mut by_atom = Neighbours::new(&m, DEFAULT_SKIN);
+        by_atom.set_cell_scan(false);
+        by_atom.rebuild(&m, &positions, &vel, None, true);
+        let want = lists(&by_atom);
+        assert!(want.iter().map(Vec::len).sum::<usize>() > 8 * n, "a dense model");
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut nb = Neighbours::new(&m, DEFAULT_SKIN);
+            for _ in 0..2 {
+                nb.rebuild(&m, &positions, &vel, (threads > 1).then_some(&pool), true);
+                assert_eq!(nb.grouped, [true, false, false, true], "which components");
+                assert_eq!(lists(&nb), want, "{threads} threads");
             }
         }
     }
