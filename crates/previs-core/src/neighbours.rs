@@ -355,6 +355,7 @@ impl Neighbours {
                 && grid.whole_cells().is_some();
         }
         let (grids, targets, grouped) = (&self.grids, &self.targets, &self.grouped[..]);
+        let any_grouped = grouped.contains(&true);
         let far_min = if self.far_on {
             2.0 * self.skin
         } else {
@@ -362,7 +363,9 @@ impl Neighbours {
         };
         let far_speed2 = self.far_speed * self.far_speed;
         let fill = |c: usize, blocks: &mut [BlockList], cache: &mut CellCache| {
-            cache.start(c * CHUNK, blocks.len() * CHUNK);
+            if any_grouped {
+                cache.start(c * CHUNK, blocks.len() * CHUNK);
+            }
             for (k, list) in blocks.iter_mut().enumerate() {
                 fill_block(
                     simd,
