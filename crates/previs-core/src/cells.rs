@@ -857,13 +857,7 @@ mod tests {
     use crate::forces::{dot, sub};
 
     fn scatter(n: usize, seed: u64, scale: f64) -> Vec<Vec3> {
-        let mut s = seed;
-        let mut r = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut r = crate::testing::uniform(seed);
         (0..n)
             .map(|_| [r() * scale - scale / 2.0, r() * scale - scale / 2.0, r() * 4.0])
             .collect()

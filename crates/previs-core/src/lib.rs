@@ -70,3 +70,25 @@ pub use model::{Model, ModelSpec};
 pub use neighbours::Neighbours;
 pub use stability::Stability;
 pub use world::{default_threads, Profile, World};
+
+/// Helpers shared by the unit tests.
+#[cfg(test)]
+pub(crate) mod testing {
+    /// The states of a linear congruential generator from `seed` (Knuth's MMIX constants): the
+    /// tests need reproducible numbers, not a crate.
+    pub(crate) fn lcg(seed: u64) -> impl FnMut() -> u64 {
+        let mut s = seed;
+        move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            s
+        }
+    }
+
+    /// Numbers in [0, 1) from `seed`: the top 53 bits of [`lcg`]'s states.
+    pub(crate) fn uniform(seed: u64) -> impl FnMut() -> f64 {
+        let mut g = lcg(seed);
+        move || (g() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}

@@ -791,13 +791,8 @@ mod tests {
             }
             None
         }
-        let mut s = 99u64;
-        let mut r = |m: u64| {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 33) % m) as i64
-        };
+        let mut g = crate::testing::lcg(99);
+        let mut r = |m: u64| ((g() >> 33) % m) as i64;
         let n = 40;
         let positions: Vec<Vec3> = (0..n).map(|i| [3.0 * i as f64, 0.0, 0.0]).collect();
         let mut kinds = [0; 4];

@@ -1107,6 +1107,7 @@ pub(crate) fn wide_available() -> bool {
 mod tests {
     use super::*;
     use crate::model::ModelSpec;
+    use crate::testing::{lcg, uniform};
 
     /// Pairs `(i, k)` whose double-precision squared distance is below `rc^2`, brute force.
     fn within(pos: &[Vec3], rc: f64) -> Vec<(u32, u32)> {
@@ -1127,13 +1128,7 @@ mod tests {
         // Atoms in a box of side 40 about (3000, -2000, 700), where a single-precision coordinate
         // is off by up to 2^-13; plus pairs placed just inside and just outside the cutoff, which
         // the single-precision scan must keep and may drop.
-        let mut s = 5u64;
-        let mut r = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut r = uniform(5);
         let skin = DEFAULT_SKIN;
         let rc = CONTACT + skin;
         let centre = [3000.0, -2000.0, 700.0];
@@ -1193,19 +1188,13 @@ mod tests {
         if !super::wide_available() {
             return;
         }
-        let mut s = 11u64;
-        let mut r = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut r = uniform(11);
         // Component 0: a jittered lattice of 20^3 in shuffled order (a cell's members far apart
         // in index, across the fill's tasks), some held; it collides with itself only (found a
-        // cell at a time). Component 1: a cluster colliding with itself and with 0 (atom by
-        // atom). Component 2: colliding with itself only, but one member a billion radii away
-        // (a hashed grid: atom by atom). Component 3: a lattice in order, itself only (a cell at
-        // a time, its cells' members in one task).
+        // cell at a time). Component 1: a cluster colliding with itself and with 2 (atom by
+        // atom). Component 2: a cluster colliding with itself and with 1, one member a billion
+        // radii away (a hashed grid: atom by atom). Component 3: a lattice in order, itself only
+        // (a cell at a time, its cells' members in one task).
         let mut positions = vec![];
         let mut groups = vec![];
         let mut lattice: Vec<Vec3> = vec![];
@@ -1278,14 +1267,12 @@ mod tests {
         if !super::wide_available() {
             return;
         }
-        let mut s = 1u64;
+        let mut g = lcg(1);
         for n in 0..=32 {
             for _ in 0..50 {
                 let mut a: Vec<u32> = (0..n)
                     .map(|_| {
-                        s = s
-                            .wrapping_mul(6364136223846793005)
-                            .wrapping_add(1442695040888963407);
+                        let s = g();
                         (s >> 40) as u32 % 1000 + if s.is_multiple_of(7) { u32::MAX - 1005 } else { 0 }
                     })
                     .collect();

@@ -1644,13 +1644,8 @@ mod tests {
     /// A jittered lattice of `n` atoms in two components that collide, bonded to lattice neighbours.
     fn spec(n: usize) -> ModelSpec {
         let side = (n as f64).cbrt().ceil() as usize;
-        let mut s = 99u64;
-        let mut r = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut u = crate::testing::uniform(99);
+        let mut r = || u() - 0.5;
         let positions: Vec<Vec3> = (0..n)
             .map(|i| {
                 let (a, b, c) = (i % side, (i / side) % side, i / (side * side));
