@@ -8,6 +8,8 @@
 //!
 //! `THREADS=k` sets the threads of `fill` (1 by default) and `grid` (2). `fill` times the lists
 //! found atom by atom and a cell at a time in turn, after checking that they are the same.
+//! `pair N` times a list build alone, two at once on two threads (each its own), and one on a
+//! pool of two: what the second core gives, and what a pooled build makes of it.
 //!
 //! `fill` and `grid` use a fluid like the benchmark's `fluid-N` (a lattice of spacing 1.9 with
 //! offsets, released hot) after 30 rounds; `far` times paper-ring's and paper-balls' models with
@@ -103,6 +105,29 @@ fn fill(n: usize) {
             c.0 * per,
             c.1 * per
         );
+    }
+}
+
+/// One thread's list build alone, two at once, and one build on a pool of two.
+fn pair(n: usize) {
+    let (m, pos) = fluid(n);
+    let vel = vec![[0.0; 3]; pos.len()];
+    let run = |m: &previs_core::Model, pos: &[previs_core::Vec3]| {
+        let mut nb = Neighbours::new(m, 1.0);
+        time(21, || nb.rebuild(m, pos, &vel, None, true)).1 * 1e9 / pos.len() as f64
+    };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    for _ in 0..3 {
+        let alone = run(&m, &pos);
+        let (m2, p2) = (m.clone(), pos.clone());
+        let both = std::thread::scope(|s| {
+            let h = s.spawn(|| run(&m2, &p2));
+            let a = run(&m, &pos);
+            (a, h.join().unwrap())
+        });
+        let mut nb = Neighbours::new(&m, 1.0);
+        let pooled = time(21, || nb.rebuild(&m, &pos, &vel, Some(&pool), true)).1 * 1e9 / pos.len() as f64;
+        println!("pair {}: min ns an atom alone {alone:.1}, two at once {:.1} and {:.1}, pooled on two {pooled:.1}", pos.len(), both.0, both.1);
     }
 }
 
@@ -226,6 +251,7 @@ fn main() {
         Some("fill") => fill(n(97_336)),
         Some("grid") => grid(n(1_000_000)),
         Some("far") => far(),
-        _ => eprintln!("usage: build_time fill [N] | grid [N] | far"),
+        Some("pair") => pair(n(97_336)),
+        _ => eprintln!("usage: build_time fill [N] | grid [N] | far | pair [N]"),
     }
 }
