@@ -516,8 +516,9 @@ unsafe fn gather_narrow_avx512(
             dst = out.as_mut_ptr();
         }
         while t < hi {
-            // The lanes `t..hi` (all sixteen from 16 on).
-            let m = _bzhi_u32(0xffff, (hi - t) as u32) as __mmask16;
+            // The lanes `t..hi` (all sixteen from 16 on). `bzhi` reads only the low byte of its
+            // count, so a run of 256 or more must not pass `hi - t` itself: it lost lanes there.
+            let m = _bzhi_u32(0xffff, (hi - t).min(16) as u32) as __mmask16;
             // SAFETY: masked loads read only lanes `t..hi` of the members (asserted in bounds);
             // the store writes sixteen entries at `len`, within the capacity reserved above
             // for this run (`len` grows by at most its length).
@@ -869,7 +870,8 @@ impl CellCache {
             let (mut t, hi) = (lo as usize, hi as usize);
             assert!(hi <= n);
             while t < hi {
-                let m = _bzhi_u32(0xffff, (hi - t) as u32) as __mmask16;
+                // `bzhi` reads only the low byte of its count (see `gather_narrow_avx512`).
+                let m = _bzhi_u32(0xffff, (hi - t).min(16) as u32) as __mmask16;
                 // SAFETY: masked loads read only lanes `t..hi` (asserted in bounds); member `j`'s
                 // store writes sixteen entries at `j * stride + len[j]`, and `len[j]` grows by
                 // at most the runs' candidates (`stride - 16` in all).
@@ -1259,6 +1261,51 @@ mod tests {
                 assert_eq!(nb.grouped, [true, false, false, true], "which components");
                 assert_eq!(lists(&nb), want, "{threads} threads");
             }
+        }
+    }
+
+    #[test]
+    fn a_dense_cluster_lists_every_pair_in_every_build() {
+        // 1,500 atoms in a ball of radius 2.5: 2 x 2 x 2 whole cells of some 190 members each,
+        // so the wide scan's runs hold 256 candidates and more (its lane masks once lost lanes
+        // there: `bzhi` reads only the low byte of its count), and every list is long.
+        let mut r = uniform(17);
+        let mut positions = vec![];
+        while positions.len() < 1500 {
+            let p = [0, 1, 2].map(|_| 5.0 * r() - 2.5);
+            if dot(p, p) < 2.5 * 2.5 {
+                positions.push(p);
+            }
+        }
+        let m = Model::new(&ModelSpec {
+            positions: positions.clone(),
+            tau: 0.01,
+            collide: vec![[0, 0]],
+            ..Default::default()
+        })
+        .unwrap();
+        let want = within(&positions, CONTACT + DEFAULT_SKIN);
+        let vel = vec![[0.0; 3]; positions.len()];
+        let simd = cfg!(target_arch = "x86_64") && std::is_x86_feature_detected!("avx2");
+        for (simd, wide, cells) in [
+            (false, false, false),
+            (simd, false, false),
+            (simd, true, false),
+            (simd, true, true),
+        ] {
+            let mut nb = Neighbours::new(&m, DEFAULT_SKIN);
+            nb.set_wide(wide);
+            nb.set_cell_scan(cells);
+            nb.rebuild(&m, &positions, &vel, None, simd);
+            let mut got = vec![];
+            for i in 0..positions.len() {
+                got.extend(nb.partners(i).iter().map(|&k| (i as u32, k)));
+            }
+            let missing = want.iter().filter(|p| got.binary_search(p).is_err()).count();
+            assert_eq!(
+                missing, 0,
+                "pairs missing (simd {simd}, wide {wide}, a cell at a time {cells})"
+            );
         }
     }
 

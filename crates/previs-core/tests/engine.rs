@@ -561,6 +561,42 @@ fn a_calm_model_with_atoms_flying_off_rebuilds_rarely() {
 }
 
 #[test]
+fn a_dense_cluster_equals_brute_force_in_every_build() {
+    // 1,200 atoms overlapping in a ball of radius 2.5, one component: lists of hundreds to
+    // over a thousand partners, found a cell at a time where the CPU has AVX-512 (whose scan
+    // once lost candidates in runs of 256 and more). Three rounds: the atoms fly apart fast.
+    let mut r = rng(23);
+    let mut positions = vec![];
+    while positions.len() < 1200 {
+        let p = [0, 1, 2].map(|_| 5.0 * r() - 2.5);
+        if p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 2.5 * 2.5 {
+            positions.push(p);
+        }
+    }
+    let m = Model::new(&ModelSpec {
+        positions,
+        tau: 0.002,
+        collide: vec![[0, 0]],
+        ..Default::default()
+    })
+    .unwrap();
+    let want = brute_run(&m, 3);
+    for (simd, wide) in [(true, true), (true, false), (false, false)] {
+        for threads in [1, 2] {
+            let mut w = World::new(m.clone(), Some(threads));
+            w.set_simd(simd);
+            w.set_wide(wide);
+            w.step(3).unwrap();
+            assert_same(
+                w.positions(),
+                &want,
+                &format!("simd {simd} wide {wide} threads {threads}"),
+            );
+        }
+    }
+}
+
+#[test]
 fn a_model_without_bonds_equals_brute_force_in_every_build() {
     // The fluid's case: every row of four has no bond slots.
     let m = Model::new(&ModelSpec {
