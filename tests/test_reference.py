@@ -193,3 +193,23 @@ def test_engine_matches_reference_on_paper_geometries():
         assert touched > 0, f"{name}: no collision within the rounds compared"
         pos, vel = ref.run(m, rounds)
         assert_state_close(w, pos, vel, name)
+
+
+def test_engine_matches_reference_in_a_dense_cluster():
+    """1,100 atoms overlapping in a ball of radius 2.5: every list holds about a thousand
+    partners, and the AVX-512 list build's runs 256 candidates and more (where its lane masks
+    once dropped candidates, so that those pairs felt no collision)."""
+    rng = np.random.default_rng(7)
+    d = rng.normal(size=(1100, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    m = ref.RefModel(
+        pos=d * (2.5 * rng.random(1100) ** (1 / 3))[:, None],
+        vel=np.zeros((1100, 3)),
+        tau=0.002,
+        collide=[(0, 0)],
+    )
+    pos, vel = ref.run(m, 3)
+    for threads in (1, 2):
+        w = engine(m, threads=threads)
+        w.step(3)
+        assert_state_close(w, pos, vel, f"{threads} threads")
