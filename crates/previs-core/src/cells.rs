@@ -741,20 +741,20 @@ impl CellGrid {
         }
     }
 
-    /// Dense layout with whole-cutoff cells only: where each cell's members begin in
-    /// [`CellGrid::items`] (`(cells + 1,)`, cell `(x, y, z)` is `(z * ny + y) * nx + x`), and the
-    /// cells per axis `[nx, ny, nz]`. A member's cell holds the point it was built from, so the
-    /// cells around it are the same 3 x 3 x 3 for every member of one cell.
-    pub(crate) fn whole_cells(&self) -> Option<(&[u32], [i64; 3])> {
-        (self.layout == Layout::Dense && self.reach == 1).then_some((&self.start[..], self.dims))
+    /// Is the layout dense with whole-cutoff cells (3 x 3 x 3 around a query)? A member's cell is
+    /// the cell of the point it was built from, so [`CellGrid::dense_runs`] gives every member of
+    /// one cell the same runs.
+    pub(crate) fn whole_cells(&self) -> bool {
+        self.layout == Layout::Dense && self.reach == 1
     }
 
-    /// Dense layout only: the cell (as in [`CellGrid::whole_cells`]) of the `t`-th member as
-    /// given to the build.
+    /// Dense layout only: where the members of the `t`-th member's cell (the `t`-th as given to
+    /// the build) are in [`CellGrid::items`].
     #[inline(always)]
-    pub(crate) fn member_cell_index(&self, t: usize) -> usize {
+    pub(crate) fn cell_of_member(&self, t: usize) -> std::ops::Range<usize> {
         debug_assert!(self.layout == Layout::Dense);
-        self.key[t] as usize
+        let q = self.key[t] as usize;
+        self.start[q] as usize..self.start[q + 1] as usize
     }
 
     /// Every member, sorted by cell, with its position at the build (only where the build made no

@@ -352,7 +352,7 @@ impl Neighbours {
                 && self.targets[g] == [g]
                 && m.self_gap[g] == 1
                 && grid.narrow_items().is_some()
-                && grid.whole_cells().is_some();
+                && grid.whole_cells();
         }
         let (grids, targets, grouped) = (&self.grids, &self.targets, &self.grouped[..]);
         let any_grouped = grouped.contains(&true);
@@ -750,13 +750,13 @@ impl CellCache {
     /// Where atom `i`'s list is in `lists` (of the task, in a grouped component of `grid`): found
     /// now with the other listed members of its cell in the task if not before.
     #[inline(always)]
-    fn list_of<const WIDE: bool>(&mut self, m: &Model, grid: &CellGrid, i: usize) -> [u32; 2] {
+    fn list_of<const WIDE: bool>(&mut self, m: &Model, pos: &[Vec3], grid: &CellGrid, i: usize) -> [u32; 2] {
         let o = i - self.base;
         if self.span[o][1] == NOT_YET {
             #[cfg(target_arch = "x86_64")]
             if WIDE {
                 // SAFETY: `grouped` components need `wide`, set only where the CPU has AVX-512.
-                unsafe { self.scan_cell(m, grid, i) };
+                unsafe { self.scan_cell(m, pos, grid, i) };
             }
             assert!(
                 self.span[o][1] != NOT_YET,
@@ -776,28 +776,15 @@ impl CellCache {
     /// The CPU must have AVX-512 F and VL, POPCNT and BMI2.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,popcnt,bmi2")]
-    unsafe fn scan_cell(&mut self, m: &Model, grid: &CellGrid, i: usize) {
-        let (Some(all), Some((start, [nx, ny, nz]))) = (grid.narrow_items(), grid.whole_cells()) else {
+    unsafe fn scan_cell(&mut self, m: &Model, pos: &[Vec3], grid: &CellGrid, i: usize) {
+        let (Some(all), true) = (grid.narrow_items(), grid.whole_cells()) else {
             unreachable!("a grouped component has whole cells and copies");
         };
         let (_, rc2) = grid.narrow_query([0.0; 3]);
-        let q = grid.member_cell_index(m.local[i] as usize);
-        let (a, b) = (start[q] as usize, start[q + 1] as usize);
-        let c = q as i64;
-        let (cx, cy, cz) = (c % nx, c / nx % ny, c / (nx * ny));
-        let (x0, x1) = ((cx - 1).max(0), (cx + 2).min(nx));
-        let mut runs = [(0u32, 0u32); 9];
-        let (mut n, mut total) = (0, 0);
-        for z in (cz - 1).max(0)..(cz + 2).min(nz) {
-            for y in (cy - 1).max(0)..(cy + 2).min(ny) {
-                let row = (z * ny + y) * nx;
-                let r = (start[(row + x0) as usize], start[(row + x1) as usize]);
-                total += (r.1 - r.0) as usize;
-                runs[n] = r;
-                n += 1;
-            }
-        }
+        let mut runs = [(0u32, 0u32); 25];
+        let n = grid.dense_runs(pos[i], &mut runs).unwrap_or(0);
         let runs = &runs[..n];
+        let total: usize = runs.iter().map(|&(lo, hi)| (hi - lo) as usize).sum();
         // Each step stores sixteen entries, of which at most the candidates' count are kept.
         let stride = total + 16;
         if self.scratch.len() < 4 * stride {
@@ -806,7 +793,7 @@ impl CellCache {
         let (lo, hi) = (self.base, self.base + self.span.len());
         let mut ts = [0usize; 4];
         let mut g = 0;
-        for t in a..b {
+        for t in grid.cell_of_member(m.local[i] as usize) {
             let k = all.atoms[t] as usize;
             // Members of one cell are in ascending order: those of this task are together.
             if k >= hi {
@@ -984,7 +971,7 @@ fn fill_block_body<const WIDE: bool>(
             let gi = m.group[i] as usize;
             if grouped[gi] {
                 // Found with the other members of its cell in this task, sorted.
-                let [o, l] = cache.list_of::<WIDE>(m, &grids[gi], i).map(|x| x as usize);
+                let [o, l] = cache.list_of::<WIDE>(m, pos, &grids[gi], i).map(|x| x as usize);
                 append_list::<WIDE>(&mut list.partner, &cache.lists[o..o + l]);
             } else {
                 let p = pos[i];
