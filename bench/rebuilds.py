@@ -1,0 +1,98 @@
+"""How often a workload's collision list must be rebuilt: the engine's rule against the fewest.
+
+The engine rebuilds a Verlet list of skin ``s`` when the two largest displacements since its build
+add up to ``s`` (``Neighbours::stale``). That is the least a bound on each atom's own displacement
+can do, but pairs come into contact far more rarely: this counts, on the workload's own
+trajectory, the rebuilds of
+
+- ``rule``: the engine's rule, from the positions of every round (what the engine does; its own
+  count, from the profile, is printed beside it);
+- ``suspects``: a per-atom rule (built and measured in the eleventh pass, docs/performance.md, not
+  kept): the list stands while every atom displaced by more than ``0.499 s`` has all its contacts
+  listed, up to one such atom in ten and a largest displacement below ``s``;
+- ``fewest``: a rebuild only in a round that has a pair in contact that is not listed (an oracle:
+  finding that out costs a search of every pair, which is what the list is there to avoid).
+
+Pairs are found by the engine's own contact search (``Model.contacts``, pairs closer than 2 that
+may collide), on positions scaled by ``2 / (2 + s)`` for the list itself.
+
+    .venv/bin/python bench/rebuilds.py --workload fluid-10648 --skins 0.6,1.0
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import run as bench  # noqa: E402  (bench/run.py: the workloads and their models)
+
+import previs  # noqa: E402
+
+
+def pair_keys(model: previs.Model, pos: np.ndarray, n: int) -> np.ndarray:
+    c = model.contacts(pos).astype(np.int64)
+    return np.sort(c[:, 0] * n + c[:, 1])
+
+
+def count(model: previs.Model, frames: list[np.ndarray], skin: float) -> dict[str, int]:
+    n = len(frames[0])
+    scale = 2.0 / (2.0 + skin)
+    out = {}
+    # The engine's rule: the two largest displacements since the build.
+    ref, builds = frames[0], 0
+    for x in frames[1:]:
+        d = np.sqrt(((x - ref) ** 2).sum(1))
+        if np.partition(d, -2)[-2:].sum() >= 0.999 * skin:
+            ref, builds = x, builds + 1
+    out["rule"] = builds
+    for mode in ("suspects", "fewest"):
+        ref, builds = frames[0], 0
+        listed = pair_keys(model, ref * scale, n)
+        for x in frames[1:]:
+            d = np.sqrt(((x - ref) ** 2).sum(1))
+            fast = d > 0.499 * skin
+            if mode == "suspects" and (d.max() >= 0.998 * skin or 10 * fast.sum() > n):
+                stale = True
+            else:
+                c = model.contacts(x).astype(np.int64)
+                if mode == "suspects":
+                    c = c[fast[c[:, 0]] | fast[c[:, 1]]]
+                stale = not np.isin(c[:, 0] * n + c[:, 1], listed, assume_unique=True).all()
+            if stale:
+                ref, builds = x, builds + 1
+                listed = pair_keys(model, ref * scale, n)
+        out[mode] = builds
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--workload", default="fluid-10648")
+    ap.add_argument("--skins", default="0.6,0.8,1.0")
+    ap.add_argument("--peers-dir", default=None)
+    args = ap.parse_args()
+    w = bench.load_workloads(bench.peers_dir(args.peers_dir)).build(args.workload)
+    model = bench.make_model(w)
+    for skin in (float(s) for s in args.skins.split(",")):
+        world = previs.World(model)
+        world._w.set_skin(skin)
+        world._w.set_profiling(True)
+        frames = [world.positions.copy()]
+        for _ in range(w.rounds):
+            world.step(1)
+            frames.append(world.positions.copy())
+        c = count(model, frames, skin)
+        engine = world._w.profile()["rebuilds"]
+        print(
+            f"{args.workload}, skin {skin}, {w.rounds} rounds: rebuilds by the engine {engine},"
+            f" by its rule {c['rule']}, by the per-atom suspects {c['suspects']}, fewest {c['fewest']}",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
