@@ -9,7 +9,7 @@ trajectory, the rebuilds of
   count, from the profile, is printed beside it);
 - ``suspects``: a per-atom rule (built and measured in the eleventh pass, docs/performance.md, not
   kept): the list stands while every atom displaced by more than ``0.499 s`` has all its contacts
-  listed, up to one such atom in ten and a largest displacement below ``s``;
+  listed, up to one such atom in ten and a largest displacement below ``0.998 s``;
 - ``fewest``: a rebuild only in a round that has a pair in contact that is not listed (an oracle:
   finding that out costs a search of every pair, which is what the list is there to avoid).
 
@@ -38,35 +38,49 @@ def pair_keys(model: previs.Model, pos: np.ndarray, n: int) -> np.ndarray:
     return np.sort(c[:, 0] * n + c[:, 1])
 
 
-def count(model: previs.Model, frames: list[np.ndarray], skin: float) -> dict[str, int]:
-    n = len(frames[0])
-    scale = 2.0 / (2.0 + skin)
-    out = {}
-    # The engine's rule: the two largest displacements since the build.
-    ref, builds = frames[0], 0
-    for x in frames[1:]:
-        d = np.sqrt(((x - ref) ** 2).sum(1))
-        if np.partition(d, -2)[-2:].sum() >= 0.999 * skin:
-            ref, builds = x, builds + 1
-    out["rule"] = builds
-    for mode in ("suspects", "fewest"):
-        ref, builds = frames[0], 0
-        listed = pair_keys(model, ref * scale, n)
-        for x in frames[1:]:
-            d = np.sqrt(((x - ref) ** 2).sum(1))
-            fast = d > 0.499 * skin
-            if mode == "suspects" and (d.max() >= 0.998 * skin or 10 * fast.sum() > n):
-                stale = True
-            else:
-                c = model.contacts(x).astype(np.int64)
-                if mode == "suspects":
-                    c = c[fast[c[:, 0]] | fast[c[:, 1]]]
-                stale = not np.isin(c[:, 0] * n + c[:, 1], listed, assume_unique=True).all()
-            if stale:
-                ref, builds = x, builds + 1
-                listed = pair_keys(model, ref * scale, n)
-        out[mode] = builds
-    return out
+class Lists:
+    """The builds one rule makes along a trajectory: the positions at its last build, and (for the
+    rules that look at pairs) the pairs it listed then, as sorted keys ``i * n + k``."""
+
+    def __init__(self, model: previs.Model, x: np.ndarray, skin: float, pairs: bool) -> None:
+        self.model, self.skin, self.pairs, self.builds = model, skin, pairs, 0
+        self.build(x, count=False)
+
+    def build(self, x: np.ndarray, count: bool = True) -> None:
+        self.ref, self.builds = x, self.builds + count
+        if self.pairs:
+            self.listed = pair_keys(self.model, x * (2.0 / (2.0 + self.skin)), len(x))
+
+    def displacements(self, x: np.ndarray) -> np.ndarray:
+        return np.sqrt(((x - self.ref) ** 2).sum(1))
+
+    def unlisted(self, c: np.ndarray, n: int) -> bool:
+        return not np.isin(c[:, 0] * n + c[:, 1], self.listed, assume_unique=True).all()
+
+
+def count(model: previs.Model, world: previs.World, rounds: int, skin: float) -> dict[str, int]:
+    """Step ``world`` through ``rounds`` rounds and count each rule's builds on its positions."""
+    x = world.positions.copy()
+    n = len(x)
+    rule, suspects, fewest = (Lists(model, x, skin, pairs) for pairs in (False, True, True))
+    for _ in range(rounds):
+        world.step(1)
+        x = world.positions.copy()
+        contacts = model.contacts(x).astype(np.int64)
+        # The engine's rule: the two largest displacements since the build.
+        if np.partition(rule.displacements(x), -2)[-2:].sum() >= 0.999 * skin:
+            rule.build(x)
+        # The per-atom rule: the contacts of the atoms displaced by more than 0.499 skins.
+        d = suspects.displacements(x)
+        fast = d > 0.499 * skin
+        if d.max() >= 0.998 * skin or 10 * fast.sum() > n:
+            suspects.build(x)
+        elif suspects.unlisted(contacts[fast[contacts[:, 0]] | fast[contacts[:, 1]]], n):
+            suspects.build(x)
+        # The fewest: a build only where a pair in contact is not listed.
+        if fewest.unlisted(contacts, n):
+            fewest.build(x)
+    return {"rule": rule.builds, "suspects": suspects.builds, "fewest": fewest.builds}
 
 
 def main() -> None:
@@ -81,11 +95,7 @@ def main() -> None:
         world = previs.World(model)
         world._w.set_skin(skin)
         world._w.set_profiling(True)
-        frames = [world.positions.copy()]
-        for _ in range(w.rounds):
-            world.step(1)
-            frames.append(world.positions.copy())
-        c = count(model, frames, skin)
+        c = count(model, world, w.rounds, skin)
         engine = world._w.profile()["rebuilds"]
         print(
             f"{args.workload}, skin {skin}, {w.rounds} rounds: rebuilds by the engine {engine},"
