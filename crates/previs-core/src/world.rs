@@ -1233,33 +1233,29 @@ unsafe fn row_impulse<const WIDE: bool>(inp: &RoundIn<'_>, i: usize, at: Axes, v
     // Every lane has a bond in the slots below `full`; the rest are masked. Slot s goes into
     // partial sum s % 4, from the bond rows or from their patterns (the same bonds). With
     // AVX-512's 32 registers, the four partial sums (twelve registers) go side by side; in the
-    // AVX2 build's sixteen they spilled (docs/performance.md), so there two of them at a time
-    // where a row has more than two groups of four slots: each still adds its slots in ascending
-    // order, so the same sums.
+    // AVX2 build's sixteen they spilled (docs/performance.md), so there one at a time where a
+    // row has more than two groups of four slots (three accumulators live, the centres kept in
+    // registers): each still adds its slots in ascending order, so the same sums.
     macro_rules! slot_loop {
         ($term:expr) => {{
             let term = $term;
             if !WIDE && slots > 8 {
-                for k in [0, 2] {
-                    let (mut p, mut q) = ([zero; 3], [zero; 3]);
+                for k in 0..4 {
+                    let mut p = [zero; 3];
                     let mut s = k;
-                    while s + 1 < full {
+                    while s < full {
                         p = add3(p, term(s, false));
-                        q = add3(q, term(s + 1, false));
                         s += 4;
                     }
-                    while s + 1 < slots {
+                    while s < slots {
                         p = add3(p, term(s, true));
-                        q = add3(q, term(s + 1, true));
                         s += 4;
                     }
-                    if s < slots {
-                        p = add3(p, term(s, true));
-                    }
-                    if k == 0 {
-                        (a0, a1) = (p, q);
-                    } else {
-                        (a2, a3) = (p, q);
+                    match k {
+                        0 => a0 = p,
+                        1 => a1 = p,
+                        2 => a2 = p,
+                        _ => a3 = p,
                     }
                 }
             } else {
