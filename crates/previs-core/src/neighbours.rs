@@ -1187,6 +1187,17 @@ impl CellCache {
         (all, rc2, runs, n, stride)
     }
 
+    /// Atom `k`'s list, of `len` entries, is the next appended to the task's lists.
+    #[inline(always)]
+    fn record(&mut self, k: usize, len: usize) {
+        let at = self.lists.len();
+        assert!(
+            at + len <= u32::MAX as usize,
+            "a task's lists exceed 2^32 entries"
+        );
+        self.span[k - self.base] = [at as u32, len as u32];
+    }
+
     /// `scan(self, ts, g)` for the listed members of atom `i`'s cell of `grid` that are in this
     /// task, `g` of them at a time (up to four), at `ts[..g]` in the grid's order.
     #[inline(always)]
@@ -1296,14 +1307,9 @@ impl CellCache {
             }
         }
         for j in 0..G {
+            self.record(atoms[ts[j]] as usize, len[j]);
             let list = &mut self.scratch[j * stride..j * stride + len[j]];
             sort_list::<false, true>(list);
-            let (o, at) = (atoms[ts[j]] as usize - self.base, self.lists.len());
-            assert!(
-                at + len[j] <= u32::MAX as usize,
-                "a task's lists exceed 2^32 entries"
-            );
-            self.span[o] = [at as u32, len[j] as u32];
             append_list::<true>(&mut self.lists, list);
         }
     }
@@ -1372,12 +1378,7 @@ impl CellCache {
             }
         }
         for j in 0..G {
-            let (o, at) = (atoms[ts[j]] as usize - self.base, self.lists.len());
-            assert!(
-                at + len[j] <= u32::MAX as usize,
-                "a task's lists exceed 2^32 entries"
-            );
-            self.span[o] = [at as u32, len[j] as u32];
+            self.record(atoms[ts[j]] as usize, len[j]);
             // Sorted in registers and appended by whole stores where it holds up to 32 (the
             // scratch has `stride >= 32` entries a member to load from).
             let from = &self.scratch[j * stride..(j + 1) * stride];
