@@ -59,6 +59,7 @@ pub mod error;
 pub mod forces;
 pub mod model;
 pub mod neighbours;
+mod spans;
 pub mod stability;
 pub mod threads;
 pub mod world;

@@ -29,6 +29,7 @@ use rayon::prelude::*;
 use crate::cells::{CellGrid, Run};
 use crate::forces::{dot, sub, Vec3, CONTACT};
 use crate::model::Model;
+use crate::spans::{by_affinity, Disjoint};
 
 /// Atoms per block, for rounds and list builds alike. Fixed, so that nothing depends on threads.
 pub const CHUNK: usize = 512;
@@ -403,12 +404,13 @@ impl Neighbours {
                     fill(t * task, b, &mut cache)
                 }
             }
-            Some(p) => p.install(|| {
-                self.blocks
-                    .par_chunks_mut(task)
-                    .enumerate()
-                    .for_each(|(t, b)| fill(t * task, b, &mut mine()))
-            }),
+            Some(p) => {
+                // Each thread fills the blocks whose rounds it runs (see `spans`).
+                let (n, blocks) = (self.blocks.len(), Disjoint::new(&mut self.blocks));
+                // SAFETY: `by_affinity` hands out each block once.
+                let piece = |s: usize, e: usize| fill(s, unsafe { blocks.range(s, e) }, &mut mine());
+                by_affinity(p, n, task, piece, |_, _| ())
+            }
         }
         self.gather_far();
         self.valid = true;

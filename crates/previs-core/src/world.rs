@@ -33,6 +33,7 @@ use crate::error::RunError;
 use crate::forces::{sub, Vec3, CONTACT2};
 use crate::model::Model;
 use crate::neighbours::{wide_available, BlockList, FarSince, Neighbours, CHUNK, DEFAULT_SKIN};
+use crate::spans::{by_affinity, Disjoint};
 use crate::threads::PoolChoice;
 
 /// Past this coordinate (in atom radii) a state counts as runaway: f64 then resolves positions
@@ -685,11 +686,13 @@ fn merge(a: BlockOut, b: BlockOut) -> BlockOut {
     }
 }
 
-/// Run `f(block, a_block, b_block)` over the blocks of `a` and `b`, in parallel on `pool` if given.
+/// Run `f(block, a_block, b_block)` over the blocks of `a` and `b`, in parallel on `pool` if given
+/// (each thread on the same blocks every round: [`by_affinity`]).
 fn run_blocks<F>(pool: Option<&rayon::ThreadPool>, a: &mut [Vec3], b: &mut [Vec3], f: F) -> BlockOut
 where
     F: Fn(usize, &mut [Vec3], &mut [Vec3]) -> BlockOut + Sync,
 {
+    assert_eq!(a.len(), b.len());
     match pool {
         None => a
             .chunks_mut(CHUNK)
@@ -697,13 +700,15 @@ where
             .enumerate()
             .map(|(c, (x, y))| f(c, x, y))
             .fold(BlockOut::default(), merge),
-        Some(p) => p.install(|| {
-            a.par_chunks_mut(CHUNK)
-                .zip(b.par_chunks_mut(CHUNK))
-                .enumerate()
-                .map(|(c, (x, y))| f(c, x, y))
-                .reduce(BlockOut::default, merge)
-        }),
+        Some(p) => {
+            let (blocks, a, b) = (a.len().div_ceil(CHUNK), Disjoint::new(a), Disjoint::new(b));
+            let block = |c: usize| {
+                let r = (c * CHUNK, c * CHUNK + CHUNK);
+                // SAFETY: `by_affinity` hands out each block once.
+                unsafe { f(c, a.range(r.0, r.1), b.range(r.0, r.1)) }
+            };
+            by_affinity(p, blocks, 1, |c, _| block(c), merge)
+        }
     }
 }
 
@@ -718,12 +723,12 @@ where
             .enumerate()
             .map(|(c, x)| f(c, x))
             .fold(BlockOut::default(), merge),
-        Some(p) => p.install(|| {
-            a.par_chunks_mut(CHUNK)
-                .enumerate()
-                .map(|(c, x)| f(c, x))
-                .reduce(BlockOut::default, merge)
-        }),
+        Some(p) => {
+            let (blocks, a) = (a.len().div_ceil(CHUNK), Disjoint::new(a));
+            // SAFETY: `by_affinity` hands out each block once.
+            let block = |c: usize| unsafe { f(c, a.range(c * CHUNK, c * CHUNK + CHUNK)) };
+            by_affinity(p, blocks, 1, |c, _| block(c), merge)
+        }
     }
 }
 

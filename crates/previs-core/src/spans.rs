@@ -1,0 +1,165 @@
+//! Work shared by a pool's threads with affinity: each thread takes the same span of the blocks
+//! in every round, so the state it wrote in one round is still in its core's cache in the next.
+//!
+//! A rayon split of a range hands its halves to whichever thread steals them first, so from one
+//! round to the next a block often moves to the other core, and its positions, velocities and
+//! lists, written there, must cross between the cores' caches (on the 2-core AMD machine, whose
+//! two cores do not behave as if they shared a cache). Here thread `k` of `t` takes the units of
+//! its own span, `[k units / t, (k + 1) units / t)`, first, in order, and only then helps with
+//! the others' spans, claiming a few units at a time from an atomic counter per span. So on a
+//! quiet machine each thread computes the same blocks every round (the list build too, so the
+//! thread that reads a block's list built it), while a thread held up by the machine's load
+//! still gets help. The results never depend on which thread computes what: every reduction the
+//! engine merges this way is order-independent (measured: docs/performance.md, fourteenth pass).
+
+use std::marker::PhantomData;
+use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
+
+use rayon::prelude::*;
+
+/// A slice whose disjoint ranges are handed to different threads, each range to one.
+pub struct Disjoint<'a, T> {
+    ptr: *mut T,
+    len: usize,
+    _slice: PhantomData<&'a mut [T]>,
+}
+
+// SAFETY: only disjoint ranges are handed out (the caller of `range` guarantees it), and `T` is
+// sent to other threads through them.
+unsafe impl<T: Send> Sync for Disjoint<'_, T> {}
+
+impl<'a, T> Disjoint<'a, T> {
+    pub fn new(slice: &'a mut [T]) -> Self {
+        Disjoint {
+            ptr: slice.as_mut_ptr(),
+            len: slice.len(),
+            _slice: PhantomData,
+        }
+    }
+
+    /// Elements `start..end.min(len)`.
+    ///
+    /// # Safety
+    /// No two ranges alive at once may overlap.
+    #[allow(clippy::mut_from_ref)]
+    pub unsafe fn range(&self, start: usize, end: usize) -> &'a mut [T] {
+        let end = end.min(self.len);
+        assert!(start <= end, "range {start}..{end} of {}", self.len);
+        // SAFETY: in bounds (above); disjoint by the caller's guarantee.
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(start), end - start) }
+    }
+}
+
+/// A counter on a cache line of its own.
+#[repr(align(128))]
+struct Next(AtomicUsize);
+
+/// `f(start, end)` over `[0, units)` in pieces of at most `piece` units that never cross a span,
+/// each unit exactly once, on the threads of `pool` (see the module's text); the pieces' results
+/// merged by `merge` (which must not depend on the order) from `R::default()`.
+pub fn by_affinity<R, F, M>(pool: &rayon::ThreadPool, units: usize, piece: usize, f: F, merge: M) -> R
+where
+    R: Default + Send,
+    F: Fn(usize, usize) -> R + Sync,
+    M: Fn(R, R) -> R + Sync,
+{
+    let t = pool.current_num_threads().max(1);
+    let piece = piece.max(1);
+    let span = |k: usize| (k * units / t, (k + 1) * units / t);
+    let next: Vec<Next> = (0..t).map(|k| Next(AtomicUsize::new(span(k).0))).collect();
+    // One task a thread, however the pool spreads them: a task that finds its own thread's span
+    // taken helps the others, and one that finds nothing left returns at once.
+    let task = |_| {
+        let own = rayon::current_thread_index().unwrap_or(0) % t;
+        let mut out = R::default();
+        for j in (0..t).map(|o| (own + o) % t) {
+            let end = span(j).1;
+            loop {
+                let start = next[j].0.fetch_add(piece, Relaxed);
+                if start >= end {
+                    break;
+                }
+                out = merge(out, f(start, (start + piece).min(end)));
+            }
+        }
+        out
+    };
+    pool.install(|| {
+        (0..t)
+            .into_par_iter()
+            .with_max_len(1)
+            .map(task)
+            .reduce(R::default, &merge)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    #[test]
+    fn every_unit_once_in_pieces_within_spans() {
+        for threads in [1, 2, 3, 8] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            for units in [0, 1, 2, 7, 21, 100] {
+                for piece in [1, 3, 128] {
+                    let mut seen = vec![0u32; units];
+                    let cells = Disjoint::new(&mut seen);
+                    let pieces = Mutex::new(vec![]);
+                    let n = by_affinity(
+                        &pool,
+                        units,
+                        piece,
+                        |s, e| {
+                            // SAFETY: by_affinity hands out disjoint pieces.
+                            for x in unsafe { cells.range(s, e) } {
+                                *x += 1;
+                            }
+                            pieces.lock().unwrap().push((s, e));
+                            e - s
+                        },
+                        |a, b| a + b,
+                    );
+                    assert_eq!(n, units);
+                    assert!(seen.iter().all(|&x| x == 1), "{threads} {units} {piece}");
+                    let spans: Vec<_> = (0..threads)
+                        .map(|k| (k * units / threads, (k + 1) * units / threads))
+                        .collect();
+                    for (s, e) in pieces.into_inner().unwrap() {
+                        assert!(e - s <= piece && e > s);
+                        assert!(spans.iter().any(|&(a, b)| a <= s && e <= b));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_held_up_thread_gets_help() {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let done = Mutex::new(vec![]);
+        by_affinity(
+            &pool,
+            10,
+            1,
+            |s, _| {
+                if s == 0 {
+                    // Thread 0's first unit: the other thread finishes its own span and then
+                    // takes the rest of this one.
+                    std::thread::sleep(std::time::Duration::from_millis(200));
+                }
+                done.lock().unwrap().push((s, rayon::current_thread_index()));
+            },
+            |_, _| (),
+        );
+        let done = done.into_inner().unwrap();
+        assert_eq!(done.len(), 10);
+        let slow = done.iter().find(|d| d.0 == 0).unwrap().1;
+        let helped = done.iter().filter(|d| d.0 < 5 && d.1 != slow).count();
+        assert!(helped >= 3, "{done:?}");
+    }
+}
