@@ -29,7 +29,7 @@ use rayon::prelude::*;
 use crate::cells::{CellGrid, Run};
 use crate::forces::{dot, sub, Vec3, CONTACT};
 use crate::model::Model;
-use crate::spans::{by_affinity, Disjoint};
+use crate::spans::{by_spans, Disjoint};
 
 /// Atoms per block, for rounds and list builds alike. Fixed, so that nothing depends on threads.
 pub const CHUNK: usize = 512;
@@ -405,11 +405,11 @@ impl Neighbours {
                 }
             }
             Some(p) => {
-                // Each thread fills the blocks whose rounds it runs (see `spans`).
+                // Each thread first fills the blocks of its own span, as in the rounds (see `spans`).
                 let (n, blocks) = (self.blocks.len(), Disjoint::new(&mut self.blocks));
-                // SAFETY: `by_affinity` hands out each block once.
+                // SAFETY: `by_spans` hands out each block once.
                 let piece = |s: usize, e: usize| fill(s, unsafe { blocks.range(s, e) }, &mut mine());
-                by_affinity(p, n, task, piece, |_, _| ())
+                by_spans(p, n, task, piece, |_, _| ())
             }
         }
         self.gather_far();

@@ -1,16 +1,22 @@
-//! Work shared by a pool's threads with affinity: each thread takes the same span of the blocks
-//! in every round, so the state it wrote in one round is still in its core's cache in the next.
+//! Work shared by a pool's threads by spans: each thread takes the same span of the blocks in
+//! every round and in every list build, then helps with what is left of the others' spans.
 //!
-//! A rayon split of a range hands its halves to whichever thread steals them first, so from one
-//! round to the next a block often moves to the other core, and its positions, velocities and
-//! lists, written there, must cross between the cores' caches (on the 2-core AMD machine, whose
-//! two cores do not behave as if they shared a cache). Here thread `k` of `t` takes the units of
-//! its own span, `[k units / t, (k + 1) units / t)`, first, in order, and only then helps with
-//! the others' spans, claiming a few units at a time from an atomic counter per span. So on a
-//! quiet machine each thread computes the same blocks every round (the list build too, so the
-//! thread that reads a block's list built it), while a thread held up by the machine's load
-//! still gets help. The results never depend on which thread computes what: every reduction the
-//! engine merges this way is order-independent (measured: docs/performance.md, fourteenth pass).
+//! Thread `k` of `t` takes the units of its own span, `[k units / t, (k + 1) units / t)`, first,
+//! in order, and then claims what is left of the other spans a piece at a time from an atomic
+//! counter per span. Against a rayon split of the range this does two things:
+//! - **balance**: once a rayon split has run out of splits, the halves stay with the threads
+//!   that took them, so a thread whose half holds the costly blocks (a block's bottom layer
+//!   against its floor, atoms that collide more) finishes last while the other waits; here the
+//!   other takes the last blocks of the busy span. A thread held up by the machine's load gets
+//!   help the same way.
+//! - **the same blocks in the round and in the list build**: the build's tasks (several blocks
+//!   each) went to whichever thread stole them, so a block's list was often written in the
+//!   other core's cache; now the thread that reads a block's list in the rounds built it.
+//!
+//! On a quiet machine each thread still computes the same blocks in every round (as a rayon
+//! split does: measured in a lab program, 99.5% of the blocks ran on the thread of the round
+//! before), and the results never depend on which thread computes what: every reduction merged
+//! this way is order-independent. Measured: docs/performance.md, fourteenth pass.
 
 use std::marker::PhantomData;
 use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
@@ -57,7 +63,7 @@ struct Next(AtomicUsize);
 /// `f(start, end)` over `[0, units)` in pieces of at most `piece` units that never cross a span,
 /// each unit exactly once, on the threads of `pool` (see the module's text); the pieces' results
 /// merged by `merge` (which must not depend on the order) from `R::default()`.
-pub fn by_affinity<R, F, M>(pool: &rayon::ThreadPool, units: usize, piece: usize, f: F, merge: M) -> R
+pub fn by_spans<R, F, M>(pool: &rayon::ThreadPool, units: usize, piece: usize, f: F, merge: M) -> R
 where
     R: Default + Send,
     F: Fn(usize, usize) -> R + Sync,
@@ -110,12 +116,12 @@ mod tests {
                     let mut seen = vec![0u32; units];
                     let cells = Disjoint::new(&mut seen);
                     let pieces = Mutex::new(vec![]);
-                    let n = by_affinity(
+                    let n = by_spans(
                         &pool,
                         units,
                         piece,
                         |s, e| {
-                            // SAFETY: by_affinity hands out disjoint pieces.
+                            // SAFETY: by_spans hands out disjoint pieces.
                             for x in unsafe { cells.range(s, e) } {
                                 *x += 1;
                             }
@@ -142,7 +148,7 @@ mod tests {
     fn a_held_up_thread_gets_help() {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let done = Mutex::new(vec![]);
-        by_affinity(
+        by_spans(
             &pool,
             10,
             1,

@@ -33,7 +33,7 @@ use crate::error::RunError;
 use crate::forces::{sub, Vec3, CONTACT2};
 use crate::model::Model;
 use crate::neighbours::{wide_available, BlockList, FarSince, Neighbours, CHUNK, DEFAULT_SKIN};
-use crate::spans::{by_affinity, Disjoint};
+use crate::spans::{by_spans, Disjoint};
 use crate::threads::PoolChoice;
 
 /// Past this coordinate (in atom radii) a state counts as runaway: f64 then resolves positions
@@ -687,7 +687,7 @@ fn merge(a: BlockOut, b: BlockOut) -> BlockOut {
 }
 
 /// Run `f(block, a_block, b_block)` over the blocks of `a` and `b`, in parallel on `pool` if given
-/// (each thread on the same blocks every round: [`by_affinity`]).
+/// (each thread first on its own span of the blocks: [`by_spans`]).
 fn run_blocks<F>(pool: Option<&rayon::ThreadPool>, a: &mut [Vec3], b: &mut [Vec3], f: F) -> BlockOut
 where
     F: Fn(usize, &mut [Vec3], &mut [Vec3]) -> BlockOut + Sync,
@@ -704,10 +704,10 @@ where
             let (blocks, a, b) = (a.len().div_ceil(CHUNK), Disjoint::new(a), Disjoint::new(b));
             let block = |c: usize| {
                 let r = (c * CHUNK, c * CHUNK + CHUNK);
-                // SAFETY: `by_affinity` hands out each block once.
+                // SAFETY: `by_spans` hands out each block once.
                 unsafe { f(c, a.range(r.0, r.1), b.range(r.0, r.1)) }
             };
-            by_affinity(p, blocks, 1, |c, _| block(c), merge)
+            by_spans(p, blocks, 1, |c, _| block(c), merge)
         }
     }
 }
@@ -725,9 +725,9 @@ where
             .fold(BlockOut::default(), merge),
         Some(p) => {
             let (blocks, a) = (a.len().div_ceil(CHUNK), Disjoint::new(a));
-            // SAFETY: `by_affinity` hands out each block once.
+            // SAFETY: `by_spans` hands out each block once.
             let block = |c: usize| unsafe { f(c, a.range(c * CHUNK, c * CHUNK + CHUNK)) };
-            by_affinity(p, blocks, 1, |c, _| block(c), merge)
+            by_spans(p, blocks, 1, |c, _| block(c), merge)
         }
     }
 }
