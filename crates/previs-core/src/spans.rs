@@ -14,7 +14,7 @@
 //!   other core's cache; now the thread that reads a block's list in the rounds built it.
 //!
 //! On a quiet machine each thread still computes the same blocks in every round (as a rayon
-//! split does: measured in a lab program, 99.5% of the blocks ran on the thread of the round
+//! split does: measured in a lab program, about 99% of the blocks ran on the thread of the round
 //! before), and the results never depend on which thread computes what: every reduction merged
 //! this way is order-independent. Measured: docs/performance.md, fourteenth pass.
 
