@@ -154,8 +154,8 @@ mod tests {
             1,
             |s, _| {
                 if s == 0 {
-                    // Thread 0's first unit: the other thread finishes its own span and then
-                    // takes the rest of this one.
+                    // Span 0's first unit: the thread that takes it is held up, and the other
+                    // finishes its own span, then takes the rest of this one.
                     std::thread::sleep(std::time::Duration::from_millis(200));
                 }
                 done.lock().unwrap().push((s, rayon::current_thread_index()));
