@@ -5,13 +5,14 @@
 //! in order, and then claims what is left of the other spans a piece at a time from an atomic
 //! counter per span. Against a rayon split of the range this does two things:
 //! - **balance**: once a rayon split has run out of splits, the halves stay with the threads
-//!   that took them, so a thread whose half holds the costly blocks (a block's bottom layer
-//!   against its floor, atoms that collide more) finishes last while the other waits; here the
-//!   other takes the last blocks of the busy span. A thread held up by the machine's load gets
-//!   help the same way.
-//! - **the same blocks in the round and in the list build**: the build's tasks (several blocks
-//!   each) went to whichever thread stole them, so a block's list was often written in the
-//!   other core's cache; now the thread that reads a block's list in the rounds built it.
+//!   that took them, so a thread whose half costs more (a block's bottom layer against its
+//!   floor, atoms that collide more) or whose core runs slower (on the 2-core virtual machine
+//!   the two cores ran one kernel up to 1.5x apart, by the spell) finishes last while the other
+//!   waits; here the other takes the last blocks of the busy span. A thread held up by the
+//!   machine's load gets help the same way.
+//! - **the same blocks in the round and in the list build**: the build split its tasks (several
+//!   blocks each) on its own, so nothing tied a block's list to the thread that reads it in the
+//!   rounds; now, on a quiet machine, the thread that reads a block's list built it.
 //!
 //! On a quiet machine each thread still computes the same blocks in every round (as a rayon
 //! split does: measured in a lab program, about 99% of the blocks ran on the thread of the round
