@@ -14,6 +14,24 @@ pub(crate) fn dot(a: Vec3, b: Vec3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
+/// `|d|^2` of a pair's `d` as every build of the round computes it: `dx dx`, then `dy dy` and
+/// `dz dz` added by fused multiply-adds (two roundings fewer than the plain dot product).
+#[inline(always)]
+pub fn length2(d: Vec3) -> f64 {
+    d[2].mul_add(d[2], d[1].mul_add(d[1], d[0] * d[0]))
+}
+
+/// `acc + f d`, each axis one fused multiply-add: how every build of the round adds a pair's
+/// term `f d` to a sum.
+#[inline(always)]
+pub fn add_term(acc: Vec3, f: f64, d: Vec3) -> Vec3 {
+    [
+        f.mul_add(d[0], acc[0]),
+        f.mul_add(d[1], acc[1]),
+        f.mul_add(d[2], acc[2]),
+    ]
+}
+
 /// The contact distance: two unit balls touch when their centres are 2 apart.
 pub const CONTACT: f64 = 2.0;
 /// `CONTACT^2`, the `4` of the collision force.
@@ -35,7 +53,7 @@ pub fn bond_factor(s2: f64, r2: f64) -> f64 {
 #[inline(always)]
 pub fn bond_impulse(ci: Vec3, ck: Vec3, r2: f64) -> Vec3 {
     let d = sub(ck, ci);
-    let f = bond_factor(dot(d, d), r2);
+    let f = bond_factor(length2(d), r2);
     [d[0] * f, d[1] * f, d[2] * f]
 }
 
@@ -53,7 +71,7 @@ pub fn collision_factor(s2: f64) -> f64 {
 #[inline(always)]
 pub fn collision_impulse(ci: Vec3, ck: Vec3) -> Vec3 {
     let d = sub(ck, ci);
-    let f = collision_factor(dot(d, d));
+    let f = collision_factor(length2(d));
     [d[0] * f, d[1] * f, d[2] * f]
 }
 

@@ -13,8 +13,10 @@
 /// run time, portable, for AVX2 (`simd`), or for AVX2 with AVX-512 F/VL, POPCNT and BMI2 (`simd`
 /// and `wide`), with the body's const parameter `K` given for each build (or its const
 /// parameters, as `body::<[K1, K2], [..], [..]>`). The flags are only ever set where the CPU has
-/// those instruction sets (`World::set_simd`, `set_wide`). No build uses fused
-/// multiply-adds, so all three give the same bits. The bodies are `#[inline(always)]` generic
+/// those instruction sets (`World::set_simd`, `set_wide`; the AVX2 build also needs FMA). Every
+/// build fuses the same multiply-adds of the pair terms (`forces::length2`, `forces::add_term`:
+/// `f64::mul_add` in the portable build, `_mm256_fmadd_pd` in the others) and no other, so all
+/// three give the same bits. The bodies are `#[inline(always)]` generic
 /// functions, so each build compiles them, and the intrinsics they inline, for its own set.
 macro_rules! cpu_builds {
     (
@@ -31,12 +33,12 @@ macro_rules! cpu_builds {
         fn $name(simd: bool, wide: bool, $($arg: $ty),*) -> $ret {
             #[cfg(target_arch = "x86_64")]
             {
-                #[target_feature(enable = "avx2")]
+                #[target_feature(enable = "avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
                 unsafe fn avx2($($arg: $ty),*) -> $ret {
                     $body::<$($avx2),+>($($arg),*)
                 }
-                #[target_feature(enable = "avx2,avx512f,avx512vl,popcnt,bmi2")]
+                #[target_feature(enable = "avx2,fma,avx512f,avx512vl,popcnt,bmi2")]
                 #[allow(clippy::too_many_arguments)]
                 unsafe fn avx512($($arg: $ty),*) -> $ret {
                     $body::<$($avx512),+>($($arg),*)

@@ -30,7 +30,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::error::RunError;
-use crate::forces::{sub, Vec3, CONTACT2};
+use crate::forces::{add_term, length2, sub, Vec3, CONTACT2};
 use crate::model::Model;
 use crate::neighbours::{wide_available, BlockList, FarSince, Neighbours, CHUNK, DEFAULT_SKIN};
 use crate::spans::{by_spans, Disjoint};
@@ -134,7 +134,7 @@ pub fn simd_build() -> &'static str {
 pub(crate) fn simd_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::is_x86_feature_detected!("avx2")
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -259,7 +259,7 @@ impl World {
         self.neigh.set_skin(skin);
     }
     /// Use the AVX2 build of the round where the CPU has it (the default), or the portable one.
-    /// Both give bit-identical results (no fused multiply-adds either way).
+    /// Both give bit-identical results (the same operations, fused multiply-adds included).
     pub fn set_simd(&mut self, on: bool) {
         self.simd = on && simd_available();
     }
@@ -782,9 +782,7 @@ impl Lanes {
     }
     #[inline(always)]
     fn add(&mut self, l: usize, f: f64, d: Vec3) {
-        self.x[l] += f * d[0];
-        self.y[l] += f * d[1];
-        self.z[l] += f * d[2];
+        [self.x[l], self.y[l], self.z[l]] = add_term([self.x[l], self.y[l], self.z[l]], f, d);
     }
     #[inline(always)]
     fn total(&self) -> Vec3 {
@@ -812,8 +810,7 @@ fn bond_sum(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64], count: usize) 
     let full = count / 4 * 4;
     let mut term = |l: usize, s: usize| {
         let d = delta(pos, partners[4 * s], ci);
-        let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        acc.add(l, 1.0 - r2[4 * s] / s2, d);
+        acc.add(l, 1.0 - r2[4 * s] / length2(d), d);
     };
     for s in (0..full).step_by(4) {
         for l in 0..4 {
@@ -868,11 +865,12 @@ unsafe fn load4_at(
     )
 }
 
-/// [`bond_sum`] with explicit AVX2: the same four lanes, the same operations in the same order
-/// (no fused multiply-add), so bit-identical results; partners' coordinates come from [`load4`].
-/// For one atom alone (the rows of four go through [`row_step_avx2`]).
+/// [`bond_sum`] with explicit AVX2 and FMA: the same four lanes, the same operations in the same
+/// order (its fused multiply-adds as `_mm256_fmadd_pd`), so bit-identical results; partners'
+/// coordinates come from [`load4`]. For one atom alone (the rows of four go through
+/// [`row_step_avx2`]).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64], count: usize) -> Vec3 {
     use std::arch::x86_64::*;
     debug_assert!(count == 0 || 4 * (count - 1) < partners.len().min(r2.len()));
@@ -908,17 +906,14 @@ unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64], co
             dz = _mm256_and_pd(dz, m);
             Some(m)
         };
-        let s2 = _mm256_add_pd(
-            _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-            _mm256_mul_pd(dz, dz),
-        );
+        let s2 = _mm256_fmadd_pd(dz, dz, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dx, dx)));
         let mut f = _mm256_sub_pd(one, _mm256_div_pd(_mm256_set_pd(r(3), r(2), r(1), r(0)), s2));
         if let Some(m) = live {
             f = _mm256_and_pd(f, m);
         }
-        ax = _mm256_add_pd(ax, _mm256_mul_pd(f, dx));
-        ay = _mm256_add_pd(ay, _mm256_mul_pd(f, dy));
-        az = _mm256_add_pd(az, _mm256_mul_pd(f, dz));
+        ax = _mm256_fmadd_pd(f, dx, ax);
+        ay = _mm256_fmadd_pd(f, dy, ay);
+        az = _mm256_fmadd_pd(f, dz, az);
         b += 4;
     }
     let mut acc = Lanes::new();
@@ -939,10 +934,10 @@ fn collision_sum(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64) {
     let mut touching = 0u64;
     for &k in partners {
         let d = delta(pos, k, ci);
-        let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let s2 = length2(d);
         let t = s2 < CONTACT2;
         let f = if t { 1.0 - CONTACT2 / s2 } else { 0.0 };
-        j = [j[0] + f * d[0], j[1] + f * d[1], j[2] + f * d[2]];
+        j = add_term(j, f, d);
         touching += t as u64;
     }
     (j, touching)
@@ -1114,10 +1109,11 @@ unsafe fn store_rows(
 }
 
 /// The term of one slot of a row of four (partners at `(x, y, z)` by axis, desired distances
-/// squared `r2` by lane), by axis, for atoms at `c`; with `masked`, the lanes whose atom has no
-/// bond `s` (`counts <= s`) are forced to `+0`.
+/// squared `r2` by lane) for atoms at `c`, as its `d` by axis and its factor `f` (added by
+/// [`add_terms`]); with `masked`, `f` is forced to `+0` in the lanes whose atom has no bond `s`
+/// (`counts <= s`).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 #[allow(clippy::too_many_arguments)]
 unsafe fn slot_term(
@@ -1131,23 +1127,33 @@ unsafe fn slot_term(
     counts: std::arch::x86_64::__m256i,
     s: usize,
     masked: bool,
-) -> [std::arch::x86_64::__m256d; 3] {
+) -> (Axes, std::arch::x86_64::__m256d) {
     use std::arch::x86_64::*;
     let (dx, dy, dz) = (
         _mm256_sub_pd(x, c[0]),
         _mm256_sub_pd(y, c[1]),
         _mm256_sub_pd(z, c[2]),
     );
-    let s2 = _mm256_add_pd(
-        _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-        _mm256_mul_pd(dz, dz),
-    );
+    let s2 = _mm256_fmadd_pd(dz, dz, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dx, dx)));
     let mut f = _mm256_sub_pd(_mm256_set1_pd(1.0), _mm256_div_pd(r2, s2));
     if masked {
         let live = _mm256_cmpgt_epi64(counts, _mm256_set1_epi64x(s as i64));
         f = _mm256_and_pd(f, _mm256_castsi256_pd(live));
     }
-    [_mm256_mul_pd(f, dx), _mm256_mul_pd(f, dy), _mm256_mul_pd(f, dz)]
+    ([dx, dy, dz], f)
+}
+
+/// `a + f d` by axis, one fused multiply-add an axis, as [`add_term`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn add_terms(a: Axes, (d, f): (Axes, std::arch::x86_64::__m256d)) -> Axes {
+    use std::arch::x86_64::*;
+    [
+        _mm256_fmadd_pd(f, d[0], a[0]),
+        _mm256_fmadd_pd(f, d[1], a[1]),
+        _mm256_fmadd_pd(f, d[2], a[2]),
+    ]
 }
 
 /// `a + t` by axis.
@@ -1249,11 +1255,11 @@ unsafe fn row_impulse<const WIDE: bool>(inp: &RoundIn<'_>, i: usize, at: Axes, v
                     let mut p = [zero; 3];
                     let mut s = k;
                     while s < full {
-                        p = add3(p, term(s, false));
+                        p = add_terms(p, term(s, false));
                         s += 4;
                     }
                     while s < slots {
-                        p = add3(p, term(s, true));
+                        p = add_terms(p, term(s, true));
                         s += 4;
                     }
                     match k {
@@ -1266,23 +1272,23 @@ unsafe fn row_impulse<const WIDE: bool>(inp: &RoundIn<'_>, i: usize, at: Axes, v
             } else {
                 let mut s = 0;
                 while s + 4 <= full {
-                    a0 = add3(a0, term(s, false));
-                    a1 = add3(a1, term(s + 1, false));
-                    a2 = add3(a2, term(s + 2, false));
-                    a3 = add3(a3, term(s + 3, false));
+                    a0 = add_terms(a0, term(s, false));
+                    a1 = add_terms(a1, term(s + 1, false));
+                    a2 = add_terms(a2, term(s + 2, false));
+                    a3 = add_terms(a3, term(s + 3, false));
                     s += 4;
                 }
                 while s < slots {
                     let masked = s + 4 > full;
-                    a0 = add3(a0, term(s, masked));
+                    a0 = add_terms(a0, term(s, masked));
                     if s + 1 < slots {
-                        a1 = add3(a1, term(s + 1, masked));
+                        a1 = add_terms(a1, term(s + 1, masked));
                     }
                     if s + 2 < slots {
-                        a2 = add3(a2, term(s + 2, masked));
+                        a2 = add_terms(a2, term(s + 2, masked));
                     }
                     if s + 3 < slots {
-                        a3 = add3(a3, term(s + 3, masked));
+                        a3 = add_terms(a3, term(s + 3, masked));
                     }
                     s += 4;
                 }
@@ -1394,10 +1400,7 @@ unsafe fn row_collisions<const COUNT: bool, const WIDE: bool>(
             let ks = [*src[0].add(t), *src[1].add(t), *src[2].add(t), *src[3].add(t)];
             let (x, y, z) = load4(inp.pos, ks);
             let (dx, dy, dz) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy), _mm256_sub_pd(z, cz));
-            let s2 = _mm256_add_pd(
-                _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                _mm256_mul_pd(dz, dz),
-            );
+            let s2 = _mm256_fmadd_pd(dz, dz, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dx, dx)));
             let f = if WIDE {
                 // The same lanes in AVX-512 mask registers: `f` is `+0` outside them.
                 let live = _mm256_cmpgt_epi64_mask(lens_v, _mm256_set1_epi64x(t as i64));
@@ -1414,9 +1417,9 @@ unsafe fn row_collisions<const COUNT: bool, const WIDE: bool>(
                 }
                 _mm256_and_pd(_mm256_sub_pd(one, _mm256_div_pd(four, s2)), touch)
             };
-            sx = _mm256_add_pd(sx, _mm256_mul_pd(f, dx));
-            sy = _mm256_add_pd(sy, _mm256_mul_pd(f, dy));
-            sz = _mm256_add_pd(sz, _mm256_mul_pd(f, dz));
+            sx = _mm256_fmadd_pd(f, dx, sx);
+            sy = _mm256_fmadd_pd(f, dy, sy);
+            sz = _mm256_fmadd_pd(f, dz, sz);
         }
         // Only the atoms with a list add their sum (`atom_step` adds none otherwise).
         let has = _mm256_castsi256_pd(_mm256_cmpgt_epi64(lens_v, _mm256_setzero_si256()));

@@ -76,7 +76,14 @@ fn sub(a: Vec3, b: Vec3) -> Vec3 {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
-/// One round by brute force, in the engine's documented summation order.
+/// `|d|^2` with the fused multiply-adds the engine documents: `dz dz + (dy dy + dx dx)`, each
+/// addition fused with its product.
+fn len2(d: Vec3) -> f64 {
+    d[2].mul_add(d[2], d[1].mul_add(d[1], d[0] * d[0]))
+}
+
+/// One round by brute force, in the engine's documented summation order, each term `f d` added
+/// by a fused multiply-add.
 fn brute_round(m: &Model, pos: &[Vec3], vel: &[Vec3]) -> (Vec<Vec3>, Vec<Vec3>) {
     let n = pos.len();
     let mut partners: Vec<Vec<(usize, f64)>> = vec![vec![]; n];
@@ -106,10 +113,10 @@ fn brute_round(m: &Model, pos: &[Vec3], vel: &[Vec3]) -> (Vec<Vec3>, Vec<Vec3>) 
             for (b, &(k, r2)) in p.iter().enumerate() {
                 let l = if b < full { b % 4 } else { b - full };
                 let d = sub(pos[k], pos[i]);
-                let f = 1.0 - r2 / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-                ax[l] += f * d[0];
-                ay[l] += f * d[1];
-                az[l] += f * d[2];
+                let f = 1.0 - r2 / len2(d);
+                ax[l] = f.mul_add(d[0], ax[l]);
+                ay[l] = f.mul_add(d[1], ay[l]);
+                az[l] = f.mul_add(d[2], az[l]);
             }
             let s = |a: [f64; 4]| (a[0] + a[1]) + (a[2] + a[3]);
             j = [j[0] + s(ax), j[1] + s(ay), j[2] + s(az)];
@@ -117,10 +124,14 @@ fn brute_round(m: &Model, pos: &[Vec3], vel: &[Vec3]) -> (Vec<Vec3>, Vec<Vec3>) 
             for k in 0..n {
                 if k != i && m.may_collide(i, k) {
                     let d = sub(pos[k], pos[i]);
-                    let s2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    let s2 = len2(d);
                     if s2 < 4.0 {
                         let f = 1.0 - 4.0 / s2;
-                        c = [c[0] + f * d[0], c[1] + f * d[1], c[2] + f * d[2]];
+                        c = [
+                            f.mul_add(d[0], c[0]),
+                            f.mul_add(d[1], c[1]),
+                            f.mul_add(d[2], c[2]),
+                        ];
                     }
                 }
             }
