@@ -906,14 +906,12 @@ unsafe fn bond_sum_avx2(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64], co
             dz = _mm256_and_pd(dz, m);
             Some(m)
         };
-        let s2 = _mm256_fmadd_pd(dz, dz, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dx, dx)));
+        let s2 = length2_axes([dx, dy, dz]);
         let mut f = _mm256_sub_pd(one, _mm256_div_pd(_mm256_set_pd(r(3), r(2), r(1), r(0)), s2));
         if let Some(m) = live {
             f = _mm256_and_pd(f, m);
         }
-        ax = _mm256_fmadd_pd(f, dx, ax);
-        ay = _mm256_fmadd_pd(f, dy, ay);
-        az = _mm256_fmadd_pd(f, dz, az);
+        [ax, ay, az] = add_terms([ax, ay, az], ([dx, dy, dz], f));
         b += 4;
     }
     let mut acc = Lanes::new();
@@ -1134,13 +1132,23 @@ unsafe fn slot_term(
         _mm256_sub_pd(y, c[1]),
         _mm256_sub_pd(z, c[2]),
     );
-    let s2 = _mm256_fmadd_pd(dz, dz, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dx, dx)));
+    let s2 = length2_axes([dx, dy, dz]);
     let mut f = _mm256_sub_pd(_mm256_set1_pd(1.0), _mm256_div_pd(r2, s2));
     if masked {
         let live = _mm256_cmpgt_epi64(counts, _mm256_set1_epi64x(s as i64));
         f = _mm256_and_pd(f, _mm256_castsi256_pd(live));
     }
     ([dx, dy, dz], f)
+}
+
+/// `|d|^2` lane by lane from `d` by axis, as [`length2`]: `dz dz + (dy dy + dx dx)`, both
+/// additions fused.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn length2_axes([dx, dy, dz]: Axes) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    _mm256_fmadd_pd(dz, dz, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dx, dx)))
 }
 
 /// `a + f d` by axis, one fused multiply-add an axis, as [`add_term`].
@@ -1400,7 +1408,7 @@ unsafe fn row_collisions<const COUNT: bool, const WIDE: bool>(
             let ks = [*src[0].add(t), *src[1].add(t), *src[2].add(t), *src[3].add(t)];
             let (x, y, z) = load4(inp.pos, ks);
             let (dx, dy, dz) = (_mm256_sub_pd(x, cx), _mm256_sub_pd(y, cy), _mm256_sub_pd(z, cz));
-            let s2 = _mm256_fmadd_pd(dz, dz, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dx, dx)));
+            let s2 = length2_axes([dx, dy, dz]);
             let f = if WIDE {
                 // The same lanes in AVX-512 mask registers: `f` is `+0` outside them.
                 let live = _mm256_cmpgt_epi64_mask(lens_v, _mm256_set1_epi64x(t as i64));
@@ -1417,9 +1425,7 @@ unsafe fn row_collisions<const COUNT: bool, const WIDE: bool>(
                 }
                 _mm256_and_pd(_mm256_sub_pd(one, _mm256_div_pd(four, s2)), touch)
             };
-            sx = _mm256_fmadd_pd(f, dx, sx);
-            sy = _mm256_fmadd_pd(f, dy, sy);
-            sz = _mm256_fmadd_pd(f, dz, sz);
+            [sx, sy, sz] = add_terms([sx, sy, sz], ([dx, dy, dz], f));
         }
         // Only the atoms with a list add their sum (`atom_step` adds none otherwise).
         let has = _mm256_castsi256_pd(_mm256_cmpgt_epi64(lens_v, _mm256_setzero_si256()));
