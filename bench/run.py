@@ -5,6 +5,7 @@
     .venv/bin/python bench/run.py --workloads scale --threads 1,2,default --busy 1   # beside a busy process
     .venv/bin/python bench/run.py --peers --json out.json      # numba, Taichi (and LAMMPS) too
     .venv/bin/python bench/run.py --peers --interleave 3       # previs and the peers in turn, 3 times
+    .venv/bin/python bench/run.py --workloads fluid-1000000,block-1000000 --limits  # and the gather floor
 
 The workloads are built from the exact arrays of the peers' ``workloads.py`` (imported from
 ``--peers-dir``, default ``$PREVIS_PEERS_DIR`` or ``../shared/peers`` beside the repository), so
@@ -21,6 +22,12 @@ Peers run through their own harness (``peer_*.py --workload``) with their own vi
 in the peers' folder, one thread below 5,000 atoms and two above, as in the peers' results. With
 ``--interleave K`` previs and then each peer run K times in turn, and the medians are over all
 their runs (the machine these figures come from is shared, and its speed moves within minutes).
+
+With ``--limits`` the same invocation also runs the peers' machine-limits program
+(``limits/limits.py``: memory bandwidth, the pair force's rate, and a per-atom gather over the
+given contacts of fluid-1M and bonds of block-1M, no neighbour search), after the timings, and
+sets previs's 1M rounds beside that **gather floor** measured on this machine: the issue's target
+is a round within 2x of it.
 """
 
 from __future__ import annotations
@@ -326,6 +333,87 @@ def merge_parts(parts: list[dict]) -> dict:
     return r
 
 
+# ---------------------------------------------------------------------------------------- limits
+
+# The 1M workloads whose round the gather floor bounds, and the gather of `limits.py` that
+# measures it: a pass over fluid-1M's contacts at round 0, or block-1M's bonds, each pair read
+# from both ends.
+FLOOR_OF = {"fluid-1000000": "csr_fluid", "block-1000000": "csr_block"}
+FLOOR_TARGET = 2.0  # the issue's target: a round within 2x of the floor
+
+
+def machine_limits(pdir: str, timeout: int) -> dict:
+    """The peers' `limits/limits.py`, run now with the peers' own environment (it compiles its C
+    program with gcc and needs scipy): its JSON, or `{"error": ...}` saying why there is none."""
+    py = os.path.join(pdir, ".venv", "bin", "python")
+    script = os.path.join(pdir, "limits", "limits.py")
+    if not os.path.exists(script):
+        return {"error": f"no limits/limits.py in the peers' folder {pdir}"}
+    if not os.path.exists(py):
+        return {"error": f"no .venv in the peers' folder {pdir} (run its setup.sh)"}
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "limits.json")
+        try:
+            p = subprocess.run([py, script, out], cwd=pdir, capture_output=True, text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return {"error": f"limits/limits.py: timeout after {timeout} s"}
+        if p.returncode != 0 or not os.path.exists(out):
+            return {"error": "limits/limits.py failed: " + (p.stdout + p.stderr)[-600:]}
+        with open(out) as f:
+            return json.load(f)
+
+
+def floors(rows: list[dict], lim: dict) -> list[dict]:
+    """previs's round against the gather floor of the same invocation, for the rows `FLOOR_OF`
+    names: the floor is the gather's best pass at the row's thread count (1 or 2: those the
+    limits program measures; more threads are compared with its 2-thread pass)."""
+    out = []
+    for r in rows:
+        key = FLOOR_OF.get(r.get("workload"))
+        if key is None or "error" in r or "error" in lim:
+            continue
+        t = 1 if r["threads"] == 1 else 2
+        g = lim.get(f"{key}_{t}t")
+        if not g:
+            continue
+        round_s = r["median_s"] / r["rounds"]
+        ratio = round_s / g["best_s"]
+        out.append(
+            {
+                "workload": r["workload"],
+                "threads": r["threads"],
+                "floor_threads": t,
+                "round_ms": 1e3 * round_s,
+                "floor_ms": 1e3 * g["best_s"],
+                "entries": g["entries"],
+                "over_floor": ratio,
+                "met": ratio <= FLOOR_TARGET,
+            }
+        )
+    return out
+
+
+def limit_lines(lim: dict, fl: list[dict]) -> str:
+    if "error" in lim:
+        return f"Machine limits: none ({lim['error'][-300:]})"
+    out = ["Machine limits, this invocation (the peers' limits/limits.py):"]
+    for t in (1, 2):
+        c, p = lim.get(f"copy_{t}t"), lim.get(f"compute_{t}t")
+        if c and p:
+            out.append(
+                f"- {t} thread(s): copy {c['GBps_read_plus_write']:.1f} GB/s (read + write), "
+                f"collision force {p['pairs_per_s'] / 1e9:.2f} G pairs/s"
+            )
+    for f in fl:
+        out.append(
+            f"- {f['workload']}: {f['round_ms']:.3g} ms a round on {f['threads']} thread(s); gather floor "
+            f"{f['floor_ms']:.3g} ms ({f['entries']:,} entries, {f['floor_threads']} thread(s)); "
+            f"{f['over_floor']:.2f}x the floor (target <= {FLOOR_TARGET:g}x: "
+            f"{'met' if f['met'] else 'not met'})"
+        )
+    return "\n".join(out)
+
+
 # ----------------------------------------------------------------------------------------- table
 
 
@@ -503,6 +591,13 @@ def main() -> None:
         help="run previs (at each thread count) and then each peer this many times in turn, and take "
         "the medians over all (on a shared machine, all then see the same spells of load)",
     )
+    ap.add_argument(
+        "--limits",
+        action="store_true",
+        help="after the timings, run the peers' limits/limits.py (bandwidth, pair rate, the gather "
+        "floor of fluid-1M and block-1M) and set the 1M rounds beside that floor",
+    )
+    ap.add_argument("--limits-timeout", type=int, default=900, help=argparse.SUPPRESS)
     ap.add_argument("--peers-dir", default=None)
     ap.add_argument("--json", default=None, help="write every record here")
     ap.add_argument("--md", default=None, help="write the table (markdown) here")
@@ -563,6 +658,13 @@ def main() -> None:
     fit = scaling(rows)
     if fit:
         print("Cost per round ~ N^a, fitted: " + ", ".join(f"{k} a = {v:.2f}" for k, v in fit.items()))
+    lim, fl, lims = None, [], ""
+    if args.limits:
+        print(f"[{time.strftime('%H:%M:%S')}] machine limits (the peers' limits/limits.py) ...", flush=True)
+        lim = machine_limits(args.pdir, args.limits_timeout)
+        fl = floors(rows, lim)
+        lims = limit_lines(lim, fl)
+        print(lims)
     meta = {
         "started": started,
         "host": platform.node(),
@@ -576,7 +678,10 @@ def main() -> None:
     }
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"meta": meta, "gate": gate_res, "rows": rows, "scaling": fit}, f, indent=1)
+            rec = {"meta": meta, "gate": gate_res, "rows": rows, "scaling": fit}
+            if args.limits:
+                rec["limits"], rec["floors"] = lim, fl
+            json.dump(rec, f, indent=1)
     if args.md:
         with open(args.md, "w") as f:
             load = meta["load_avg_at_start"][0]
@@ -592,6 +697,8 @@ def main() -> None:
                 f.write(
                     "\nCost per round ~ N^a: " + ", ".join(f"{k} a = {v:.2f}" for k, v in fit.items()) + "\n"
                 )
+            if lims:
+                f.write("\n" + lims + "\n")
 
 
 if __name__ == "__main__":
