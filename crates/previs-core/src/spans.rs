@@ -61,6 +61,9 @@ impl<'a, T> Disjoint<'a, T> {
 #[repr(align(128))]
 struct Next(AtomicUsize);
 
+/// Pools of up to this many threads keep [`by_spans`]' counters on the stack (8 KiB).
+const ON_STACK: usize = 64;
+
 /// `f(start, end)` over `[0, units)` in pieces of at most `piece` units that never cross a span,
 /// each unit exactly once, on the threads of `pool` (see the module's text); the pieces' results
 /// merged by `merge` (which must not depend on the order) from `R::default()`.
@@ -73,7 +76,19 @@ where
     let t = pool.current_num_threads().max(1);
     let piece = piece.max(1);
     let span = |k: usize| (k * units / t, (k + 1) * units / t);
-    let next: Vec<Next> = (0..t).map(|k| Next(AtomicUsize::new(span(k).0))).collect();
+    // The counters live on the caller's stack (it waits in `install` until every task is done),
+    // so a round allocates nothing; only a pool of more than `ON_STACK` threads allocates them.
+    let mut on_stack: [Next; ON_STACK] = std::array::from_fn(|_| Next(AtomicUsize::new(0)));
+    let on_heap: Vec<Next>;
+    let next: &[Next] = if t <= ON_STACK {
+        for (k, n) in on_stack[..t].iter_mut().enumerate() {
+            *n.0.get_mut() = span(k).0;
+        }
+        &on_stack[..t]
+    } else {
+        on_heap = (0..t).map(|k| Next(AtomicUsize::new(span(k).0))).collect();
+        &on_heap
+    };
     // One task a thread, however the pool spreads them: a task that finds its own thread's span
     // taken helps the others, and one that finds nothing left returns at once.
     let task = |_| {
