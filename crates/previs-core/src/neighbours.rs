@@ -409,7 +409,8 @@ impl Neighbours {
                 let (n, blocks) = (self.blocks.len(), Disjoint::new(&mut self.blocks));
                 // SAFETY: `by_spans` hands out each block once.
                 let piece = |s: usize, e: usize| fill(s, unsafe { blocks.range(s, e) }, &mut mine());
-                by_spans(p, n, task, piece, |_, _| ())
+                by_spans(p, n, task, piece, |_, _| ());
+                self.caches.even_out();
             }
         }
         self.gather_far();
@@ -1097,6 +1098,33 @@ struct Caches(Vec<Lines<Mutex<CellCache>>>);
 #[derive(Debug, Default)]
 #[repr(align(128))]
 struct Lines<T>(T);
+
+impl Caches {
+    /// Give every cache room for what any of them has held. Which thread fills which task
+    /// changes from build to build (a thread helps with another's span), so without this a
+    /// thread's cache could grow in any build until each had once taken the largest task; with
+    /// it, a build allocates only for a task larger than any before it.
+    fn even_out(&mut self) {
+        let mut most = |f: fn(&CellCache) -> usize| {
+            self.0
+                .iter_mut()
+                .map(|c| f(c.0.get_mut().unwrap_or_else(|e| e.into_inner())))
+                .max()
+                .unwrap_or(0)
+        };
+        let (lists, span, scratch) = (
+            most(|c| c.lists.capacity()),
+            most(|c| c.span.capacity()),
+            most(|c| c.scratch.capacity()),
+        );
+        for c in &mut self.0 {
+            let c = c.0.get_mut().unwrap_or_else(|e| e.into_inner());
+            c.lists.reserve_exact(lists.saturating_sub(c.lists.len()));
+            c.span.reserve_exact(span.saturating_sub(c.span.len()));
+            c.scratch.reserve_exact(scratch.saturating_sub(c.scratch.len()));
+        }
+    }
+}
 
 impl Clone for Caches {
     fn clone(&self) -> Self {

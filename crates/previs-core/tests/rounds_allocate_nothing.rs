@@ -5,7 +5,6 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
-use std::sync::Mutex;
 
 use previs_core::{Model, ModelSpec, Vec3, World};
 
@@ -30,9 +29,6 @@ unsafe impl GlobalAlloc for Counting {
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
-
-/// The tests of this file run one at a time: the counter is the whole process's.
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// A cube of `n^3` bonded atoms (every pair closer than 2) resting on a held floor, with damping
 /// and gravity: the benchmark's block-N, small.
@@ -117,26 +113,27 @@ fn replayed(world: &mut World, rounds: u64) -> usize {
     ALLOCATIONS.load(Relaxed) - before
 }
 
+/// One test for both models: the counter is the whole process's, and the test harness allocates
+/// as it reports a finished test, so no other test of this file may end while one counts. For
+/// the same reason every world lives to the end (the threads of a dropped world's pool allocate
+/// as they exit), and each has a moment for its pool's threads to set themselves up (which
+/// allocates too) before its rounds.
 #[test]
-fn a_block_on_a_floor_allocates_nothing_in_its_rounds() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+fn replayed_rounds_allocate_nothing() {
+    let mut worlds = vec![];
     for (threads, simd) in [(1, true), (2, true), (3, true), (2, false)] {
         let mut w = World::new(block(10), Some(threads));
         w.set_simd(simd);
+        std::thread::sleep(std::time::Duration::from_millis(50));
         let n = replayed(&mut w, 100);
         assert_eq!(
             n, 0,
-            "{threads} thread(s), SIMD {simd}: {n} allocations in 99 rounds"
+            "a block on a floor, {threads} thread(s), SIMD {simd}: {n} allocations in 99 rounds"
         );
-    }
-}
-
-#[test]
-fn a_fluid_allocates_nothing_in_its_rounds_or_its_list_builds() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    for (threads, simd) in [(1, true), (2, true), (3, true), (2, false)] {
+        worlds.push(w);
         let mut w = World::new(fluid(14), Some(threads));
         w.set_simd(simd);
+        std::thread::sleep(std::time::Duration::from_millis(50));
         let n = replayed(&mut w, 100);
         let built = w.neighbours().rebuilds;
         assert!(
@@ -145,7 +142,8 @@ fn a_fluid_allocates_nothing_in_its_rounds_or_its_list_builds() {
         );
         assert_eq!(
             n, 0,
-            "{threads} thread(s), SIMD {simd}: {n} allocations in 99 rounds"
+            "a fluid, {threads} thread(s), SIMD {simd}: {n} allocations in 99 rounds (its list built {built} times in both runs)"
         );
+        worlds.push(w);
     }
 }
