@@ -47,6 +47,10 @@ const NAMED: usize = 8;
 /// do) a world runs on one thread by default (measured: docs/performance.md).
 pub const PARALLEL_MIN_ATOMS: usize = 2 * CHUNK;
 
+/// [`World::step_until`] reads the clock after every this many rounds of a model below
+/// [`PARALLEL_MIN_ATOMS`] that runs without the thread choice (after every round otherwise).
+pub const DEADLINE_EVERY: u64 = 8;
+
 /// Time and work per phase, summed over the profiled rounds.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Profile {
@@ -340,16 +344,30 @@ impl World {
     /// 70 us on a 2-core virtual machine, when a caller steps one round at a time) counts
     /// against the pool's rounds.
     pub fn step(&mut self, rounds: u64) -> Result<(), RunError> {
+        self.step_until(rounds, None).map(|_| ())
+    }
+
+    /// As [`World::step`], but once `deadline` has passed it returns early, with the number of
+    /// rounds computed (at least one, if `rounds > 0`). The clock is read after each round (the
+    /// world's thread choice times every round anyway), but only after every
+    /// [`DEADLINE_EVERY`]-th of a small model without the choice. For callers that must answer in time, whatever the
+    /// rounds cost: the Python binding steps in slices of about 50 ms and checks for Ctrl-C
+    /// between them.
+    pub fn step_until(&mut self, rounds: u64, deadline: Option<Instant>) -> Result<u64, RunError> {
         let pool = match self.pool.clone() {
-            None => return self.plain_rounds(rounds),
-            Some(pool) if !self.choice.is_on() => return pool.install(|| self.plain_rounds(rounds)),
+            None => return self.plain_rounds(rounds, deadline),
+            Some(pool) if !self.choice.is_on() => {
+                return pool.install(|| self.plain_rounds(rounds, deadline))
+            }
             Some(pool) => pool,
         };
-        let mut left = rounds;
-        while left > 0 {
+        let past = || deadline.is_some_and(|d| Instant::now() >= d);
+        let (mut left, mut stop) = (rounds, false);
+        while left > 0 && !stop {
             if self.choice.next_serial() {
                 left -= 1;
                 self.chosen_round(true)?;
+                stop = past();
                 continue;
             }
             // This round and the next ones the choice gives the pool, inside one entry.
@@ -362,7 +380,8 @@ impl World {
                     let (secs, rebuilt) = self.chosen_round(serial)?;
                     inside += secs;
                     timed |= !serial && !rebuilt;
-                    if left == 0 || serial {
+                    stop = past();
+                    if left == 0 || serial || stop {
                         return Ok(());
                     }
                     serial = self.choice.next_serial();
@@ -374,14 +393,23 @@ impl World {
             }
             done?;
         }
-        Ok(())
+        Ok(rounds - left)
     }
 
-    fn plain_rounds(&mut self, rounds: u64) -> Result<(), RunError> {
-        for _ in 0..rounds {
+    fn plain_rounds(&mut self, rounds: u64, deadline: Option<Instant>) -> Result<u64, RunError> {
+        // A small model's round can take a microsecond, a clock reading some 20 ns.
+        let every = if self.pos.len() < PARALLEL_MIN_ATOMS {
+            DEADLINE_EVERY
+        } else {
+            1
+        };
+        for k in 1..=rounds {
             self.one_round()?;
+            if k % every == 0 && deadline.is_some_and(|d| Instant::now() >= d) {
+                return Ok(k);
+            }
         }
-        Ok(())
+        Ok(rounds)
     }
 
     /// One round in the mode the choice just gave (`serial`: the calling thread alone), timed
@@ -1723,6 +1751,35 @@ mod tests {
             gravity: vec![[0.0, 0.0, -0.001]; n],
             held: (0..n).map(|i| i % 17 == 0).collect(),
             ..Default::default()
+        }
+    }
+
+    #[test]
+    fn step_until_returns_soon_after_its_deadline_and_otherwise_does_every_round() {
+        let jitter = |i: usize, a: usize| ((i * 7 + a * 13) % 101) as f64 * 0.003;
+        for (side, threads) in [(6usize, None), (6, Some(1)), (12, Some(2)), (12, None)] {
+            let positions = (0..side * side * side)
+                .map(|i| [0, 1, 2].map(|a| 1.9 * ((i / side.pow(a as u32)) % side) as f64 + jitter(i, a)))
+                .collect();
+            let m = Model::new(&ModelSpec {
+                positions,
+                tau: 0.05,
+                collide: vec![[0, 0]],
+                ..Default::default()
+            })
+            .unwrap();
+            let mut w = World::new(m, threads);
+            let past = Some(Instant::now());
+            let done = w.step_until(1000, past).unwrap();
+            let most = if side * side * side < PARALLEL_MIN_ATOMS {
+                DEADLINE_EVERY
+            } else {
+                1
+            };
+            assert!((1..=most).contains(&done), "{side} {threads:?}: {done} rounds");
+            assert_eq!(w.round(), done);
+            assert_eq!(w.step_until(30, None).unwrap(), 30);
+            assert_eq!(w.round(), done + 30);
         }
     }
 

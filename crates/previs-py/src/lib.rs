@@ -3,7 +3,7 @@
 //! input checking, is the Python package `previs`.
 
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
@@ -264,19 +264,17 @@ impl PyWorld {
         self.inner.model().tau()
     }
 
-    /// Compute `rounds` rounds with the GIL released, in slices of about 50 ms, checking for
-    /// Ctrl-C between slices. Returns the number of rounds done.
+    /// Compute `rounds` rounds with the GIL released, in slices of about 50 ms (each ends after
+    /// the first round past its deadline, however the rounds' cost changes), checking for Ctrl-C
+    /// between slices. Returns the number of rounds done.
     fn step(&mut self, py: Python<'_>, rounds: u64) -> PyResult<u64> {
         let mut done = 0u64;
-        let mut slice = 1u64;
         while done < rounds {
-            let n = slice.min(rounds - done);
-            let t = Instant::now();
+            let deadline = Instant::now() + Duration::from_millis(50);
             let inner = &mut self.inner;
-            py.detach(|| inner.step(n)).map_err(|e| run_err(py, e))?;
-            done += n;
-            let per_round = t.elapsed().as_secs_f64() / n as f64;
-            slice = ((0.05 / per_round.max(1e-9)) as u64).clamp(1, 1 << 20);
+            done += py
+                .detach(|| inner.step_until(rounds - done, Some(deadline)))
+                .map_err(|e| run_err(py, e))?;
             py.check_signals()?;
         }
         Ok(done)
