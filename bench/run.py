@@ -367,10 +367,12 @@ def floors(rows: list[dict], lim: dict) -> list[dict]:
     """previs's round against the gather floor of the same invocation, for the rows `FLOOR_OF`
     names: the floor is the gather's best pass at the row's thread count (1 or 2: those the
     limits program measures; more threads are compared with its 2-thread pass)."""
+    if "error" in lim:
+        return []
     out = []
     for r in rows:
         key = FLOOR_OF.get(r.get("workload"))
-        if key is None or "error" in r or "error" in lim:
+        if key is None or "error" in r:
             continue
         t = 1 if r["threads"] == 1 else 2
         g = lim.get(f"{key}_{t}t")

@@ -97,11 +97,8 @@ def test_saved_and_restored_state_continues_identically():
 
 def test_ctrl_c_stops_a_long_step_cleanly(tmp_path: Path):
     script = tmp_path / "long.py"
-    # A shell starts a background job with SIGINT ignored, and Python then leaves it ignored: the
-    # script takes Ctrl-C as an interactive Python does, however this suite was started.
     script.write_text(
-        "import numpy as np, previs, signal, sys\n"
-        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+        "import numpy as np, previs, sys\n"
         "rng = np.random.default_rng(0)\n"
         "m = previs.Model(rng.uniform(0, 60, (20000, 3)), tau=0.01, collide=[(0, 0)])\n"
         "w = previs.World(m)\n"

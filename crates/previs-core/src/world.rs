@@ -51,6 +51,11 @@ pub const PARALLEL_MIN_ATOMS: usize = 2 * CHUNK;
 /// [`PARALLEL_MIN_ATOMS`] that runs without the thread choice (after every round otherwise).
 pub const DEADLINE_EVERY: u64 = 8;
 
+/// Has `deadline` (if any) passed?
+fn passed(deadline: Option<Instant>) -> bool {
+    deadline.is_some_and(|d| Instant::now() >= d)
+}
+
 /// Time and work per phase, summed over the profiled rounds.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Profile {
@@ -350,9 +355,9 @@ impl World {
     /// As [`World::step`], but once `deadline` has passed it returns early, with the number of
     /// rounds computed (at least one, if `rounds > 0`). The clock is read after each round (the
     /// world's thread choice times every round anyway), but only after every
-    /// [`DEADLINE_EVERY`]-th of a small model without the choice. For callers that must answer in time, whatever the
-    /// rounds cost: the Python binding steps in slices of about 50 ms and checks for Ctrl-C
-    /// between them.
+    /// [`DEADLINE_EVERY`]-th of a small model without the choice. For callers that must answer
+    /// in time, whatever the rounds cost: the Python binding steps in slices of about 50 ms and
+    /// checks for Ctrl-C between them.
     pub fn step_until(&mut self, rounds: u64, deadline: Option<Instant>) -> Result<u64, RunError> {
         let pool = match self.pool.clone() {
             None => return self.plain_rounds(rounds, deadline),
@@ -361,13 +366,12 @@ impl World {
             }
             Some(pool) => pool,
         };
-        let past = || deadline.is_some_and(|d| Instant::now() >= d);
         let (mut left, mut stop) = (rounds, false);
         while left > 0 && !stop {
             if self.choice.next_serial() {
                 left -= 1;
                 self.chosen_round(true)?;
-                stop = past();
+                stop = passed(deadline);
                 continue;
             }
             // This round and the next ones the choice gives the pool, inside one entry.
@@ -380,7 +384,7 @@ impl World {
                     let (secs, rebuilt) = self.chosen_round(serial)?;
                     inside += secs;
                     timed |= !serial && !rebuilt;
-                    stop = past();
+                    stop = passed(deadline);
                     if left == 0 || serial || stop {
                         return Ok(());
                     }
@@ -405,7 +409,7 @@ impl World {
         };
         for k in 1..=rounds {
             self.one_round()?;
-            if k % every == 0 && deadline.is_some_and(|d| Instant::now() >= d) {
+            if k % every == 0 && passed(deadline) {
                 return Ok(k);
             }
         }
