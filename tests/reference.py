@@ -1,4 +1,4 @@
-"""An independent, plain implementation of MODEL.md for the tests: brute force over all pairs,
+"""An independent, plain implementation of docs/model.md for the tests: brute force over all pairs,
 written from the paper's equations and nothing else of previs. Obviously right, slow, O(N^2).
 
     j(n)   = g + extra - m v + sum_bonds d (1 - r^2/|d|^2) + sum_allowed d min(0, 1 - 4/|d|^2)
@@ -95,7 +95,7 @@ def run(m: RefModel, rounds: int, extra_at: dict | None = None) -> tuple[np.ndar
 
 
 def energy(m: RefModel, pos: np.ndarray, vel: np.ndarray) -> float:
-    """H = tau/2 sum |v|^2 + sum U_b + sum U_c - sum g.c (MODEL.md)."""
+    """H = tau/2 sum |v|^2 + sum U_b + sum U_c - sum g.c (docs/model.md)."""
     h = 0.5 * m.tau * (vel * vel).sum()
     for (i, k), r in zip(m.bonds, m.desired):
         s = np.linalg.norm(pos[k] - pos[i])

@@ -1,5 +1,5 @@
 """Physical properties of the model a user relies on: Newton's third law, momentum, held atoms,
-the energy of MODEL.md, and the broad phase finding exactly the pairs brute force finds."""
+the energy of docs/model.md, and the broad phase finding exactly the pairs brute force finds."""
 
 from __future__ import annotations
 

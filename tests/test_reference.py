@@ -1,6 +1,6 @@
 """The engine matches the independent numpy reference (tests/reference.py) to rounding: on random
 models drawn by hypothesis (atoms, bonds, components, rules, damping, held, gravity) and on the
-three paper geometries of MODEL.md."""
+three paper geometries of docs/model.md."""
 
 from __future__ import annotations
 
@@ -113,7 +113,7 @@ def test_caller_impulses_apply_to_the_next_round_only():
     assert_state_close(w, pos, vel)
 
 
-# The paper's three geometries (MODEL.md), built here from the paper's text alone.
+# The paper's three geometries (docs/model.md), built here from the paper's text alone.
 def paper_rods(kind_a: str, kind_b: str) -> ref.RefModel:
     n = 70
     a = np.array([-3.0, -7.125, -8.625]) + np.arange(n)[:, None] * [0, 0.25, 0.25]

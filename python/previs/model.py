@@ -349,7 +349,7 @@ class World:
         return int((~keep).sum())
 
     def energy(self) -> dict:
-        """MODEL.md's ``H`` at the current round and its parts: ``kinetic`` (tau/2 sum |v|^2),
+        """docs/model.md's ``H`` at the current round and its parts: ``kinetic`` (tau/2 sum |v|^2),
         ``bond``, ``collision``, ``gravity`` (-sum g.c) and ``total``."""
         return self._w.energy()
 

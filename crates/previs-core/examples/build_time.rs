@@ -151,7 +151,7 @@ fn grid(n: usize) {
     );
 }
 
-/// paper-ring's model (workloads.py): a bonded ring of 20 falling on a held surface of 289.
+/// paper-ring's model (previs.workloads): a bonded ring of 20 falling on a held surface of 289.
 fn ring() -> Model {
     let mut positions: Vec<Vec3> = (0..20)
         .map(|i| {
@@ -188,7 +188,7 @@ fn ring() -> Model {
     .expect("paper-ring's model")
 }
 
-/// paper-balls' model (workloads.py): two balls falling on a bonded sheet of 25 x 25.
+/// paper-balls' model (previs.workloads): two balls falling on a bonded sheet of 25 x 25.
 fn balls() -> Model {
     let mut positions = vec![];
     for y in 0..25 {

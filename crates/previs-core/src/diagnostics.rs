@@ -1,4 +1,4 @@
-//! Diagnostics of MODEL.md: the energy `H` whose near-conservation shows the engine is honest, and
+//! Diagnostics of docs/model.md: the energy `H` whose near-conservation shows the engine is honest, and
 //! the total momentum. With unit mass and unit step, the round is symplectic Euler for
 //! `H = tau/2 sum |v|^2 + sum U_b + sum U_c - sum g . c`.
 

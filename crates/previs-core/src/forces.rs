@@ -1,5 +1,5 @@
 //! The paper's force laws (section 2.3) as small free functions, and the potentials they derive
-//! from (MODEL.md, "Energy"). `d = c_k - c_i` throughout; every force is the impulse on atom `i`.
+//! from (docs/model.md, "Energy"). `d = c_k - c_i` throughout; every force is the impulse on atom `i`.
 
 /// A position, velocity or impulse in R^3.
 pub type Vec3 = [f64; 3];

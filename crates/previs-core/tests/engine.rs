@@ -1,4 +1,4 @@
-//! The fast round against a brute-force one written here from MODEL.md: O(n^2) collision search,
+//! The fast round against a brute-force one written here from docs/model.md: O(n^2) collision search,
 //! the same sums in the same order. The engine's results must be bit-identical to it for every
 //! skin, thread count, SIMD choice and with profiling on, and its neighbour lists must hold exactly
 //! the pairs a brute-force search finds.
@@ -626,7 +626,7 @@ fn a_model_without_bonds_equals_brute_force_in_every_build() {
 
 #[test]
 fn a_lattice_block_on_a_floor_equals_brute_force_in_every_build() {
-    // BENCHMARKS.md's block, small and a little sheared: every row of four atoms has bonds of
+    // docs/benchmarks.md's block, small and a little sheared: every row of four atoms has bonds of
     // equal count inside and unequal at the faces; damping, gravity, a held floor it collides with.
     let n = 5;
     let mut pos = vec![];
