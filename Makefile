@@ -55,8 +55,8 @@ py-test: build browsers
 figures: build
 	$(VENV)/bin/python docs/figures/make_figures.py
 
-# The workloads of BENCHMARKS.md; the peers' folder from PREVIS_PEERS_DIR (default ../shared/peers).
-# BENCH_ARGS, e.g. "--peers --workloads paper --json out.json".
+# The workloads of docs/benchmarks.md on previs alone (the correctness gate, then the table).
+# BENCH_ARGS, e.g. "--workloads paper --json out.json", or "--peers DIR" to run the peers beside.
 bench: build
 	$(PY) bench/run.py $(BENCH_ARGS)
 

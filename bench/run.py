@@ -1,18 +1,21 @@
-"""The workloads of BENCHMARKS.md on previs, optionally side by side with the peers.
+"""The workloads of docs/benchmarks.md on previs, optionally side by side with the peers.
 
-    .venv/bin/python bench/run.py                              # every workload, default threads
+    .venv/bin/python bench/run.py                              # every workload, previs alone
     .venv/bin/python bench/run.py --workloads paper-rods,fluid-1000 --threads 1,2
     .venv/bin/python bench/run.py --workloads scale --threads 1,2,default --busy 1   # beside a busy process
-    .venv/bin/python bench/run.py --peers --json out.json      # numba, Taichi (and LAMMPS) too
-    .venv/bin/python bench/run.py --peers --interleave 3       # previs and the peers in turn, 3 times
-    .venv/bin/python bench/run.py --workloads fluid-1000000,block-1000000 --limits  # and the gather floor
+    .venv/bin/python bench/run.py --peers DIR --json out.json  # numba, Taichi (and LAMMPS) too
+    .venv/bin/python bench/run.py --peers DIR --interleave 3   # previs and the peers in turn, 3 times
+    .venv/bin/python bench/run.py --workloads fluid-1000000,block-1000000 --peers DIR --limits  # + the floor
 
-The workloads are built from the exact arrays of the peers' ``workloads.py`` (imported from
-``--peers-dir``, default ``$PREVIS_PEERS_DIR`` or ``../shared/peers`` beside the repository), so
-previs and the peers run the same work. Before any timing, a correctness gate: previs's positions
-after 50 rounds of each check workload (the paper scenes, fluid-1000, block-1000) must equal the
-numpy peer's float64 reference (``ref_cache/`` of the peers' folder, made by its ``make_ref.py``) to
-1e-10, and be bit-identical for 1, 2 and 8 threads.
+The workloads come from ``previs.workloads``, whose arrays are the peers' bit for bit, so previs
+and the peers run the same work. The peers (their folder ``DIR``, set up by its ``setup.sh``) are
+used only when ``--peers`` is given; ``--peers`` without a folder takes ``$PREVIS_PEERS_DIR``.
+
+Before any timing, a correctness gate: previs's positions after 50 rounds of each check workload
+(the paper scenes, fluid-1000, block-1000) must equal a float64 reference to 1e-10, and be
+bit-identical for 1, 2 and 8 threads. The reference is the numpy peer's (``ref_cache/`` of the
+peers' folder, made by its ``make_ref.py``) with ``--peers``, and the tests' brute-force round
+(``tests/reference.py``, written from docs/model.md) without.
 
 Each previs workload runs in a child process of its own (so that its peak resident memory is its
 own): setup, one warm-up round, then ``--reps`` timed runs of the workload's rounds from round 0;
@@ -26,8 +29,8 @@ their runs (the machine these figures come from is shared, and its speed moves w
 With ``--limits`` the same invocation also runs the peers' machine-limits program
 (``limits/limits.py``: memory bandwidth, the pair force's rate, and a per-atom gather over the
 given contacts of fluid-1M and bonds of block-1M, no neighbour search), after the timings, and
-sets previs's 1M rounds beside that **gather floor** measured on this machine: the issue's target
-is a round within 2x of it.
+sets previs's 1M rounds beside that **gather floor** measured on this machine: the target is a
+round within 2x of it (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -62,18 +65,24 @@ PEERS = {
 }
 
 
-def peers_dir(given: str | None) -> str:
-    d = given or os.environ.get("PREVIS_PEERS_DIR") or os.path.join(ROOT, "..", "shared", "peers")
+def peers_dir(given: str | None) -> str | None:
+    """The peers' folder: ``--peers DIR``, or ``$PREVIS_PEERS_DIR`` for a bare ``--peers``; None
+    (previs alone) without ``--peers``."""
+    if given is None:
+        return None
+    d = given or os.environ.get("PREVIS_PEERS_DIR")
+    if not d:
+        sys.exit("--peers needs the peers' folder: --peers DIR, or set PREVIS_PEERS_DIR")
     d = os.path.abspath(d)
-    if not os.path.exists(os.path.join(d, "workloads.py")):
-        sys.exit(f"no workloads.py in {d}: give --peers-dir or set PREVIS_PEERS_DIR")
+    if not os.path.isdir(d):
+        sys.exit(f"--peers {d}: no such folder")
     return d
 
 
 def cpu_info() -> dict:
     """The CPU's model name and the build of the engine's round and list search that runs on it
     (`avx512`, `avx2` or `portable`, as the engine reports it): figures from different builds are
-    not comparable (the twelfth pass in docs/performance.md ran on a CPU without AVX-512)."""
+    not comparable (bench/results/ files them by CPU and build)."""
     from previs import _core  # noqa: PLC0415  (the child processes import the engine themselves)
 
     model = platform.processor() or platform.machine()
@@ -88,58 +97,18 @@ def cpu_info() -> dict:
     return {"cpu": model, "build": _core.SIMD_BUILD}
 
 
-def load_workloads(pdir: str):
-    sys.path.insert(0, pdir)
-    import workloads  # noqa: PLC0415  (the peers' definitions, imported by path)
-
-    return workloads
-
-
-def make_model(w, check_stability: bool = False):
-    """The previs Model of a peers' Workload: same arrays, same rules."""
-    import previs
-
-    g = len(w.allow)
-    collide, self_collide = [], {}
-    for a in range(g):
-        for b in range(a, g):
-            if not w.allow[a, b]:
-                continue
-            if a != b:
-                collide.append((a, b))
-            elif int(w.min_gap[a]) <= 1:
-                collide.append((a, a))
-            else:
-                self_collide[a] = int(w.min_gap[a])
-    return previs.Model(
-        w.pos,
-        tau=w.tau,
-        velocities=w.vel,
-        bonds=w.bonds,
-        desired=w.rest,
-        groups=w.group.astype(np.int64),
-        n_groups=g,
-        collide=collide,
-        self_collide=self_collide,
-        damping=w.damping,
-        gravity=w.gravity,
-        held=w.held,
-        check_stability=check_stability,
-    )
-
-
 # ----------------------------------------------------------------------------------------- child
 
 
 def child(args) -> None:
     """One previs workload in this process: JSON on stdout."""
     import previs
+    from previs import workloads
 
-    W = load_workloads(args.pdir)
-    w = W.build(args.child)
+    w = workloads.build(args.child)
     threads = None if args.threads_one in (None, 0) else args.threads_one
     t0 = time.perf_counter()
-    model = make_model(w)
+    model = w.model()
     world = previs.World(model, threads=threads)
     setup = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -186,17 +155,8 @@ def child(args) -> None:
     print(json.dumps(rec))
 
 
-def run_child(pdir: str, name: str, threads: int | None, reps: int) -> dict:
-    cmd = [
-        sys.executable,
-        os.path.abspath(__file__),
-        "--child",
-        name,
-        "--peers-dir",
-        pdir,
-        "--reps",
-        str(reps),
-    ]
+def run_child(name: str, threads: int | None, reps: int) -> dict:
+    cmd = [sys.executable, os.path.abspath(__file__), "--child", name, "--reps", str(reps)]
     if threads:
         cmd += ["--threads-one", str(threads)]
     # numpy's OpenBLAS threads spin for a while after any BLAS call made while building the
@@ -213,7 +173,8 @@ def run_child(pdir: str, name: str, threads: int | None, reps: int) -> dict:
 # ------------------------------------------------------------------------------------------ gate
 
 
-def reference(pdir: str, name: str):
+def peer_reference(pdir: str, name: str) -> np.ndarray:
+    """The numpy peer's positions after the gate's rounds of check workload ``name``."""
     f = os.path.join(pdir, "ref_cache", f"{name}.npz")
     if not os.path.exists(f):
         py = os.path.join(pdir, ".venv", "bin", "python")
@@ -223,26 +184,59 @@ def reference(pdir: str, name: str):
     return np.load(f)["pos"]
 
 
-def gate(pdir: str, W, names: list[str]) -> list[dict]:
-    """50 rounds of each check workload: |previs - numpy peer| <= 1e-10, identical for 1, 2, 8 threads."""
-    import previs
+def brute_force_reference(w, rounds: int) -> np.ndarray:
+    """The positions after ``rounds`` rounds of workload ``w`` by the tests' brute-force round
+    (``tests/reference.py``: every pair, written from docs/model.md), with the workload's own
+    pair rule as its dense may-collide matrix."""
+    sys.path.insert(0, os.path.join(ROOT, "tests"))
+    try:
+        import reference  # noqa: PLC0415  (the tests' module, by path)
+    finally:
+        sys.path.pop(0)
+    m = reference.RefModel(w.pos, w.vel, w.tau, bonds=w.bonds, desired=w.rest, damping=w.damping,
+                           gravity=w.gravity, held=w.held)  # fmt: skip
+    allowed = w.collide_matrix()
+    pos, vel = m.pos.copy(), m.vel.copy()
+    for _ in range(rounds):
+        j = reference.impulses(m, pos, vel, allowed)
+        j[m.held] = 0.0
+        vel = vel + j
+        pos = pos + m.tau * vel
+    return pos
 
+
+def gate(pdir: str | None, names: list[str]) -> list[dict]:
+    """50 rounds of each check workload: |previs - reference| <= 1e-10 (the numpy peer's with the
+    peers' folder, the brute force without), identical for 1, 2 and 8 threads."""
+    import previs
+    from previs import workloads
+
+    against = "numpy peer" if pdir else "brute force"
     out = []
     for name in names:
-        w = W.build(name)
-        ref = reference(pdir, name)
-        model = make_model(w)
+        w = workloads.build(name)
+        rounds = workloads.CHECK_ROUNDS
+        ref = peer_reference(pdir, name) if pdir else brute_force_reference(w, rounds)
+        model = w.model()
         got = {}
         for t in (1, 2, 8):
             world = previs.World(model, threads=t)
-            world.step(W.CHECK_ROUNDS)
+            world.step(rounds)
             got[t] = world.positions
         diff = float(np.abs(got[1] - ref).max())
         same = all(np.array_equal(got[1], got[t]) for t in (2, 8))
         ok = diff <= CHECK_TOL and same
-        out.append({"workload": name, "max_abs_diff": diff, "threads_identical": same, "ok": ok})
+        out.append(
+            {
+                "workload": name,
+                "reference": against,
+                "max_abs_diff": diff,
+                "threads_identical": same,
+                "ok": ok,
+            }
+        )
         print(
-            f"gate {name:12s} max |previs - numpy peer| = {diff:.1e}  1/2/8 threads identical: {same}"
+            f"gate {name:12s} max |previs - {against}| = {diff:.1e}  1/2/8 threads identical: {same}"
             f"  {'ok' if ok else 'FAILED'}",
             flush=True,
         )
@@ -529,7 +523,7 @@ def run_all(args, names: list[str], threads: list, peer_names: list[str], rows: 
             for t in threads:
                 if parts[t] and "error" in parts[t][0]:
                     continue
-                r = run_child(args.pdir, name, t, args.reps)
+                r = run_child(name, t, args.reps)
                 if "error" in r:
                     parts[t] = [r]
                     continue
@@ -575,7 +569,15 @@ def main() -> None:
         "process wants a core)",
     )
     ap.add_argument("--reps", type=int, default=3, help="timed runs per workload (median reported)")
-    ap.add_argument("--peers", action="store_true", help="run numba, Taichi and LAMMPS side by side")
+    ap.add_argument(
+        "--peers",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="DIR",
+        help="run numba, Taichi and LAMMPS side by side, from the peers' folder DIR (default "
+        "$PREVIS_PEERS_DIR), and gate against the numpy peer's reference",
+    )
     ap.add_argument("--peer-list", default="numba,taichi,lammps")
     ap.add_argument("--peer-reps", type=int, default=2)
     ap.add_argument("--peer-timeout", type=int, default=600)
@@ -597,10 +599,10 @@ def main() -> None:
         "--limits",
         action="store_true",
         help="after the timings, run the peers' limits/limits.py (bandwidth, pair rate, the gather "
-        "floor of fluid-1M and block-1M) and set the 1M rounds beside that floor",
+        "floor of fluid-1M and block-1M; from --peers DIR or $PREVIS_PEERS_DIR) and set the 1M "
+        "rounds beside that floor",
     )
     ap.add_argument("--limits-timeout", type=int, default=900, help=argparse.SUPPRESS)
-    ap.add_argument("--peers-dir", default=None)
     ap.add_argument("--json", default=None, help="write every record here")
     ap.add_argument("--md", default=None, help="write the table (markdown) here")
     ap.add_argument("--no-gate", action="store_true")
@@ -609,18 +611,19 @@ def main() -> None:
     args = ap.parse_args()
     if args.interleave < 1 or args.reps < 1 or args.peer_reps < 1:
         sys.exit("--interleave, --reps and --peer-reps must be at least 1")
-    args.pdir = peers_dir(args.peers_dir)
     if args.child:
         child(args)
         return
-    W = load_workloads(args.pdir)
+    from previs import workloads as W
+
+    args.pdir = peers_dir(args.peers)
     groups = {"all": W.ALL, "paper": W.PAPER, "scale": W.SCALE}
     names = []
     for part in args.workloads.split(","):
         names += groups.get(part, [part])
     unknown = [n for n in names if n not in W.ALL]
     if unknown:
-        sys.exit(f"unknown workloads {unknown}; known: {W.ALL}")
+        sys.exit(f"unknown workloads {unknown}; known: {', '.join(W.ALL)}")
     try:
         threads = [None if t == "default" else int(t) for t in args.threads.split(",")]
     except ValueError:
@@ -631,11 +634,11 @@ def main() -> None:
     gate_res = []
     if not args.no_gate:
         checks = sorted({check_for(n) for n in names}, key=W.CHECKS.index)
-        gate_res = gate(args.pdir, W, checks)
+        gate_res = gate(args.pdir, checks)
         if not all(g["ok"] for g in gate_res):
             sys.exit("correctness gate failed: no timings")
     peer_names = []
-    if args.peers:
+    if args.pdir:
         peer_names = [p for p in args.peer_list.split(",") if p != "lammps" or lammps_installed(args.pdir)]
     rows = []
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.busy)]
@@ -663,7 +666,11 @@ def main() -> None:
     lim, fl, lims = None, [], ""
     if args.limits:
         print(f"[{time.strftime('%H:%M:%S')}] machine limits (the peers' limits/limits.py) ...", flush=True)
-        lim = machine_limits(args.pdir, args.limits_timeout)
+        ldir = args.pdir or os.environ.get("PREVIS_PEERS_DIR")
+        if ldir:
+            lim = machine_limits(os.path.abspath(ldir), args.limits_timeout)
+        else:
+            lim = {"error": "no peers' folder for limits/limits.py: give --peers DIR or set PREVIS_PEERS_DIR"}
         fl = floors(rows, lim)
         lims = limit_lines(lim, fl)
         print(lims)

@@ -11,37 +11,22 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import previs
+from previs import workloads
 
 
-def soft_block(n: int = 20) -> previs.Model:
-    """A bonded n^3 block falling on a held floor, with damping: bonds, collisions and held atoms."""
-    g = np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), -1).reshape(-1, 3).astype(float)
-    off = np.array(
-        [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) > (0, 0, 0)]
-    )
-    idx = np.arange(n**3).reshape(n, n, n)
-    pairs = []
-    for o in off:
-        lo, hi = np.maximum(0, -o), n - np.maximum(0, o)
-        a = idx[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]].ravel()
-        pairs.append(np.stack([a, a + o[0] * n * n + o[1] * n + o[2]], 1))
-    floor = np.array([(x, y, -2.1) for x in range(-2, n + 2) for y in range(-2, n + 2)], float)
-    pos = np.vstack([g, floor])
-    rng = np.random.default_rng(5)
-    vel = np.zeros_like(pos)
-    vel[: n**3] = rng.normal(0, 0.05, (n**3, 3))
-    groups = np.r_[np.zeros(n**3, int), np.ones(len(floor), int)]
-    return previs.Model(
-        pos, tau=0.02, velocities=vel, bonds=np.vstack(pairs), groups=groups, collide=[(0, 1)],
-        damping=np.r_[np.full(n**3, 0.01), np.zeros(len(floor))], gravity=[0, 0, -0.01],
-        held=np.arange(n**3, len(pos)),
-    )  # fmt: skip
+def workload(name: str) -> previs.Model:
+    """A benchmark workload (docs/benchmarks.md) as a model: a block of bonded, damped atoms
+    falling on a held floor (bonds, collisions, held atoms, gravity), or a hot fluid that rebuilds
+    its neighbour lists every few rounds."""
+    return workloads.build(name).model()
 
 
-def test_bit_identical_for_1_2_and_8_threads():
-    m = soft_block()
+@pytest.mark.parametrize("name", ["block-10648", "fluid-10648"])
+def test_bit_identical_for_1_2_and_8_threads(name):
+    m = workload(name)
     states = []
     for threads in (1, 2, 8):
         w = previs.World(m, threads=threads)
@@ -54,23 +39,24 @@ def test_bit_identical_for_1_2_and_8_threads():
 
 
 def test_default_threads_give_the_same_bits_and_a_given_count_is_kept():
-    # With no count given, a world of 8,000+ atoms may run rounds on one thread alone where that
-    # measures faster; the results cannot tell. A given count runs every round on the pool.
-    m = soft_block()
+    # With no count given, a world of 1,024 atoms or more may run rounds on one thread alone where
+    # that measures faster; the results cannot tell. A given count runs every round on the pool.
+    m = workload("block-10648")
     chosen, fixed = previs.World(m), previs.World(m, threads=2)
-    chosen.step(1500)
-    fixed.step(1500)
+    chosen.step(600)
+    fixed.step(600)
     assert np.array_equal(chosen.positions, fixed.positions)
     assert np.array_equal(chosen.velocities, fixed.velocities)
     assert fixed.serial_rounds == 0
     if chosen.threads > 1:
-        # 1,500 rounds take more than the 20 ms before the first probe: at least one ran alone.
-        assert 1 <= chosen.serial_rounds <= 1500
+        # 600 rounds (0.1 ms or more each) take more than the 20 ms before the first probe: at
+        # least one ran alone.
+        assert 1 <= chosen.serial_rounds <= 600
     else:
         assert chosen.serial_rounds == 0
     # A caller stepping one round at a time (a controller each round): the world enters its pool
     # only for the rounds it runs there; the same bits.
-    small = soft_block(12)
+    small = workload("block-1000")
     one_by_one, whole = previs.World(small), previs.World(small, threads=1)
     for _ in range(400):
         one_by_one.step(1)
@@ -80,7 +66,7 @@ def test_default_threads_give_the_same_bits_and_a_given_count_is_kept():
 
 
 def test_saved_and_restored_state_continues_identically():
-    m = soft_block(8)
+    m = workload("block-1000")
     a = previs.World(m)
     a.step(40)
     saved = a.state()
