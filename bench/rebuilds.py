@@ -7,7 +7,7 @@ trajectory, the rebuilds of
 
 - ``rule``: the engine's rule, from the positions of every round (what the engine does; its own
   count, from the profile, is printed beside it);
-- ``suspects``: a per-atom rule (built and measured in the eleventh pass, docs/performance.md, not
+- ``suspects``: a per-atom rule (built and measured in the eleventh pass, docs/log/pass-11.md, not
   kept): the list stands while every atom displaced by more than ``0.499 s`` has all its contacts
   listed, up to one such atom in ten and a largest displacement below ``0.998 s``;
 - ``fewest``: a rebuild only in a round that has a pair in contact that is not listed (an oracle:
