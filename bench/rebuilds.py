@@ -22,15 +22,11 @@ may collide), on positions scaled by ``2 / (2 + s)`` for the list itself.
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import run as bench  # noqa: E402  (bench/run.py: the workloads and their models)
-
-import previs  # noqa: E402
+import previs
+from previs import workloads
 
 
 def pair_keys(model: previs.Model, pos: np.ndarray, n: int) -> np.ndarray:
@@ -87,10 +83,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--workload", default="fluid-10648")
     ap.add_argument("--skins", default="0.6,0.8,1.0")
-    ap.add_argument("--peers-dir", default=None)
     args = ap.parse_args()
-    w = bench.load_workloads(bench.peers_dir(args.peers_dir)).build(args.workload)
-    model = bench.make_model(w)
+    w = workloads.build(args.workload)
+    model = w.model()
     for skin in (float(s) for s in args.skins.split(",")):
         world = previs.World(model)
         world._w.set_skin(skin)

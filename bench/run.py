@@ -205,6 +205,19 @@ def brute_force_reference(w, rounds: int) -> np.ndarray:
     return pos
 
 
+def brute_force_child(name: str, rounds: int) -> np.ndarray:
+    """:func:`brute_force_reference` of workload ``name`` in a child process: its dense pair
+    matrices (over 100 MB at fluid-1000) then never enter this process, whose peak resident size
+    every timed child inherits through exec."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "ref.npy")
+        cmd = [sys.executable, os.path.abspath(__file__), "--reference", name, str(rounds), out]
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            sys.exit(f"the brute-force reference of {name} failed: {(p.stdout + p.stderr)[-600:]}")
+        return np.load(out)
+
+
 def gate(pdir: str | None, names: list[str]) -> list[dict]:
     """50 rounds of each check workload: |previs - reference| <= 1e-10 (the numpy peer's with the
     peers' folder, the brute force without), identical for 1, 2 and 8 threads."""
@@ -216,7 +229,7 @@ def gate(pdir: str | None, names: list[str]) -> list[dict]:
     for name in names:
         w = workloads.build(name)
         rounds = workloads.CHECK_ROUNDS
-        ref = peer_reference(pdir, name) if pdir else brute_force_reference(w, rounds)
+        ref = peer_reference(pdir, name) if pdir else brute_force_child(name, rounds)
         model = w.model()
         got = {}
         for t in (1, 2, 8):
@@ -607,12 +620,19 @@ def main() -> None:
     ap.add_argument("--md", default=None, help="write the table (markdown) here")
     ap.add_argument("--no-gate", action="store_true")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--reference", nargs=3, default=None, help=argparse.SUPPRESS)  # NAME ROUNDS OUT
     ap.add_argument("--threads-one", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.interleave < 1 or args.reps < 1 or args.peer_reps < 1:
         sys.exit("--interleave, --reps and --peer-reps must be at least 1")
     if args.child:
         child(args)
+        return
+    if args.reference:
+        from previs import workloads
+
+        name, rounds, out = args.reference
+        np.save(out, brute_force_reference(workloads.build(name), int(rounds)))
         return
     from previs import workloads as W
 
