@@ -91,8 +91,8 @@ COUNTS = {
 }
 
 # The first 16 hex digits of the SHA-256 of each check workload's arrays, from the peers'
-# workloads.py: previs and the peers time the same work only while these hold (numpy's PCG64
-# stream and its uniform and normal draws are stable across versions).
+# workloads.py: previs and the peers time the same work only while these hold (the fluid's also
+# rests on numpy's PCG64 stream and its uniform and normal draws, which numpy has kept so far).
 PEERS_DIGEST = {
     "paper-rods": "f639248a6a0a6c7e",
     "paper-balls": "e7b6cfc77f871380",
