@@ -11,11 +11,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 from .errors import PrevisError
 
 # Modules that add subcommands, in the order they appear in --help.
-COMMAND_MODULES: list[str] = ["previs.cli_run", "previs.cli_view"]
+COMMAND_MODULES: list[str] = ["previs.cli_run", "previs.cli_view", "previs.cli_geometry"]
 
 
 def parser() -> argparse.ArgumentParser:
@@ -27,9 +28,15 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _warning_line(message: Warning | str, category: type[Warning], *_: object, **__: object) -> str:
+    """A warning as the command prints it: one line, no source line of previs's own code."""
+    return f"previs: warning: {message}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = parser()
     args = p.parse_args(argv)
+    warnings.formatwarning = _warning_line
     if not getattr(args, "func", None):
         p.print_help()
         return 2

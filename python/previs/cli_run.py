@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from . import scene as S
 from . import scenefile
 from .control.scenetable import attach as attach_controllers
 from .errors import HookError, PrevisError, RunawayError, SceneError, StabilityError
@@ -230,7 +231,10 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(f"{path}: {scene.name or path.stem}")
         for name, idx in built.names.items():
             c = scene.components[name]
-            print(f"  component {name:<12} {c.shape:<7} {len(idx):6d} atoms")
+            fill = S.fill_summary(c)
+            print(
+                f"  component {name:<12} {c.shape:<7} {len(idx):6d} atoms" + (f"  ({fill})" if fill else "")
+            )
         print(
             f"  atoms {m.n_atoms}, bonds {m.n_bonds}, rounds {scene.rounds}, "
             f"record every {scene.record_every}"
@@ -246,6 +250,24 @@ def cmd_check(args: argparse.Namespace) -> int:
             print(f"  too large: use tau <= {st['max_tau']:.6g}", file=sys.stderr)
             bad += 1
     return 1 if bad else 0
+
+
+def _fills(scene_text: str, where: Any) -> dict[str, str]:
+    """The fill summary of each geometry component of an embedded scene, where its files are
+    still at hand (a mesh that is gone is said so, not an error: the trajectory holds the atoms)."""
+    if not scene_text or "shape" not in scene_text:
+        return {}
+    try:
+        scene = scenefile.loads(scene_text, check_stability=False)
+    except PrevisError:
+        return {}
+    out = {}
+    for name, c in scene.components.items():
+        try:
+            out[name] = S.fill_summary(c)
+        except PrevisError:
+            out[name] = "its geometry file is not at hand"
+    return out
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -265,8 +287,13 @@ def cmd_info(args: argparse.Namespace) -> int:
             print(f"  scene       {name}")
         print(f"  frames      {t.frames}, rounds {r[0]}..{r[-1]}, every {every}")
         print(f"  atoms       {t.n_atoms}, bonds {len(t.bonds)}" + (f", tau {t.tau:g}" if t.tau else ""))
+        fills = _fills(t.scene_text, t.path)
         for g, n in enumerate(t.names):
-            print(f"  component   {n:<12} {int((t.groups == g).sum()):6d} atoms")
+            fill = fills.get(n, "")
+            print(
+                f"  component   {n:<12} {int((t.groups == g).sum()):6d} atoms"
+                + (f"  ({fill})" if fill else "")
+            )
         print(f"  exact state {'yes (float64 positions and velocities: can resume)' if t.exact else 'no'}")
     return 0
 

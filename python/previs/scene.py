@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from . import geometry as G
 from .errors import ModelError, SceneError
 from .model import Model, World
 from .simulation import Simulation
@@ -58,6 +59,16 @@ __all__ = [
     "chain",
     "within",
     "pairs",
+    "stored",
+    "mesh",
+    "box",
+    "sphere",
+    "cylinder",
+    "capsule",
+    "atoms",
+    "GEOMETRY_SHAPES",
+    "default_bonds",
+    "fill_summary",
     "string",
     "rod",
     "thread",
@@ -68,7 +79,7 @@ __all__ = [
     "points",
 ]
 
-BOND_RULES = ("none", "all", "chain", "within", "pairs")
+BOND_RULES = ("none", "all", "chain", "within", "pairs", "stored")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
 
@@ -111,6 +122,7 @@ class BondRule:
     wraps around (index distance ``min(|i-k|, n-|i-k|)``). ``distance``: the open bound of
     ``within`` (``0 < d < distance`` at round 0). ``pairs``: ``(B, 2)`` local indices of ``pairs``.
     ``desired``: ``None`` (initial distances), one number, or ``(B,)`` numbers for ``pairs``.
+    ``stored``: the bonds saved with an ``atoms`` part (its file's bonds and desired distances).
     """
 
     rule: str = "none"
@@ -127,6 +139,8 @@ class BondRule:
     def local_pairs(self, pos: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray | None]:
         """``(B, 2)`` int64 local pairs ``i < k`` and ``(B,)`` desired distances (``None`` = initial)."""
         n = len(pos)
+        if self.rule == "stored":
+            raise SceneError(f"{where}: the 'stored' rule belongs to an 'atoms' part (its file's bonds)")
         if self.rule == "none":
             p = np.zeros((0, 2), np.int64)
         elif self.rule == "all":
@@ -254,6 +268,11 @@ def within(distance: float = 2.0, *, desired: float | None = None) -> BondRule:
     return BondRule("within", distance=float(distance), desired=desired)
 
 
+def stored() -> BondRule:
+    """The bonds saved with an ``atoms`` part, with their desired distances (its default)."""
+    return BondRule("stored")
+
+
 def pairs(pairs: Any, desired: Any = None) -> BondRule:
     """An explicit list of local index pairs ``(B, 2)``; ``desired``: one number or ``(B,)``."""
     p = tuple((int(a), int(b)) for a, b in np.asarray(pairs, dtype=np.int64).reshape(-1, 2).tolist())
@@ -271,7 +290,7 @@ def _rules(bonds: Any) -> tuple[BondRule, ...]:
     if isinstance(bonds, BondRule):
         return (bonds,)
     if isinstance(bonds, str):
-        makers = {"none": none, "all": all_pairs, "chain": chain, "within": within}
+        makers = {"none": none, "all": all_pairs, "chain": chain, "within": within, "stored": stored}
         if bonds not in makers:
             raise SceneError(f"bond rule {bonds!r} is not one of {', '.join(makers)} (or a BondRule)")
         return (makers[bonds](),)
@@ -312,7 +331,16 @@ SHAPES: dict[str, dict[str, Any]] = {
     "ball": {"at": (0.0, 0.0, 0.0)},
     "block": {"n": None, "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
     "points": {"positions": None},
+    # Geometry (previs.geometry): filled "solid" (lattice points inside) or as a "shell".
+    "mesh": {"file": None, "scale": 1.0, "fill": "solid", "spacing": 1.0, "center": None},
+    "box": {"size": None, "fill": "solid", "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
+    "sphere": {"radius": None, "fill": "solid", "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
+    "cylinder": {"radius": None, "length": None, "fill": "solid", "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
+    "capsule": {"radius": None, "length": None, "fill": "solid", "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
+    "atoms": {"file": None},  # a part saved by previs.geometry.save_part (previs atomize)
 }
+GEOMETRY_SHAPES = ("mesh", "box", "sphere", "cylinder", "capsule")
+_OPTIONAL = {"plane": ("up",), "mesh": ("center",)}  # parameters whose None is a value, not "required"
 
 _DEFAULT_BONDS = {
     "string": "chain",
@@ -321,7 +349,17 @@ _DEFAULT_BONDS = {
     "ball": "none",
     "block": "within",
     "points": "none",
+    "atoms": "stored",
 }
+
+
+def default_bonds(shape: str, params: Mapping[str, Any]) -> Any:
+    """A shape's default bond rule. Geometry fills bind each atom to its 26 nearest lattice
+    neighbours at any spacing (``within(1.75 spacing)``: face, edge and corner neighbours are 1,
+    1.41 and 1.73 spacings away); the others are in ``_DEFAULT_BONDS``."""
+    if shape in GEOMETRY_SHAPES:
+        return within(1.75 * float(params.get("spacing") or SHAPES[shape]["spacing"]))
+    return _DEFAULT_BONDS[shape]
 
 
 def _unit(what: str, v: Sequence[float]) -> np.ndarray:
@@ -396,7 +434,44 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
         if not np.isfinite(a).all():
             raise SceneError(f"{where}: positions must be finite")
         return np.ascontiguousarray(a)
+    if shape in GEOMETRY_SHAPES or shape == "atoms":
+        return geometry_fill(shape, p, where).positions
     raise SceneError(f"{where}: unknown shape {shape!r} (shapes: {', '.join(SHAPES)})")
+
+
+def geometry_fill(shape: str, p: Mapping[str, Any], where: str) -> G.Fill:
+    """The atomized geometry of a ``mesh``, primitive or ``atoms`` component, placed at its
+    ``center`` (a mesh without one keeps its own coordinates, times ``scale``)."""
+    if shape == "atoms":
+        pos, _, _, info = G.cached_part(str(p["file"]), where)
+        num = {k: float(info.get(k, math.nan)) for k in ("spacing", "volume", "atoms_volume")}
+        return G.Fill(pos, str(info.get("fill", "solid")), num["spacing"], num["volume"], num["atoms_volume"])
+    if shape == "mesh":
+        f = G.cached_mesh_fill(str(p["file"]), p["scale"], p["spacing"], p["fill"], where)
+    else:
+        f = G.fill_primitive(shape, dict(p), p["spacing"], p["fill"], where=where)
+    center = p.get("center")
+    if center is None:
+        return f
+    c = np.array(_vec(f"{where}: center", center))
+    if shape == "mesh":  # the mesh's bounding-box centre goes to ``center``
+        lo, hi = f.positions.min(0), f.positions.max(0)
+        c = c - (lo + hi) / 2
+    return G.Fill(f.positions + c, f.fill, f.spacing, f.volume, f.atoms_volume)
+
+
+def fill_summary(c: Component) -> str:
+    """One line on a geometry component's fill: fill, spacing, the atoms' volume against the
+    shape's (``""`` for the other shapes)."""
+    if c.shape not in GEOMETRY_SHAPES and c.shape != "atoms":
+        return ""
+    f = geometry_fill(c.shape, c.params, c.where)
+    out = f"{f.fill}, spacing {f.spacing:g}"
+    if f.fill == "solid" and f.volume > 0:
+        out += f"; atoms' volume {f.atoms_volume:.4g} vs the shape's {f.volume:.4g} ({f.volume_error:+.1%})"
+    elif f.fill == "shell":
+        out += "; a shell: no volume"
+    return out
 
 
 def _pair_int(where: str, v: Any) -> tuple[int, int]:
@@ -462,7 +537,7 @@ class Component:
             raise SceneError(f"{where}: shape {self.shape!r} takes no parameter {sorted(unknown)[0]!r}")
         full = dict(SHAPES[self.shape])
         full.update(self.params)
-        missing = [k for k, v in full.items() if v is None and k != "up"]
+        missing = [k for k, v in full.items() if v is None and k not in _OPTIONAL.get(self.shape, ("up",))]
         if missing:
             raise SceneError(f"{where}: shape {self.shape!r} needs {missing[0]!r}")
         self.params = full
@@ -512,7 +587,12 @@ class Component:
         pos = self.positions()
         ps, rs, any_r = [], [], False
         for j, rule in enumerate(self.bonds):
-            p, r = rule.local_pairs(pos, f"{self.where} bond rule {j} ({rule.rule})")
+            if rule.rule == "stored" and self.shape == "atoms":
+                _, p, r, _ = G.cached_part(str(self.params["file"]), self.where)
+                if rule.desired is not None:
+                    r = np.full(len(p), float(rule.desired)) if np.ndim(rule.desired) == 0 else None
+            else:
+                p, r = rule.local_pairs(pos, f"{self.where} bond rule {j} ({rule.rule})")
             p = np.sort(p, axis=1)
             ps.append(p)
             any_r |= r is not None
@@ -549,7 +629,7 @@ def _component(
     **kw: Any,
 ) -> Component:
     if bonds is None:
-        bonds = _DEFAULT_BONDS[shape]
+        bonds = default_bonds(shape, params)
     return Component(name, shape, params, bonds=bonds, **kw)
 
 
@@ -635,6 +715,51 @@ def points(name: str, positions: Any, *, bonds: Any = "none", **kw: Any) -> Comp
     return _component(name, "points", {"positions": a.tolist() if a.ndim == 2 else positions}, bonds, **kw)
 
 
+def mesh(name: str, file: str, *, scale: Any = 1.0, fill: str = "solid", spacing: float = 1.0,
+         center: Any = None, bonds: Any = None, **kw: Any) -> Component:  # fmt: skip
+    """A mesh file (STL, OBJ, PLY, glTF/GLB, ...) filled with atoms: its coordinates times
+    ``scale`` (atom radii per mesh unit), its bounding box centred on ``center`` if given.
+    ``fill``: ``"solid"`` (lattice points of ``spacing`` inside) or ``"shell"``. Default bonds:
+    the 26 nearest lattice neighbours. See :mod:`previs.geometry`."""
+    params = {"file": str(file), "scale": scale, "fill": fill, "spacing": spacing, "center": center}
+    return _component(name, "mesh", params, bonds, **kw)
+
+
+def box(name: str, size: Any, *, center: Any = (0, 0, 0), fill: str = "solid", spacing: float = 1.0,
+        bonds: Any = None, **kw: Any) -> Component:  # fmt: skip
+    """A box of edge lengths ``size`` (3,) filled with atoms at ``spacing`` (see :func:`mesh`)."""
+    return _component(
+        name, "box", {"size": size, "center": center, "fill": fill, "spacing": spacing}, bonds, **kw
+    )
+
+
+def sphere(name: str, radius: float, *, center: Any = (0, 0, 0), fill: str = "solid", spacing: float = 1.0,
+           bonds: Any = None, **kw: Any) -> Component:  # fmt: skip
+    """A sphere of ``radius`` filled with atoms (a soft ball; see :func:`mesh`)."""
+    params = {"radius": radius, "center": center, "fill": fill, "spacing": spacing}
+    return _component(name, "sphere", params, bonds, **kw)
+
+
+def cylinder(name: str, radius: float, length: float, *, center: Any = (0, 0, 0), fill: str = "solid",
+             spacing: float = 1.0, bonds: Any = None, **kw: Any) -> Component:  # fmt: skip
+    """A cylinder along z (turn it with ``rotate``) filled with atoms (see :func:`mesh`)."""
+    params = {"radius": radius, "length": length, "center": center, "fill": fill, "spacing": spacing}
+    return _component(name, "cylinder", params, bonds, **kw)
+
+
+def capsule(name: str, radius: float, length: float, *, center: Any = (0, 0, 0), fill: str = "solid",
+            spacing: float = 1.0, bonds: Any = None, **kw: Any) -> Component:  # fmt: skip
+    """A capsule along z: a cylinder of ``length`` with hemispherical caps (see :func:`mesh`)."""
+    params = {"radius": radius, "length": length, "center": center, "fill": fill, "spacing": spacing}
+    return _component(name, "capsule", params, bonds, **kw)
+
+
+def atoms(name: str, file: str, *, bonds: Any = None, **kw: Any) -> Component:
+    """A part saved by :func:`previs.geometry.save_part` (``previs atomize``): its atoms and, by
+    default, its stored bonds."""
+    return _component(name, "atoms", {"file": str(file)}, bonds, **kw)
+
+
 # --------------------------------------------------------------------------------------------
 # Scenes
 # --------------------------------------------------------------------------------------------
@@ -697,6 +822,7 @@ class Scene:
     glue_rules: list[Glue] = field(default_factory=list)
     check_stability: bool = True
     extras: dict[str, Any] = field(default_factory=dict)
+    robots: list[Any] = field(default_factory=list)  # previs.urdf.Robot: made the components they name
 
     # ---- editing ---------------------------------------------------------------------------
 

@@ -224,6 +224,17 @@ TOP_KEYS: dict[str, Key] = {
     "component": Key(lambda x: x, True, doc="array of tables: the components"),
     "collide": Key(lambda x: x, doc="list of component-name pairs that may collide"),
     "glue": Key(lambda x: x, doc="array of tables: bonds between components"),
+    "robot": Key(lambda x: x, doc="array of tables: robots from URDF files (docs/geometry.md)"),
+}
+ROBOT_KEYS: dict[str, Key] = {
+    "urdf": Key(t_str, True, doc="the URDF file, relative to the scene file's folder"),
+    "prefix": Key(t_str, doc="put before each link's name to name its component (default none)"),
+    "scale": Key(t_pos, doc="atom radii per metre of the URDF (default 500: a radius is 2 mm)"),
+    "spacing": Key(t_pos, doc="lattice spacing of the links' atoms, in radii (default 1)"),
+    "at": Key(t_vec(3), doc="where the root link's origin goes"),
+    "rotate": Key(lambda x: x, doc="table {axis, degrees}: turns the robot about its root"),
+    "root": Key(t_str, doc="folder that package:// mesh names are looked up in"),
+    "held": Key(lambda x: x, doc="true: hold every link; or a list of link names (a mounted base)"),
 }
 RECORD_KEYS: dict[str, Key] = {"every": Key(t_int(1), doc="rounds between frames (default 10)")}
 COMMON_KEYS: dict[str, Key] = {
@@ -237,6 +248,19 @@ COMMON_KEYS: dict[str, Key] = {
     "self_collide": Key(t_int(1)),
     "rotate": Key(lambda x: x),
     "offset": Key(t_vec(3)),
+}
+
+
+def t_fill(x: Any) -> str:
+    if x not in ("solid", "shell"):
+        raise _Bad(f'must be "solid" or "shell", got {_show(x)}')
+    return str(x)
+
+
+_FILL_KEYS: dict[str, Key] = {
+    "fill": Key(t_fill, doc='"solid" (default) or "shell"'),
+    "spacing": Key(t_pos, doc="lattice spacing in radii (default 1)"),
+    "center": Key(t_vec(3)),
 }
 SHAPE_KEYS: dict[str, dict[str, Key]] = {
     "string": {"n": Key(t_int(1), True), "start": Key(t_vec(3)), "step": Key(t_vec(3))},
@@ -261,6 +285,19 @@ SHAPE_KEYS: dict[str, dict[str, Key]] = {
     "ball": {"at": Key(t_vec(3), True)},
     "block": {"n": Key(t_int_or_ints(3), True), "spacing": Key(t_num_or_vec(3)), "center": Key(t_vec(3))},
     "points": {"positions": Key(t_vecs, True)},
+    # geometry: see docs/geometry.md
+    "mesh": {
+        "file": Key(t_str, True, doc="STL, OBJ, PLY, glTF/GLB, ...: relative to the scene file's folder"),
+        "scale": Key(t_num_or_vec(3), doc="atom radii per mesh unit (default 1)"),
+        "fill": Key(t_fill, doc='"solid" (default) or "shell"'),
+        "spacing": Key(t_pos, doc="lattice spacing in radii (default 1)"),
+        "center": Key(t_vec(3), doc="where the mesh's bounding-box centre goes (default: as in the file)"),
+    },
+    "box": {"size": Key(t_num_or_vec(3), True), **_FILL_KEYS},
+    "sphere": {"radius": Key(t_pos, True), **_FILL_KEYS},
+    "cylinder": {"radius": Key(t_pos, True), "length": Key(t_pos, True), **_FILL_KEYS},
+    "capsule": {"radius": Key(t_pos, True), "length": Key(t_pos, True), **_FILL_KEYS},
+    "atoms": {"file": Key(t_str, True, doc="a part file of `previs atomize`, relative to the scene file")},
 }
 COMPONENT_KEYS = {**COMMON_KEYS, **{k: v for keys in SHAPE_KEYS.values() for k, v in keys.items()}}
 BOND_KEYS: dict[str, dict[str, Key]] = {
@@ -269,6 +306,7 @@ BOND_KEYS: dict[str, dict[str, Key]] = {
     "chain": {"k": Key(t_int(1)), "cyclic": Key(t_bool)},
     "within": {"distance": Key(t_pos)},
     "pairs": {"pairs": Key(t_pairs, True)},
+    "stored": {},
 }
 ROTATE_KEYS = {"axis": Key(t_vec(3), True), "degrees": Key(t_num, True)}
 GLUE_KEYS = {
@@ -497,6 +535,18 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
             continue
         scene.components[comp.name] = comp
     names = [c.get("name") for c in comps if isinstance(c.get("name"), str)]
+    for robot in _robots(data.get("robot", []), r):
+        for comp in robot.components:
+            if comp.name in scene.components:
+                r.problem(
+                    ("robot",), f"robot {robot.name!r}: link component {comp.name!r} is a name used twice"
+                )
+                continue
+            scene.components[comp.name] = comp
+            names.append(comp.name)
+        for a, b, pairs in robot.glue:
+            scene.glue(a, b, pairs)
+        scene.robots.append(robot)
     known = ", ".join(names) or "none"
     col = data.get("collide", [])
     if not isinstance(col, list):
@@ -547,6 +597,57 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
     return scene
 
 
+def _robots(value: Any, r: _Reader) -> list[Any]:
+    """The ``[[robot]]`` tables, each read into a :class:`previs.urdf.Robot`."""
+    if not value:
+        return []
+    if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
+        r.problem(("robot",), "robot must be an array of tables ([[robot]])")
+        return []
+    from . import urdf
+
+    out = []
+    for i, t in enumerate(value):
+        path = ("robot", i)
+        before = len(r.problems)
+        v = r.table(t, path, ROBOT_KEYS, f"[[robot]] {i}")
+        rotate = None
+        if "rotate" in v:
+            rv = r.table(v["rotate"], (*path, "rotate"), ROTATE_KEYS, "rotate")
+            rotate = (rv["axis"], rv["degrees"]) if len(rv) == 2 else None
+        held = v.get("held", False)
+        if not (isinstance(held, bool) or (isinstance(held, list) and all(isinstance(x, str) for x in held))):
+            r.problem((*path, "held"), f"held must be true, false or a list of link names, got {_show(held)}")
+        if len(r.problems) > before or "urdf" not in v:
+            continue
+        try:
+            table = dict(v)
+            table["urdf"] = str(_beside(r.file, v["urdf"]))
+            if "root" in v:
+                table["root"] = str(_beside(r.file, v["root"]))
+            out.append(
+                urdf.load_robot(
+                    _beside(r.file, v["urdf"]),
+                    prefix=v.get("prefix", ""),
+                    scale=v.get("scale", 500.0),
+                    spacing=v.get("spacing", 1.0),
+                    at=v.get("at", (0.0, 0.0, 0.0)),
+                    rotate=rotate,
+                    root=_beside(r.file, v["root"]) if "root" in v else None,
+                    held=held,
+                    where=f"[[robot]] {i}",
+                    table=table,
+                )
+            )
+        except SceneError as e:
+            msg = str(e).replace(f"[[robot]] {i}: ", "")
+            key = msg.split(":", 1)[0]
+            r.problem(
+                (*path, key) if key in ROBOT_KEYS else path, msg[len(key) + 2 :] if key in ROBOT_KEYS else msg
+            )
+    return out
+
+
 def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None:
     shape = c.get("shape")
     label = (
@@ -588,10 +689,12 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
     if len(r.problems) > before or shape is None or "name" not in v:
         return None
     params = {k: v[k] for k in SHAPE_KEYS[shape] if k in v}
+    if "file" in params:  # a mesh or part next to its scene file
+        params["file"] = str(_beside(r.file, params["file"]))
     kw = {k: v[k] for k in ("velocity", "damping", "gravity", "held", "self_collide", "offset") if k in v}
     try:
         if bonds is None:
-            bonds = S.chain(1, cyclic=True) if shape == "ring" else S._DEFAULT_BONDS[shape]
+            bonds = S.chain(1, cyclic=True) if shape == "ring" else S.default_bonds(shape, params)
         comp = S.Component(v["name"], shape, params, bonds=bonds, rotate=rotate, **kw)
         comp.positions()
         comp.local_bonds()
@@ -609,9 +712,20 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
     except SceneError as e:
         msg = str(e).replace(f"component {v['name']!r}: ", "")
         key = msg.split(":", 1)[0].split()[0] if ":" in msg else ""
+        if key in keys and msg.startswith(f"{key}: "):  # the key is named once, by the report
+            msg = msg[len(key) + 2 :]
         r.problem((*path, key) if key in keys else path, msg)
         return None
     return comp
+
+
+def _beside(scene_file: str, name: str) -> Path:
+    """A file named in a scene: as given if absolute, else relative to the scene file's folder
+    (a scene read from text, with no file, resolves against the current folder)."""
+    p = Path(name).expanduser()
+    if p.is_absolute() or scene_file.startswith("<"):
+        return p
+    return Path(scene_file).parent / p
 
 
 def _bonds(value: Any, path: tuple, r: _Reader) -> tuple[S.BondRule, ...] | None:
@@ -796,9 +910,14 @@ def dumps(scene: S.Scene) -> str:
     if scene.collisions:
         out.append(f"collide = {_val([list(p) for p in scene.collisions])}")
     out.append(f"\n[record]\nevery = {int(scene.record_every)}")
-    out.extend(_tables("component", [_component_table(c) for c in scene.components.values()]))
+    made = {c.name for rb in scene.robots for c in rb.components}  # written as their [[robot]] table
+    comps = [_component_table(c) for c in scene.components.values() if c.name not in made]
+    out.extend(_tables("component", comps))
+    out.extend(_tables("robot", [dict(rb.table) for rb in scene.robots]))
     glue = []
     for g in scene.glue_rules:
+        if g.a in made and g.b in made:
+            continue
         row: dict[str, Any] = {"between": [g.a, g.b]}
         if g.within is not None:
             row["within"] = g.within
