@@ -221,7 +221,9 @@ TOP_KEYS: dict[str, Key] = {
     "rounds": Key(t_int(0), doc="rounds that `previs run` computes (default 1000)"),
     "check_stability": Key(t_bool, doc="refuse a tau too large for the bonds (default true)"),
     "record": Key(lambda x: x, doc="table: trajectory settings"),
-    "component": Key(lambda x: x, True, doc="array of tables: the components"),
+    "component": Key(
+        lambda x: x, doc="array of tables: the components (needed unless a [[robot]] makes them)"
+    ),
     "collide": Key(lambda x: x, doc="list of component-name pairs that may collide"),
     "glue": Key(lambda x: x, doc="array of tables: bonds between components"),
     "robot": Key(lambda x: x, doc="array of tables: robots from URDF files (docs/geometry.md)"),
@@ -516,6 +518,8 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
     if "record" in data:
         rec = r.table(data["record"], ("record",), RECORD_KEYS, "[record]")
         scene.record_every = rec.get("every", scene.record_every)
+    if "component" not in data and "robot" not in data:
+        r.problem((), "the scene is missing the required key 'component' (its [[component]] tables)")
     comps = data.get("component", [])
     if not isinstance(comps, list) or not all(isinstance(c, dict) for c in comps):
         r.problem(("component",), "component must be an array of tables ([[component]])")

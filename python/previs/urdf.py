@@ -177,7 +177,7 @@ def load_robot(
     h = G._spacing(spacing, where)
     import yourdfpy
 
-    logging.getLogger("yourdfpy").setLevel(logging.ERROR)
+    logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)  # it logs lxml's complaints as errors
     try:
         u = yourdfpy.URDF.load(
             str(path),
