@@ -145,6 +145,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     world = World(built.model, threads=args.threads)
     sim = Simulation(world, built.names)
     attach_controllers(sim, scene.extras.get("controller"))  # [[controller]] tables
+    if scene.nozzles:  # [[nozzle]] tables: their release hooks
+        from .fluids import attach_nozzles
+
+        attach_nozzles(sim, scene.nozzles, scene.tau)
     text = scenefile.dumps(scene)
     label = scene.name or path.stem
     out = Path(args.out) / f"{path.stem}.gsd"

@@ -60,6 +60,7 @@ __all__ = [
     "within",
     "pairs",
     "stored",
+    "clusters",
     "mesh",
     "box",
     "sphere",
@@ -79,7 +80,7 @@ __all__ = [
     "points",
 ]
 
-BOND_RULES = ("none", "all", "chain", "within", "pairs", "stored")
+BOND_RULES = ("none", "all", "chain", "within", "pairs", "stored", "clusters")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
 
@@ -123,6 +124,7 @@ class BondRule:
     ``within`` (``0 < d < distance`` at round 0). ``pairs``: ``(B, 2)`` local indices of ``pairs``.
     ``desired``: ``None`` (initial distances), one number, or ``(B,)`` numbers for ``pairs``.
     ``stored``: the bonds saved with an ``atoms`` part (its file's bonds and desired distances).
+    ``clusters``: every pair within each run of ``k`` consecutive atoms (grains: pairs, triples).
     """
 
     rule: str = "none"
@@ -150,6 +152,14 @@ class BondRule:
             if self.k < 1:
                 raise SceneError(f"{where}: chain reach k must be >= 1, got {self.k}")
             p = chain_pairs(n, self.k, self.cyclic)
+        elif self.rule == "clusters":
+            if self.k < 1:
+                raise SceneError(f"{where}: clusters size k must be >= 1, got {self.k}")
+            if n % self.k:
+                raise SceneError(f"{where}: {n} atoms do not make clusters of {self.k}")
+            i, k = np.triu_indices(self.k, 1)
+            base = np.arange(0, n, self.k)[:, None]
+            p = np.stack([(base + i).ravel(), (base + k).ravel()], 1)
         elif self.rule == "within":
             if not self.distance > 0:
                 raise SceneError(f"{where}: within distance must be > 0, got {self.distance}")
@@ -268,6 +278,11 @@ def within(distance: float = 2.0, *, desired: float | None = None) -> BondRule:
     return BondRule("within", distance=float(distance), desired=desired)
 
 
+def clusters(k: int, *, desired: float | None = None) -> BondRule:
+    """Every pair within each run of ``k`` consecutive atoms: the bonds of grains of ``k`` atoms."""
+    return BondRule("clusters", k=k, desired=desired)
+
+
 def stored() -> BondRule:
     """The bonds saved with an ``atoms`` part, with their desired distances (its default)."""
     return BondRule("stored")
@@ -308,6 +323,15 @@ def _rules(bonds: Any) -> tuple[BondRule, ...]:
 
 # The parameters each shape takes, with their defaults (None = required). Kept here so that the
 # scene file format and its docs speak the same keys as the builders.
+_REGION: dict[str, Any] = {
+    "region": "box",
+    "size": None,
+    "radius": None,
+    "length": None,
+    "file": None,
+    "scale": 1.0,
+    "center": (0.0, 0.0, 0.0),
+}
 SHAPES: dict[str, dict[str, Any]] = {
     "string": {"n": None, "start": (0.0, 0.0, 0.0), "step": (0.0, 0.25, 0.25)},
     "plane": {
@@ -338,9 +362,24 @@ SHAPES: dict[str, dict[str, Any]] = {
     "cylinder": {"radius": None, "length": None, "fill": "solid", "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
     "capsule": {"radius": None, "length": None, "fill": "solid", "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
     "atoms": {"file": None},  # a part saved by previs.geometry.save_part (previs atomize)
+    # Fluids and grains (previs.fluids): a region filled at a denseness or a count.
+    "fluid": {**_REGION, "count": None, "denseness": None, "jitter": 0.1, "seed": 0},
+    "grains": {**_REGION, "grain": "single", "count": None, "denseness": None, "seed": 0},
+    # Containers of held atoms (previs.fluids).
+    "open_box": {"size": None, "center": (0.0, 0.0, 0.0), "spacing": 1.0},
+    "cup": {"radius": None, "height": None, "center": (0.0, 0.0, 0.0), "spacing": 1.0},
+    "funnel": {"radius": None, "outlet": None, "height": None, "center": (0.0, 0.0, 0.0), "spacing": 1.0},
 }
+FLUID_SHAPES = ("fluid", "grains")
+CONTAINER_SHAPES = ("open_box", "cup", "funnel")
 GEOMETRY_SHAPES = ("mesh", "box", "sphere", "cylinder", "capsule")
-_OPTIONAL = {"plane": ("up",), "mesh": ("center",)}  # parameters whose None is a value, not "required"
+_REGION_OPTIONAL = ("size", "radius", "length", "file", "count", "denseness")
+_OPTIONAL = {
+    "plane": ("up",),
+    "mesh": ("center",),
+    "fluid": _REGION_OPTIONAL,
+    "grains": _REGION_OPTIONAL,
+}  # parameters whose None is a value, not "required"
 
 _DEFAULT_BONDS = {
     "string": "chain",
@@ -359,6 +398,13 @@ def default_bonds(shape: str, params: Mapping[str, Any]) -> Any:
     1.41 and 1.73 spacings away); the others are in ``_DEFAULT_BONDS``."""
     if shape in GEOMETRY_SHAPES:
         return within(1.75 * float(params.get("spacing") or SHAPES[shape]["spacing"]))
+    if shape == "grains":
+        from .fluids import GRAINS
+
+        k = GRAINS.get(str(params.get("grain", "single")), 1)
+        return clusters(k) if k > 1 else none()
+    if shape in FLUID_SHAPES or shape in CONTAINER_SHAPES:
+        return none()
     return _DEFAULT_BONDS[shape]
 
 
@@ -436,6 +482,19 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
         return np.ascontiguousarray(a)
     if shape in GEOMETRY_SHAPES or shape == "atoms":
         return geometry_fill(shape, p, where).positions
+    if shape in FLUID_SHAPES or shape in CONTAINER_SHAPES:
+        from . import fluids  # above this module: it builds on its components
+
+        region = {
+            k: p[k] for k in ("size", "radius", "length", "file", "scale", "center") if p.get(k) is not None
+        }
+        if shape == "fluid":
+            return fluids.fluid_positions(str(p["region"]), region, count=p["count"], denseness=p["denseness"],
+                                          jitter=p["jitter"], seed=int(p["seed"]), where=where)  # fmt: skip
+        if shape == "grains":
+            return fluids.grain_positions(str(p["region"]), region, str(p["grain"]), count=p["count"],
+                                          denseness=p["denseness"], seed=int(p["seed"]), where=where)  # fmt: skip
+        return fluids.container_positions(shape, p, where)
     raise SceneError(f"{where}: unknown shape {shape!r} (shapes: {', '.join(SHAPES)})")
 
 
@@ -823,6 +882,7 @@ class Scene:
     check_stability: bool = True
     extras: dict[str, Any] = field(default_factory=dict)
     robots: list[Any] = field(default_factory=list)  # previs.urdf.Robot: made the components they name
+    nozzles: list[Any] = field(default_factory=list)  # previs.fluids.Nozzle: release hooks
 
     # ---- editing ---------------------------------------------------------------------------
 
@@ -1057,6 +1117,10 @@ class Scene:
         from .control.scenetable import attach  # the scene's [[controller]] tables, if any
 
         attach(sim, self.extras.get("controller"))
+        if self.nozzles:
+            from .fluids import attach_nozzles
+
+            attach_nozzles(sim, self.nozzles, self.tau)
         return sim
 
     def __repr__(self) -> str:

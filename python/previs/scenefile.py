@@ -227,6 +227,19 @@ TOP_KEYS: dict[str, Key] = {
     "collide": Key(lambda x: x, doc="list of component-name pairs that may collide"),
     "glue": Key(lambda x: x, doc="array of tables: bonds between components"),
     "robot": Key(lambda x: x, doc="array of tables: robots from URDF files (docs/geometry.md)"),
+    "nozzle": Key(lambda x: x, doc="array of tables: atoms released over time (docs/fluids.md)"),
+}
+NOZZLE_KEYS: dict[str, Key] = {
+    "name": Key(t_str, True, doc="the component of the released atoms (its pegs: NAME-pegs)"),
+    "count": Key(t_int(1), True, doc="how many atoms it releases in all"),
+    "at": Key(t_vec(3), True, doc="the exit's centre"),
+    "direction": Key(t_vec(3), doc="where the jet goes (default [0, 0, -1])"),
+    "radius": Key(t_pos, doc="the exit's radius (default 3)"),
+    "speed": Key(t_pos, doc="the jet's speed, radii per unit time (default 1)"),
+    "rate": Key(t_pos, doc="atoms a round (default 1)"),
+    "start": Key(t_int(0), doc="the first round that releases (default 0)"),
+    "gravity": Key(t_vec(3)),
+    "damping": Key(t_damping),
 }
 ROBOT_KEYS: dict[str, Key] = {
     "urdf": Key(t_str, True, doc="the URDF file, relative to the scene file's folder"),
@@ -264,6 +277,36 @@ _FILL_KEYS: dict[str, Key] = {
     "spacing": Key(t_pos, doc="lattice spacing in radii (default 1)"),
     "center": Key(t_vec(3)),
 }
+
+
+def t_grain(x: Any) -> str:
+    if x not in ("single", "pair", "triple"):
+        raise _Bad(f'must be "single", "pair" or "triple", got {_show(x)}')
+    return str(x)
+
+
+def t_region(x: Any) -> str:
+    if x not in ("box", "cylinder", "sphere", "mesh"):
+        raise _Bad(f'must be "box", "cylinder", "sphere" or "mesh", got {_show(x)}')
+    return str(x)
+
+
+_REGION_KEYS: dict[str, Key] = {
+    "region": Key(t_region, doc='"box" (default), "cylinder", "sphere" or "mesh": what the atoms fill'),
+    "size": Key(t_num_or_vec(3), doc="a box region's edge lengths"),
+    "radius": Key(t_pos, doc="a cylinder or sphere region's radius"),
+    "length": Key(t_pos, doc="a cylinder region's length (along z)"),
+    "file": Key(t_str, doc="a mesh region's file, relative to the scene file"),
+    "scale": Key(t_num_or_vec(3), doc="a mesh region's radii per mesh unit"),
+    "center": Key(t_vec(3)),
+    "count": Key(t_int(1), doc="how many atoms (grains), or give denseness"),
+    "denseness": Key(t_pos, doc="atoms (grains) per radius^3, at most 1/8 for a fluid"),
+    "seed": Key(t_int(0), doc="random orientations and shifts (default 0)"),
+}
+_SURFACE_KEYS: dict[str, Key] = {
+    "center": Key(t_vec(3), doc="the centre of its floor (of a funnel: of its outlet)"),
+    "spacing": Key(t_pos, doc="atoms of its surface this far apart (default 1)"),
+}
 SHAPE_KEYS: dict[str, dict[str, Key]] = {
     "string": {"n": Key(t_int(1), True), "start": Key(t_vec(3)), "step": Key(t_vec(3))},
     "plane": {
@@ -300,6 +343,17 @@ SHAPE_KEYS: dict[str, dict[str, Key]] = {
     "cylinder": {"radius": Key(t_pos, True), "length": Key(t_pos, True), **_FILL_KEYS},
     "capsule": {"radius": Key(t_pos, True), "length": Key(t_pos, True), **_FILL_KEYS},
     "atoms": {"file": Key(t_str, True, doc="a part file of `previs atomize`, relative to the scene file")},
+    # fluids (docs/fluids.md)
+    "fluid": {**_REGION_KEYS, "jitter": Key(t_num, doc="random shift of each atom, radii (default 0.1)")},
+    "grains": {**_REGION_KEYS, "grain": Key(t_grain, doc='"single" (default), "pair" or "triple"')},
+    "open_box": {"size": Key(t_vec(3), True, doc="inner x, y and wall height"), **_SURFACE_KEYS},
+    "cup": {"radius": Key(t_pos, True), "height": Key(t_pos, True), **_SURFACE_KEYS},
+    "funnel": {
+        "radius": Key(t_pos, True),
+        "outlet": Key(t_pos, True),
+        "height": Key(t_pos, True),
+        **_SURFACE_KEYS,
+    },
 }
 COMPONENT_KEYS = {**COMMON_KEYS, **{k: v for keys in SHAPE_KEYS.values() for k, v in keys.items()}}
 BOND_KEYS: dict[str, dict[str, Key]] = {
@@ -551,6 +605,9 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
         for a, b, pairs in robot.glue:
             scene.glue(a, b, pairs)
         scene.robots.append(robot)
+    for j, t in enumerate(data.get("nozzle", []) if isinstance(data.get("nozzle", []), list) else []):
+        made = _nozzle(t, ("nozzle", j), scene, r)
+        names.extend(made)
     known = ", ".join(names) or "none"
     col = data.get("collide", [])
     if not isinstance(col, list):
@@ -599,6 +656,29 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
             except (SceneError, ValueError, TypeError) as e:
                 r.problem((name,), str(e))
     return scene
+
+
+def _nozzle(t: Any, path: tuple, scene: S.Scene, r: _Reader) -> list[str]:
+    """A ``[[nozzle]]`` table: its parked atoms, their pegs, and its release schedule."""
+    from . import fluids
+
+    if not isinstance(t, dict):
+        r.problem(path, "nozzle must be an array of tables ([[nozzle]])")
+        return []
+    before = len(r.problems)
+    v = r.table(t, path, NOZZLE_KEYS, f"[[nozzle]] {path[1]}")
+    if len(r.problems) > before or not {"name", "count", "at"} <= set(v):
+        return []
+    kw = {k: v[k] for k in ("direction", "radius", "speed", "rate", "start") if k in v}
+    try:
+        made = fluids.add_nozzle(scene, v["name"], v["count"], v["at"], gravity=v.get("gravity", (0, 0, 0)),
+                                 damping=v.get("damping", 0.0), **kw)  # fmt: skip
+    except SceneError as e:
+        msg = str(e).replace(f"nozzle {v['name']!r}: ", "")
+        key = msg.split(":", 1)[0].split()[0] if ":" in msg else msg.split()[0]
+        r.problem((*path, key) if key in NOZZLE_KEYS else path, msg)
+        return []
+    return made
 
 
 def _robots(value: Any, r: _Reader) -> list[Any]:
@@ -696,6 +776,10 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
     if "file" in params:  # a mesh or part next to its scene file
         params["file"] = str(_beside(r.file, params["file"]))
     kw = {k: v[k] for k in ("velocity", "damping", "gravity", "held", "self_collide", "offset") if k in v}
+    if shape in S.FLUID_SHAPES:
+        kw.setdefault("self_collide", 1)  # a fluid's atoms collide with each other
+    if shape in S.CONTAINER_SHAPES:
+        kw.setdefault("held", True)  # containers are held surfaces
     try:
         if bonds is None:
             bonds = S.chain(1, cyclic=True) if shape == "ring" else S.default_bonds(shape, params)
@@ -715,7 +799,7 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
                 return None
     except SceneError as e:
         msg = str(e).replace(f"component {v['name']!r}: ", "")
-        key = msg.split(":", 1)[0].split()[0] if ":" in msg else ""
+        key = msg.split(":", 1)[0].split()[0] if ":" in msg else (msg.split() or [""])[0]
         if key in keys and msg.startswith(f"{key}: "):  # the key is named once, by the report
             msg = msg[len(key) + 2 :]
         r.problem((*path, key) if key in keys else path, msg)
@@ -911,13 +995,17 @@ def dumps(scene: S.Scene) -> str:
     out.append(f"rounds = {int(scene.rounds)}")
     if not scene.check_stability:
         out.append("check_stability = false")
-    if scene.collisions:
-        out.append(f"collide = {_val([list(p) for p in scene.collisions])}")
+    pegs = {(nz.fluid, f"{nz.fluid}-pegs") for nz in scene.nozzles}  # a [[nozzle]] makes these
+    collisions = [list(p) for p in scene.collisions if tuple(p) not in pegs]
+    if collisions:
+        out.append(f"collide = {_val(collisions)}")
     out.append(f"\n[record]\nevery = {int(scene.record_every)}")
     made = {c.name for rb in scene.robots for c in rb.components}  # written as their [[robot]] table
+    made |= {x for nz in scene.nozzles for x in (nz.fluid, f"{nz.fluid}-pegs")}  # and [[nozzle]]
     comps = [_component_table(c) for c in scene.components.values() if c.name not in made]
     out.extend(_tables("component", comps))
     out.extend(_tables("robot", [dict(rb.table) for rb in scene.robots]))
+    out.extend(_tables("nozzle", [nz.table() for nz in scene.nozzles]))
     glue = []
     for g in scene.glue_rules:
         if g.a in made and g.b in made:

@@ -1,0 +1,165 @@
+"""Fluids and granular matter from the same atoms: the paper's section 6, measured."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from previs import SceneError, scenefile
+from previs import fluids as F
+from previs import scene as S
+
+G, TAU = 0.002, 0.02  # gravity per round and the step: an acceleration of G / TAU = 0.1 radii/time^2
+
+
+def settled_height(count: int, damping: float = 0.02, rounds: int = 3000) -> float:
+    """A column of ``count`` fluid atoms (denseness 0.1) settled in a 14 x 14 open box: the height
+    below which 95 % of its atoms lie."""
+    h = count / (0.1 * 12 * 12) + 2
+    sc = S.Scene(tau=TAU)
+    sc.add(F.open_box("box", (14, 14, h + 10)))
+    sc.add(F.fluid("water", "box", size=(12, 12, h), center=(0, 0, h / 2 + 1.2), count=count, damping=damping,
+                   gravity=(0, 0, -G)))  # fmt: skip
+    sc.collide("water", "box")
+    sim = sc.simulation()
+    idx = sim.atoms("water")
+    sim.run(rounds)
+    z = np.sort(sim.world.positions[idx][:, 2])
+    return float(z[-int(0.05 * count) - 1])
+
+
+def test_denseness_follows_the_number_of_atoms():
+    """The paper: 'the denseness of the fluid depends on the number of atoms'. In one container the
+    settled height grows linearly with the count: the fluid barely compresses under its weight."""
+    counts = np.array([300, 450, 600, 750])
+    heights = np.array([settled_height(int(n)) for n in counts])
+    slope, icpt = np.polyfit(counts, heights, 1)
+    fit = slope * counts + icpt
+    r2 = 1 - ((heights - fit) ** 2).sum() / ((heights - heights.mean()) ** 2).sum()
+    assert np.all(np.diff(heights) > 0) and r2 > 0.97, (heights, r2)
+    settled = counts / (14 * 14 * heights)  # atoms per radius^3 over the box's floor
+    assert settled.max() / settled.min() < 1.25, settled
+
+
+def dam_break(damping: float = 0.0, rounds: int = 1500, every: int = 100, a: float = 12.0, h: float = 24.0,
+              length: float = 80.0) -> tuple[int, list[tuple[int, float]]]:  # fmt: skip
+    """A column ``a`` wide and ``h`` high released at one end of a channel: the front's distance
+    from the column's face (the third-farthest atom, robust to a lone splash) every ``every``."""
+    sc = S.Scene(tau=TAU)
+    sc.add(F.open_box("tank", (length, 10.5, h + 10)))
+    x0 = -length / 2 + a + 1.6
+    sc.add(F.fluid("water", "box", size=(a, 8, h), center=(x0 - a / 2, 0, h / 2 + 1.6), denseness=0.1,
+                   damping=damping, gravity=(0, 0, -G)))  # fmt: skip
+    sc.collide("water", "tank")
+    sim = sc.simulation()
+    idx = sim.atoms("water")
+    out = []
+    for r in range(0, rounds + 1, every):
+        if r:
+            sim.run(every)
+        out.append((r, float(np.sort(sim.world.positions[idx][:, 0])[-3] - x0)))
+    return len(idx), out
+
+
+def test_stiffness_follows_damping():
+    """The paper: 'the stiffness of the fluid depends on the damping forces on the atoms'. The dam
+    break's front after 1500 rounds falls monotonically with damping."""
+    fronts = [dam_break(m, every=1500)[1][-1][1] for m in (0.0, 0.002, 0.005, 0.01, 0.02)]
+    assert all(b < a for a, b in zip(fronts, fronts[1:])), fronts
+    assert fronts[0] > 5 * fronts[-1]
+
+
+def test_dam_break_front_against_ritter():
+    """Ritter's inviscid dam break: the front runs at 2 sqrt(g h0). The atomic fluid's front, once
+    the column has collapsed (front between 10 and 50 radii out), runs at 0.7-1.0 of it: slower,
+    as the published experiments on collapsing columns are, for the bumps of the floor's atoms
+    and the collisions' dissipation-free but lumpy pressure."""
+    _, out = dam_break(0.0, rounds=2000, every=50)
+    r = np.array([x for x, _ in out], float)
+    x = np.array([f for _, f in out])
+    window = (x > 10) & (x < 50)
+    speed = np.polyfit(r[window] * TAU, x[window], 1)[0]  # radii per unit time
+    ritter = 2 * math.sqrt(G / TAU * 24.0)
+    assert 0.7 < speed / ritter < 1.0, (speed, ritter)
+
+
+def test_grains_are_bonded_pairs_and_triples_in_random_orientations():
+    for grain, k in (("single", 1), ("pair", 2), ("triple", 3)):
+        c = F.grains("g", "box", grain=grain, size=(30, 30, 30), count=40, seed=3)
+        p = c.positions()
+        assert len(p) == 40 * k
+        bonds, _ = c.local_bonds()
+        assert len(bonds) == 40 * k * (k - 1) // 2
+        if k > 1:
+            d = np.linalg.norm(p[bonds[:, 0]] - p[bonds[:, 1]], axis=1)
+            assert d.min() >= 2 - 1e-9
+            axes = p[1::k] - p[0::k]
+            assert np.std(axes / np.linalg.norm(axes, axis=1, keepdims=True), axis=0).min() > 0.3  # turned
+        diff = np.linalg.norm(p[:, None] - p[None], axis=2)
+        same = np.arange(len(p))[:, None] // k == np.arange(len(p))[None] // k
+        assert diff[~same].min() >= 2 - 1e-9  # grains start apart
+
+
+def test_fluid_atoms_start_at_least_the_collision_distance_apart():
+    p = F.fluid("w", "cylinder", radius=6, length=10, denseness=0.12, jitter=0.5, seed=1).positions()
+    d = np.linalg.norm(p[:, None] - p[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    assert d.min() >= 2 - 1e-9
+    assert len(p) == pytest.approx(0.12 * math.pi * 36 * 10, rel=0.25)
+
+
+def test_nozzle_parks_then_releases_at_its_rate_and_saves():
+    sc = S.Scene(tau=TAU)
+    sc.add(F.cup("cup", 8, 14))
+    F.add_nozzle(
+        sc, "jet", 120, (0, 0, 12), radius=3, speed=3, rate=0.2, start=50, gravity=(0, 0, -G), damping=0.01
+    )
+    sc.collide("jet", "cup")
+    nz = sc.nozzles[0]
+    plan = nz.schedule(TAU, 120)
+    assert plan[0][0] == 50 and plan[-1][2] == 120
+    assert all(b - a <= len(nz.sites()) for _, a, b in plan)  # never more than the exit holds
+    sim = sc.simulation()
+    idx = sim.atoms("jet")
+    p0 = sim.world.positions[idx]
+    sim.run(50)
+    assert np.abs(sim.world.positions[idx] - p0).max() < 1e-3  # parked: resting on their pegs
+    sim.run(200)
+    moved = np.linalg.norm(sim.world.positions[idx] - p0, axis=1) > 1
+    due = max(b for r, _, b in plan if r <= 250)
+    assert moved.sum() == due and due == pytest.approx(0.2 * 200, abs=10)  # the rate
+    sim.run(2750)
+    p = sim.world.positions[idx]
+    assert ((np.hypot(p[:, 0], p[:, 1]) < 8) & (p[:, 2] < 14)).sum() >= 115  # in the cup
+    again = scenefile.loads(scenefile.dumps(sc))
+    assert again.build().model.n_atoms == sc.build().model.n_atoms and len(again.nozzles) == 1
+
+
+SCENE = """tau = 0.02
+collide = [["w", "w"]]
+[[component]]
+name = "w"
+shape = "fluid"
+{body}
+"""
+
+
+def _problem(text: str) -> str:
+    with pytest.raises(SceneError) as e:
+        scenefile.loads(text, "s.toml")
+    return str(e.value)
+
+
+def test_bad_fluids_and_nozzles_get_one_sentence_with_line_and_key():
+    m = _problem(SCENE.format(body="size = [10, 10, 10]\ndenseness = 0.3"))
+    assert "s.toml" in m and "closer than the collision distance allows" in m and "0.125" in m
+    assert "s.toml:6" in _problem(SCENE.format(body="size = [10, 10, 0]\ncount = 10"))
+    m = _problem(SCENE.format(body="size = [4, 4, 4]\ncount = 100"))
+    assert "count 100 does not fit" in m
+    nozzle = 'tau = 0.02\n[[component]]\nname = "c"\nshape = "cup"\nradius = 5\nheight = 5\n[[nozzle]]\nname = "j"\ncount = 10\n'
+    m = _problem(nozzle + "at = [0, 0, 1e12]\n")
+    assert "s.toml:10" in m and "outside the world's reach" in m
+    m = _problem(nozzle + "at = [0, 0, 20]\nradius = 2\nspeed = 1\nrate = 5\n")
+    assert "rate 5 atoms a round cannot be met" in m and "at most" in m and "s.toml:13" in m
