@@ -158,7 +158,10 @@ def test_bad_fluids_and_nozzles_get_one_sentence_with_line_and_key():
     assert "s.toml:6" in _problem(SCENE.format(body="size = [10, 10, 0]\ncount = 10"))
     m = _problem(SCENE.format(body="size = [4, 4, 4]\ncount = 100"))
     assert "count 100 does not fit" in m
-    nozzle = 'tau = 0.02\n[[component]]\nname = "c"\nshape = "cup"\nradius = 5\nheight = 5\n[[nozzle]]\nname = "j"\ncount = 10\n'
+    nozzle = (
+        'tau = 0.02\n[[component]]\nname = "c"\nshape = "cup"\nradius = 5\nheight = 5\n'
+        '[[nozzle]]\nname = "j"\ncount = 10\n'
+    )
     m = _problem(nozzle + "at = [0, 0, 1e12]\n")
     assert "s.toml:10" in m and "outside the world's reach" in m
     m = _problem(nozzle + "at = [0, 0, 20]\nradius = 2\nspeed = 1\nrate = 5\n")

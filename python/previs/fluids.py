@@ -178,7 +178,8 @@ def _rotations(n: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def grain_positions(region: str, p: Mapping[str, Any], kind: str = "single", *, count: int | None = None,
-                    denseness: float | None = None, seed: int = 0, where: str = "grains") -> np.ndarray:  # fmt: skip
+                    denseness: float | None = None, seed: int = 0,
+                    where: str = "grains") -> np.ndarray:  # fmt: skip
     """Positions of grains (``count`` or ``denseness`` in grains): each grain's atoms consecutive,
     a pair 2 apart, a triple an equilateral triangle of side 2, turned at random (seeded) about
     its lattice site; sites far enough apart that atoms of two grains are at least 2 apart."""
@@ -204,7 +205,8 @@ def _component(name: str, shape: str, params: dict[str, Any], **kw: Any) -> S.Co
 
 
 def fluid(name: str, region: str = "box", *, count: int | None = None, denseness: float | None = None,
-          damping: float = 0.0, jitter: float = 0.1, seed: int = 0, **region_and_kw: Any) -> S.Component:  # fmt: skip
+          damping: float = 0.0, jitter: float = 0.1, seed: int = 0,
+          **region_and_kw: Any) -> S.Component:  # fmt: skip
     """A fluid filling a region: ``fluid("water", "box", size=(20, 10, 10), center=(0, 0, 6),
     count=1000, damping=0.02, gravity=(0, 0, -0.001))``. Its atoms collide with each other."""
     params, kw = _split(region, region_and_kw)
@@ -351,9 +353,10 @@ class Nozzle:
 
     def table(self) -> dict[str, Any]:
         """The ``[[nozzle]]`` table that makes it again (its components are not written)."""
-        return {"name": self.fluid, "count": int(self.count), "at": list(self.at), "direction": list(self.direction),
-                "radius": self.radius, "speed": self.speed, "rate": self.rate, "start": int(self.start),
-                "gravity": list(self.gravity), "damping": self.damping}  # fmt: skip
+        return {"name": self.fluid, "count": int(self.count), "at": list(self.at),
+                "direction": list(self.direction), "radius": self.radius, "speed": self.speed,
+                "rate": self.rate, "start": int(self.start), "gravity": list(self.gravity),
+                "damping": self.damping}  # fmt: skip
 
     def sites(self) -> np.ndarray:
         """The exit's release sites ``(k, 3)``: a hexagonal pattern 2 apart within ``radius``."""
@@ -479,9 +482,11 @@ def attach_nozzles(sim: Any, nozzles: list[Nozzle], tau: float) -> None:
         d = np.asarray(nz.direction, float)
         vel = nz.speed * d / np.linalg.norm(d)
 
-        def release(s: Any, atoms: np.ndarray = atoms, plan: dict = {r: (a, b) for r, a, b in plan},
-                    sites: np.ndarray = sites, vel: np.ndarray = vel) -> None:  # fmt: skip
-            step = plan.get(s.world.round)
+        due = {r: (a, b) for r, a, b in plan}
+
+        def release(s: Any, atoms: np.ndarray = atoms, due: dict = due, sites: np.ndarray = sites,
+                    vel: np.ndarray = vel) -> None:  # fmt: skip
+            step = due.get(s.world.round)
             if step is None:
                 return
             a, b = step

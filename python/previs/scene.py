@@ -489,11 +489,13 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
             k: p[k] for k in ("size", "radius", "length", "file", "scale", "center") if p.get(k) is not None
         }
         if shape == "fluid":
-            return fluids.fluid_positions(str(p["region"]), region, count=p["count"], denseness=p["denseness"],
-                                          jitter=p["jitter"], seed=int(p["seed"]), where=where)  # fmt: skip
+            return fluids.fluid_positions(str(p["region"]), region, count=p["count"],
+                                          denseness=p["denseness"], jitter=p["jitter"],
+                                          seed=int(p["seed"]), where=where)  # fmt: skip
         if shape == "grains":
-            return fluids.grain_positions(str(p["region"]), region, str(p["grain"]), count=p["count"],
-                                          denseness=p["denseness"], seed=int(p["seed"]), where=where)  # fmt: skip
+            return fluids.grain_positions(str(p["region"]), region, str(p["grain"]),
+                                          count=p["count"], denseness=p["denseness"],
+                                          seed=int(p["seed"]), where=where)  # fmt: skip
         return fluids.container_positions(shape, p, where)
     raise SceneError(f"{where}: unknown shape {shape!r} (shapes: {', '.join(SHAPES)})")
 
