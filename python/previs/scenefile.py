@@ -221,9 +221,35 @@ TOP_KEYS: dict[str, Key] = {
     "rounds": Key(t_int(0), doc="rounds that `previs run` computes (default 1000)"),
     "check_stability": Key(t_bool, doc="refuse a tau too large for the bonds (default true)"),
     "record": Key(lambda x: x, doc="table: trajectory settings"),
-    "component": Key(lambda x: x, True, doc="array of tables: the components"),
+    "component": Key(
+        lambda x: x, doc="array of tables: the components (needed unless a [[robot]] makes them)"
+    ),
     "collide": Key(lambda x: x, doc="list of component-name pairs that may collide"),
     "glue": Key(lambda x: x, doc="array of tables: bonds between components"),
+    "robot": Key(lambda x: x, doc="array of tables: robots from URDF files (docs/geometry.md)"),
+    "nozzle": Key(lambda x: x, doc="array of tables: atoms released over time (docs/fluids.md)"),
+}
+NOZZLE_KEYS: dict[str, Key] = {
+    "name": Key(t_str, True, doc="the component of the released atoms (its pegs: NAME-pegs)"),
+    "count": Key(t_int(1), True, doc="how many atoms it releases in all"),
+    "at": Key(t_vec(3), True, doc="the exit's centre"),
+    "direction": Key(t_vec(3), doc="where the jet goes (default [0, 0, -1])"),
+    "radius": Key(t_pos, doc="the exit's radius (default 3)"),
+    "speed": Key(t_pos, doc="the jet's speed, radii per unit time (default 1)"),
+    "rate": Key(t_pos, doc="atoms a round (default 1)"),
+    "start": Key(t_int(0), doc="the first round that releases (default 0)"),
+    "gravity": Key(t_vec(3)),
+    "damping": Key(t_damping),
+}
+ROBOT_KEYS: dict[str, Key] = {
+    "urdf": Key(t_str, True, doc="the URDF file, relative to the scene file's folder"),
+    "prefix": Key(t_str, doc="put before each link's name to name its component (default none)"),
+    "scale": Key(t_pos, doc="atom radii per metre of the URDF (default 500: a radius is 2 mm)"),
+    "spacing": Key(t_pos, doc="lattice spacing of the links' atoms, in radii (default 1)"),
+    "at": Key(t_vec(3), doc="where the root link's origin goes"),
+    "rotate": Key(lambda x: x, doc="table {axis, degrees}: turns the robot about its root"),
+    "root": Key(t_str, doc="folder that package:// mesh names are looked up in"),
+    "held": Key(lambda x: x, doc="true: hold every link; or a list of link names (a mounted base)"),
 }
 RECORD_KEYS: dict[str, Key] = {"every": Key(t_int(1), doc="rounds between frames (default 10)")}
 COMMON_KEYS: dict[str, Key] = {
@@ -237,6 +263,49 @@ COMMON_KEYS: dict[str, Key] = {
     "self_collide": Key(t_int(1)),
     "rotate": Key(lambda x: x),
     "offset": Key(t_vec(3)),
+}
+
+
+def t_fill(x: Any) -> str:
+    if x not in ("solid", "shell"):
+        raise _Bad(f'must be "solid" or "shell", got {_show(x)}')
+    return str(x)
+
+
+_FILL_KEYS: dict[str, Key] = {
+    "fill": Key(t_fill, doc='"solid" (default) or "shell"'),
+    "spacing": Key(t_pos, doc="lattice spacing in radii (default 1)"),
+    "center": Key(t_vec(3)),
+}
+
+
+def t_grain(x: Any) -> str:
+    if x not in ("single", "pair", "triple"):
+        raise _Bad(f'must be "single", "pair" or "triple", got {_show(x)}')
+    return str(x)
+
+
+def t_region(x: Any) -> str:
+    if x not in ("box", "cylinder", "sphere", "mesh"):
+        raise _Bad(f'must be "box", "cylinder", "sphere" or "mesh", got {_show(x)}')
+    return str(x)
+
+
+_REGION_KEYS: dict[str, Key] = {
+    "region": Key(t_region, doc='"box" (default), "cylinder", "sphere" or "mesh": what the atoms fill'),
+    "size": Key(t_num_or_vec(3), doc="a box region's edge lengths"),
+    "radius": Key(t_pos, doc="a cylinder or sphere region's radius"),
+    "length": Key(t_pos, doc="a cylinder region's length (along z)"),
+    "file": Key(t_str, doc="a mesh region's file, relative to the scene file"),
+    "scale": Key(t_num_or_vec(3), doc="a mesh region's radii per mesh unit"),
+    "center": Key(t_vec(3)),
+    "count": Key(t_int(1), doc="how many atoms (grains), or give denseness"),
+    "denseness": Key(t_pos, doc="atoms (grains) per radius^3, at most 1/8 for a fluid"),
+    "seed": Key(t_int(0), doc="random orientations and shifts (default 0)"),
+}
+_SURFACE_KEYS: dict[str, Key] = {
+    "center": Key(t_vec(3), doc="the centre of its floor (of a funnel: of its outlet)"),
+    "spacing": Key(t_pos, doc="atoms of its surface this far apart (default 1)"),
 }
 SHAPE_KEYS: dict[str, dict[str, Key]] = {
     "string": {"n": Key(t_int(1), True), "start": Key(t_vec(3)), "step": Key(t_vec(3))},
@@ -261,6 +330,30 @@ SHAPE_KEYS: dict[str, dict[str, Key]] = {
     "ball": {"at": Key(t_vec(3), True)},
     "block": {"n": Key(t_int_or_ints(3), True), "spacing": Key(t_num_or_vec(3)), "center": Key(t_vec(3))},
     "points": {"positions": Key(t_vecs, True)},
+    # geometry: see docs/geometry.md
+    "mesh": {
+        "file": Key(t_str, True, doc="STL, OBJ, PLY, glTF/GLB, ...: relative to the scene file's folder"),
+        "scale": Key(t_num_or_vec(3), doc="atom radii per mesh unit (default 1)"),
+        "fill": Key(t_fill, doc='"solid" (default) or "shell"'),
+        "spacing": Key(t_pos, doc="lattice spacing in radii (default 1)"),
+        "center": Key(t_vec(3), doc="where the mesh's bounding-box centre goes (default: as in the file)"),
+    },
+    "box": {"size": Key(t_num_or_vec(3), True), **_FILL_KEYS},
+    "sphere": {"radius": Key(t_pos, True), **_FILL_KEYS},
+    "cylinder": {"radius": Key(t_pos, True), "length": Key(t_pos, True), **_FILL_KEYS},
+    "capsule": {"radius": Key(t_pos, True), "length": Key(t_pos, True), **_FILL_KEYS},
+    "atoms": {"file": Key(t_str, True, doc="a part file of `previs atomize`, relative to the scene file")},
+    # fluids (docs/fluids.md)
+    "fluid": {**_REGION_KEYS, "jitter": Key(t_num, doc="random shift of each atom, radii (default 0.1)")},
+    "grains": {**_REGION_KEYS, "grain": Key(t_grain, doc='"single" (default), "pair" or "triple"')},
+    "open_box": {"size": Key(t_vec(3), True, doc="inner x, y and wall height"), **_SURFACE_KEYS},
+    "cup": {"radius": Key(t_pos, True), "height": Key(t_pos, True), **_SURFACE_KEYS},
+    "funnel": {
+        "radius": Key(t_pos, True),
+        "outlet": Key(t_pos, True),
+        "height": Key(t_pos, True),
+        **_SURFACE_KEYS,
+    },
 }
 COMPONENT_KEYS = {**COMMON_KEYS, **{k: v for keys in SHAPE_KEYS.values() for k, v in keys.items()}}
 BOND_KEYS: dict[str, dict[str, Key]] = {
@@ -269,6 +362,7 @@ BOND_KEYS: dict[str, dict[str, Key]] = {
     "chain": {"k": Key(t_int(1)), "cyclic": Key(t_bool)},
     "within": {"distance": Key(t_pos)},
     "pairs": {"pairs": Key(t_pairs, True)},
+    "stored": {},
 }
 ROTATE_KEYS = {"axis": Key(t_vec(3), True), "degrees": Key(t_num, True)}
 GLUE_KEYS = {
@@ -478,6 +572,8 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
     if "record" in data:
         rec = r.table(data["record"], ("record",), RECORD_KEYS, "[record]")
         scene.record_every = rec.get("every", scene.record_every)
+    if "component" not in data and "robot" not in data:
+        r.problem((), "the scene is missing the required key 'component' (its [[component]] tables)")
     comps = data.get("component", [])
     if not isinstance(comps, list) or not all(isinstance(c, dict) for c in comps):
         r.problem(("component",), "component must be an array of tables ([[component]])")
@@ -497,6 +593,21 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
             continue
         scene.components[comp.name] = comp
     names = [c.get("name") for c in comps if isinstance(c.get("name"), str)]
+    for robot in _robots(data.get("robot", []), r):
+        for comp in robot.components:
+            if comp.name in scene.components:
+                r.problem(
+                    ("robot",), f"robot {robot.name!r}: link component {comp.name!r} is a name used twice"
+                )
+                continue
+            scene.components[comp.name] = comp
+            names.append(comp.name)
+        for a, b, pairs in robot.glue:
+            scene.glue(a, b, pairs)
+        scene.robots.append(robot)
+    for j, t in enumerate(data.get("nozzle", []) if isinstance(data.get("nozzle", []), list) else []):
+        made = _nozzle(t, ("nozzle", j), scene, r)
+        names.extend(made)
     known = ", ".join(names) or "none"
     col = data.get("collide", [])
     if not isinstance(col, list):
@@ -547,6 +658,80 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
     return scene
 
 
+def _nozzle(t: Any, path: tuple, scene: S.Scene, r: _Reader) -> list[str]:
+    """A ``[[nozzle]]`` table: its parked atoms, their pegs, and its release schedule."""
+    from . import fluids
+
+    if not isinstance(t, dict):
+        r.problem(path, "nozzle must be an array of tables ([[nozzle]])")
+        return []
+    before = len(r.problems)
+    v = r.table(t, path, NOZZLE_KEYS, f"[[nozzle]] {path[1]}")
+    if len(r.problems) > before or not {"name", "count", "at"} <= set(v):
+        return []
+    kw = {k: v[k] for k in ("direction", "radius", "speed", "rate", "start") if k in v}
+    try:
+        made = fluids.add_nozzle(scene, v["name"], v["count"], v["at"], gravity=v.get("gravity", (0, 0, 0)),
+                                 damping=v.get("damping", 0.0), **kw)  # fmt: skip
+    except SceneError as e:
+        msg = str(e).replace(f"nozzle {v['name']!r}: ", "")
+        key = msg.split(":", 1)[0].split()[0] if ":" in msg else msg.split()[0]
+        r.problem((*path, key) if key in NOZZLE_KEYS else path, msg)
+        return []
+    return made
+
+
+def _robots(value: Any, r: _Reader) -> list[Any]:
+    """The ``[[robot]]`` tables, each read into a :class:`previs.urdf.Robot`."""
+    if not value:
+        return []
+    if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
+        r.problem(("robot",), "robot must be an array of tables ([[robot]])")
+        return []
+    from . import urdf
+
+    out = []
+    for i, t in enumerate(value):
+        path = ("robot", i)
+        before = len(r.problems)
+        v = r.table(t, path, ROBOT_KEYS, f"[[robot]] {i}")
+        rotate = None
+        if "rotate" in v:
+            rv = r.table(v["rotate"], (*path, "rotate"), ROTATE_KEYS, "rotate")
+            rotate = (rv["axis"], rv["degrees"]) if len(rv) == 2 else None
+        held = v.get("held", False)
+        if not (isinstance(held, bool) or (isinstance(held, list) and all(isinstance(x, str) for x in held))):
+            r.problem((*path, "held"), f"held must be true, false or a list of link names, got {_show(held)}")
+        if len(r.problems) > before or "urdf" not in v:
+            continue
+        try:
+            table = dict(v)
+            table["urdf"] = str(_beside(r.file, v["urdf"]))
+            if "root" in v:
+                table["root"] = str(_beside(r.file, v["root"]))
+            out.append(
+                urdf.load_robot(
+                    _beside(r.file, v["urdf"]),
+                    prefix=v.get("prefix", ""),
+                    scale=v.get("scale", 500.0),
+                    spacing=v.get("spacing", 1.0),
+                    at=v.get("at", (0.0, 0.0, 0.0)),
+                    rotate=rotate,
+                    root=_beside(r.file, v["root"]) if "root" in v else None,
+                    held=held,
+                    where=f"[[robot]] {i}",
+                    table=table,
+                )
+            )
+        except SceneError as e:
+            msg = str(e).replace(f"[[robot]] {i}: ", "")
+            key = msg.split(":", 1)[0]
+            r.problem(
+                (*path, key) if key in ROBOT_KEYS else path, msg[len(key) + 2 :] if key in ROBOT_KEYS else msg
+            )
+    return out
+
+
 def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None:
     shape = c.get("shape")
     label = (
@@ -588,10 +773,16 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
     if len(r.problems) > before or shape is None or "name" not in v:
         return None
     params = {k: v[k] for k in SHAPE_KEYS[shape] if k in v}
+    if "file" in params:  # a mesh or part next to its scene file
+        params["file"] = str(_beside(r.file, params["file"]))
     kw = {k: v[k] for k in ("velocity", "damping", "gravity", "held", "self_collide", "offset") if k in v}
+    if shape in S.FLUID_SHAPES:
+        kw.setdefault("self_collide", 1)  # a fluid's atoms collide with each other
+    if shape in S.CONTAINER_SHAPES:
+        kw.setdefault("held", True)  # containers are held surfaces
     try:
         if bonds is None:
-            bonds = S.chain(1, cyclic=True) if shape == "ring" else S._DEFAULT_BONDS[shape]
+            bonds = S.chain(1, cyclic=True) if shape == "ring" else S.default_bonds(shape, params)
         comp = S.Component(v["name"], shape, params, bonds=bonds, rotate=rotate, **kw)
         comp.positions()
         comp.local_bonds()
@@ -608,10 +799,21 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
                 return None
     except SceneError as e:
         msg = str(e).replace(f"component {v['name']!r}: ", "")
-        key = msg.split(":", 1)[0].split()[0] if ":" in msg else ""
+        key = msg.split(":", 1)[0].split()[0] if ":" in msg else (msg.split() or [""])[0]
+        if key in keys and msg.startswith(f"{key}: "):  # the key is named once, by the report
+            msg = msg[len(key) + 2 :]
         r.problem((*path, key) if key in keys else path, msg)
         return None
     return comp
+
+
+def _beside(scene_file: str, name: str) -> Path:
+    """A file named in a scene: as given if absolute, else relative to the scene file's folder
+    (a scene read from text, with no file, resolves against the current folder)."""
+    p = Path(name).expanduser()
+    if p.is_absolute() or scene_file.startswith("<"):
+        return p
+    return Path(scene_file).parent / p
 
 
 def _bonds(value: Any, path: tuple, r: _Reader) -> tuple[S.BondRule, ...] | None:
@@ -793,12 +995,21 @@ def dumps(scene: S.Scene) -> str:
     out.append(f"rounds = {int(scene.rounds)}")
     if not scene.check_stability:
         out.append("check_stability = false")
-    if scene.collisions:
-        out.append(f"collide = {_val([list(p) for p in scene.collisions])}")
+    pegs = {(nz.fluid, f"{nz.fluid}-pegs") for nz in scene.nozzles}  # a [[nozzle]] makes these
+    collisions = [list(p) for p in scene.collisions if tuple(p) not in pegs]
+    if collisions:
+        out.append(f"collide = {_val(collisions)}")
     out.append(f"\n[record]\nevery = {int(scene.record_every)}")
-    out.extend(_tables("component", [_component_table(c) for c in scene.components.values()]))
+    made = {c.name for rb in scene.robots for c in rb.components}  # written as their [[robot]] table
+    made |= {x for nz in scene.nozzles for x in (nz.fluid, f"{nz.fluid}-pegs")}  # and [[nozzle]]
+    comps = [_component_table(c) for c in scene.components.values() if c.name not in made]
+    out.extend(_tables("component", comps))
+    out.extend(_tables("robot", [dict(rb.table) for rb in scene.robots]))
+    out.extend(_tables("nozzle", [nz.table() for nz in scene.nozzles]))
     glue = []
     for g in scene.glue_rules:
+        if g.a in made and g.b in made:
+            continue
         row: dict[str, Any] = {"between": [g.a, g.b]}
         if g.within is not None:
             row["within"] = g.within
