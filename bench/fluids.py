@@ -29,7 +29,8 @@ def build(case: str):
     g = (0.0, 0.0, -0.002)
     if case == "pour-1e5":  # a cup of radius 40 filled 21 high: 10^5 atoms at denseness 0.095
         sc.add(F.cup("cup", 42, 60))
-        sc.add(F.fluid("water", "cylinder", radius=40, length=21 * 4 / 0.38, center=(0, 0, 1.5 + 21 * 2 / 0.38),
+        length = 21 * 4 / 0.38  # the count spread over a column about 4x the settled height
+        sc.add(F.fluid("water", "cylinder", radius=40, length=length, center=(0, 0, 1.5 + length / 2),
                        count=100_000, gravity=g, damping=0.01))  # fmt: skip
         sc.collide("water", "cup")
     else:  # a column 250 x 100 x 400 at denseness 0.1 (10^6 atoms) in a channel 1000 long
