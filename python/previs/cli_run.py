@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from . import scenefile
+from .control import scenekeys
 from .control.scenetable import attach as attach_controllers
 from .errors import HookError, PrevisError, RunawayError, SceneError, StabilityError
 from .model import World
@@ -143,6 +144,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     built = scene.build()
     world = World(built.model, threads=args.threads)
     sim = Simulation(world, built.names)
+    scenekeys.attach(sim, scene.extras)  # [[joint]] and [[motor]] tables
     attach_controllers(sim, scene.extras.get("controller"))  # [[controller]] tables
     text = scenefile.dumps(scene)
     label = scene.name or path.stem
@@ -161,7 +163,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.no_trajectory:
         out.parent.mkdir(parents=True, exist_ok=True)
         writer = TrajectoryWriter(
-            out, world, built.names, scene_text=text, append=args.resume, flush_seconds=max(0.0, args.flush)
+            out,
+            world,
+            built.names,
+            scene_text=text,
+            append=args.resume,
+            flush_seconds=max(0.0, args.flush),
+            logs=sim.logs,
         )
         sim.add_hook(writer.hook, every=every, name="trajectory")
     start = world.round
@@ -206,6 +214,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"time        {dt:.3f} s, {rate} ({cpu:.3f} s of CPU)")
     print(f"energy      {e0:.9g} -> {e1:.9g} (change {e1 - e0:+.3g})")
     print(f"momentum    {_fmt_vec(p0)} -> {_fmt_vec(p1)}")
+    u = scene.units
+    if u is not None:
+        print(f"units       {u.describe()}: {done} rounds = {u.show(done, 'time')}, "
+              f"energy change {u.show(e1 - e0, 'energy')}")  # fmt: skip
+    for name, (reading, kind) in sim.logs.items():  # sensors' last readings (contacts, joints)
+        v = np.asarray(reading(), float)
+        if v.size == 1:
+            shown = u.show(float(v), kind) if u is not None and kind else f"{float(v):.4g}"
+            print(f"reading     {name} = {shown}")
     if writer is not None:
         print(f"trajectory  {out}: {writer.frames} frames, every {every} rounds")
     if code:

@@ -328,9 +328,23 @@ def diagnostics(src: Source, every: int = 10, last: int | None = None) -> dict[s
     return {k: np.asarray(v, float) for k, v in rows.items()}
 
 
+def _logged(src: Source) -> dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """The trajectory's scalar logs (grip forces, joint angles, motor efforts), by kind."""
+    traj = getattr(src, "traj", None)
+    if traj is None or not hasattr(traj, "logs"):
+        return {}
+    out: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+    for name, (values, kind) in traj.logs().items():
+        if values.shape[1] == 1 and kind:
+            out.setdefault(kind, {})[name] = (np.asarray(traj.rounds), values[:, 0])
+    return out
+
+
 def plot_diagnostics(src: Source, out: str | Path, every: int = 10, last: int | None = None) -> dict:
     """Energy (total H and its parts), |momentum| and its components, kinetic energy per component,
-    over the rounds; three stacked plots written to ``out``. Returns the data plotted."""
+    over the rounds; three stacked plots written to ``out``, and one more per kind of reading the
+    trajectory logs (contact forces, joint angles: in the scene's units if it has them). Returns
+    the data plotted."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -338,7 +352,9 @@ def plot_diagnostics(src: Source, out: str | Path, every: int = 10, last: int | 
 
     d = diagnostics(src, every, last)
     r = d["round"]
-    fig, axs = plt.subplots(3, 1, figsize=(8, 9), sharex=True, constrained_layout=True)
+    logged = _logged(src)
+    fig, axs = plt.subplots(3 + len(logged), 1, figsize=(8, 9 + 2.6 * len(logged)), sharex=True,
+                            constrained_layout=True)  # fmt: skip
     ax = axs[0]
     if "total" in d:
         for k, style in (
@@ -369,8 +385,14 @@ def plot_diagnostics(src: Source, out: str | Path, every: int = 10, last: int | 
     for g, name in enumerate(src.names):
         ax.plot(r, d[f"kinetic:{name}"], color=colours.PALETTE[g % len(colours.PALETTE)] / 255, label=name)
     ax.set_ylabel("kinetic energy")
-    ax.set_xlabel("round")
     ax.legend(fontsize=8, ncols=3)
+    units = getattr(src.scene, "units", None)
+    for ax, (kind, series) in zip(axs[3:], logged.items()):
+        for name, (rounds, values) in series.items():
+            ax.plot(rounds, values if units is None else units.to(values, kind), lw=1, label=name)
+        ax.set_ylabel(f"{kind} ({units.label(kind)})" if units is not None else f"{kind} (atom units)")
+        ax.legend(fontsize=8, ncols=2)
+    axs[-1].set_xlabel("round" if units is None else f"round (1 round = {units.text['time']})")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)

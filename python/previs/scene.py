@@ -697,6 +697,7 @@ class Scene:
     glue_rules: list[Glue] = field(default_factory=list)
     check_stability: bool = True
     extras: dict[str, Any] = field(default_factory=dict)
+    units: Any = None  # previs.units.Units: what atom units stand for (a scene file's [units])
 
     # ---- editing ---------------------------------------------------------------------------
 
@@ -928,8 +929,10 @@ class Scene:
         """A :class:`previs.Simulation` of this scene at round 0, its component names set."""
         built = self.build()
         sim = Simulation(World(built.model, threads=threads), built.names)
+        from .control import scenekeys  # its [[joint]] and [[motor]] tables
         from .control.scenetable import attach  # the scene's [[controller]] tables, if any
 
+        scenekeys.attach(sim, self.extras)
         attach(sim, self.extras.get("controller"))
         return sim
 

@@ -34,6 +34,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 from . import scene as S
+from . import units as U
 from .errors import ModelError, SceneError, SceneFileError
 
 __all__ = ["load", "loads", "save", "dumps", "register_table", "TOP_KEYS", "COMPONENT_KEYS"]
@@ -224,6 +225,9 @@ TOP_KEYS: dict[str, Key] = {
     "component": Key(lambda x: x, True, doc="array of tables: the components"),
     "collide": Key(lambda x: x, doc="list of component-name pairs that may collide"),
     "glue": Key(lambda x: x, doc="array of tables: bonds between components"),
+    "units": Key(lambda x: x, doc="table: what an atom radius, a round and an atom's mass stand for"),
+    "motor": Key(lambda x: x, doc="array of tables: bounded motors (previs.control.scenekeys)"),
+    "joint": Key(lambda x: x, doc="array of tables: hinges and sliders (previs.control.scenekeys)"),
 }
 RECORD_KEYS: dict[str, Key] = {"every": Key(t_int(1), doc="rounds between frames (default 10)")}
 COMMON_KEYS: dict[str, Key] = {
@@ -439,7 +443,14 @@ def loads(text: str, file: str = "<scene>", *, check_stability: bool = True) -> 
         m = re.search(r"\(at line (\d+), column \d+\)", str(e))
         raise SceneFileError([(file, int(m.group(1)) if m else None, "", f"not valid TOML: {e}")]) from None
     r = _Reader(text, file)
+    units = None
+    if "units" in data:  # values with units -> atom units, before anything reads them
+        units = U.read_table(data["units"], data.get("tau"), lambda p, m: r.problem(("units", *p), m))
+    if units is not None or "units" not in data:  # (a bad [units] is reported once, above)
+        data = U.convert_tree(data, units, r.problem)
     scene = _read(data, r)
+    if scene is not None:
+        scene.units = units
     if not r.problems and scene is not None:
         try:
             scene.build(check_stability=scene.check_stability and check_stability)
@@ -538,6 +549,9 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
             bad = True
         if not bad:
             scene.glue(a, b, gv.get("pairs"), within=gv.get("within"), desired=gv.get("desired"))
+    from .control import scenekeys  # [[motor]] and [[joint]]: previs.control owns them
+
+    scenekeys.read(data, scene, r.problem)
     for name, (load_fn, _) in _TABLES.items():
         if name in data:
             try:
@@ -808,7 +822,16 @@ def dumps(scene: S.Scene) -> str:
             row["desired"] = list(g.desired) if isinstance(g.desired, tuple) else g.desired
         glue.append(row)
     out.extend(_tables("glue", glue))
+    if scene.units is not None:
+        out.append("\n[units]")
+        out.extend(f"{k} = {_val(v)}" for k, v in U.dump_table(scene.units).items())
+    from .control import scenekeys
+
+    for name, rows in scenekeys.dump(scene).items():
+        out.extend(_tables(name, rows))
     for name, obj in scene.extras.items():
+        if name in scenekeys.TABLES:
+            continue
         if name not in _TABLES:
             raise SceneError(f"scene.extras[{name!r}] has no registered writer (scenefile.register_table)")
         value = _TABLES[name][1](obj)

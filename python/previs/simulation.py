@@ -66,6 +66,8 @@ class Simulation:
 
     ``names`` maps a component's name to its atoms' indices ``(k,)`` int64.
     ``timing``: wall seconds spent so far in ``"engine"`` (rounds) and ``"hooks"`` (Python).
+    ``logs``: name -> ``(reading, kind)`` that trajectory writers log in every frame (contact
+    forces, joint angles: :mod:`previs.control.contacts`, :mod:`previs.control.joints`).
     """
 
     def __init__(self, world: World, names: Mapping[str, np.ndarray] | None = None) -> None:
@@ -73,6 +75,7 @@ class Simulation:
         self.names = {k: np.asarray(v, np.int64) for k, v in (names or {}).items()}
         self.hooks: list[Hook] = []
         self.timing = {"engine": 0.0, "hooks": 0.0}
+        self.logs: dict[str, tuple[Callable[[], Any], str]] = {}  # trajectory readings: (fn, kind)
         self._frame = None
 
     def atoms(self, component: str) -> np.ndarray:

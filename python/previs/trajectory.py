@@ -17,6 +17,7 @@ names, groups, bonds). :func:`export_xyz` writes extended XYZ for other tools.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -49,7 +50,8 @@ class TrajectoryWriter:
 
     ``names``: component name -> atom indices (the ``types``/``typeid`` of the file).
     ``scene_text``: the scene file's TOML, kept in frame 0 so a trajectory says what made it.
-    ``append=True`` continues an existing file (``previs run --resume``).
+    ``append=True`` continues an existing file (``previs run --resume``). ``logs``: name ->
+    ``(reading, kind)``, each ``reading()`` logged in every frame (``Simulation.logs``).
 
     Each frame is flushed as it is written (GSD syncs the data to disk, then its index), so a
     killed run keeps every frame and never a torn one. ``flush_seconds > 0`` flushes at most that
@@ -69,8 +71,10 @@ class TrajectoryWriter:
         scene_text: str | None = None,
         append: bool = False,
         flush_seconds: float = 0.0,
+        logs: Mapping[str, tuple[Any, str]] | None = None,
     ) -> None:
         self.path = Path(path)
+        self.logs = logs if logs is not None else {}
         self.flush_seconds = float(flush_seconds)
         self._flushed = time.perf_counter()
         self.world = world
@@ -109,7 +113,12 @@ class TrajectoryWriter:
         f.bonds.group = b.astype(np.int32)
         f.log["previs/position"] = pos
         f.log["previs/velocity"] = vel
+        for name, (reading, _) in self.logs.items():
+            f.log[f"previs/log/{name}"] = np.atleast_1d(np.asarray(reading(), np.float64))
         if self.frames == 0:
+            if self.logs:
+                kinds = json.dumps({k: kind for k, (_, kind) in self.logs.items()})
+                f.log["previs/log-kinds"] = np.frombuffer(kinds.encode("utf-8"), np.uint8)
             f.log["previs/tau"] = np.array([w.model.tau])
             if self.scene_text is not None:
                 f.log["previs/scene"] = np.frombuffer(self.scene_text.encode("utf-8"), np.uint8)
@@ -145,7 +154,7 @@ def record(sim: Any, path: str | Path, every: int = 10, *, scene_text: str | Non
     The caller closes the writer when the run ends; write the last round first with
     ``writer.write()`` if it is not a multiple of ``every``.
     """
-    w = TrajectoryWriter(path, sim.world, sim.names, scene_text=scene_text)
+    w = TrajectoryWriter(path, sim.world, sim.names, scene_text=scene_text, logs=sim.logs)
     sim.add_hook(w.hook, every=every, name="trajectory")
     return w
 
@@ -205,6 +214,24 @@ class Trajectory:
 
     def __len__(self) -> int:
         return self.frames
+
+    def logs(self) -> dict[str, tuple[np.ndarray, str]]:
+        """Logged readings: name -> ``((F, ...) values per frame, kind)`` (NaN where a frame lacks
+        one); empty for files with none."""
+        kinds = self._chunk(0, "log/previs/log-kinds", None)
+        if kinds is None:
+            return {}
+        out = {}
+        for name, kind in json.loads(bytes(kinds).decode("utf-8")).items():
+            key = f"log/previs/log/{name}"
+            have = [self._f.chunk_exists(frame=i, name=key) for i in range(self.frames)]
+            rows = [
+                self._f.read_chunk(frame=i, name=key).astype(np.float64) if h else None
+                for i, h in enumerate(have)
+            ]
+            width = max((len(r) for r in rows if r is not None), default=1)
+            out[name] = (np.array([np.full(width, np.nan) if r is None else r for r in rows]), kind)
+        return out
 
     def atoms(self, name: str) -> np.ndarray:
         """``(k,)`` int64 atom indices of the component ``name``."""

@@ -16,7 +16,10 @@ Modules: :mod:`.sensors` (what a controller reads), :mod:`.controller` (how it i
 :mod:`.drivers` (atoms following a path), :mod:`.grasp` (bonds while running; events),
 :mod:`.mlp` (a small neural net and a search that improves it), :mod:`.robots` (robots made of
 atoms, used by ``scenes/robotics`` and the examples), :mod:`.scenetable` (the ``[[controller]]``
-table of scene files).
+table of scene files), :mod:`.motors` (bounded actuators: PD motors with force and torque
+limits), :mod:`.joints` (hinges and sliders made of atoms), :mod:`.contacts` (contact forces as
+sensors, tactile arrays, their logs), :mod:`.arms` (a gripper with a wrist, a two-link arm),
+:mod:`.scenekeys` (the ``[[motor]]`` and ``[[joint]]`` tables).
 """
 
 from __future__ import annotations
@@ -24,9 +27,12 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from . import scenetable  # noqa: F401  (registers the [[controller]] table of scene files)
+from .contacts import ContactForce, ContactLog, Tactile
 from .controller import Controller, Senses
 from .drivers import Driver, Keyframes
 from .grasp import At, Grip, GripEvents, Tear, When, pairs_within, weld
+from .joints import Hinge, JointState, Slider
+from .motors import Motor, motor
 from .sensors import (
     BondStrain,
     CentreOfMass,
@@ -58,6 +64,14 @@ __all__ = [
     "Touching",
     "BondStrain",
     "Custom",
+    "ContactForce",
+    "Tactile",
+    "ContactLog",
+    "Motor",
+    "motor",
+    "Hinge",
+    "Slider",
+    "JointState",
     "Keyframes",
     "Driver",
     "Grip",
@@ -75,10 +89,13 @@ __all__ = [
 
 
 def drive(sim: Simulation, atoms: Any, path: Any, *, every: int = 1, relative: bool = True,
-          mode: str = "auto", name: str = "driver") -> Controller:  # fmt: skip
+          mode: str = "auto", name: str = "driver",
+          max_force: float | None = None) -> Controller:  # fmt: skip
     """Make ``atoms`` follow ``path`` (a function of the round, e.g. :class:`Keyframes`), checked
-    every ``every`` rounds; see :class:`Driver`. Returns the controller (``.target.error``)."""
-    return sim.add_controller(Driver(path, relative=relative, mode=mode), atoms, every=every, name=name)
+    every ``every`` rounds, pushing with at most ``max_force`` if given; see :class:`Driver`.
+    Returns the controller (``.target.error``, ``.target.force``)."""
+    d = Driver(path, relative=relative, mode=mode, max_force=max_force)
+    return sim.add_controller(d, atoms, every=every, name=name)
 
 
 def tear(sim: Simulation, limit: float = 1.5, between: Any = None, *, every: int = 10) -> Tear:

@@ -10,6 +10,8 @@ into desired direction". Two ways:
   exactly every ``k`` rounds, moving in straight lines between, whatever pushes on them.
 - ``"impulse"`` (for free atoms): the impulse ``(path(n + k) - c(n)) / (k tau) - v(n)``, which sets
   the velocity the path needs, to which the round's bond and collision forces still add.
+  With ``max_force`` it is bounded (:mod:`.motors`): the impulses are scaled down together so the
+  sum of their sizes is at most ``max_force`` per round, and what blocks the path stops the atoms.
 """
 
 from __future__ import annotations
@@ -78,13 +80,19 @@ class Driver:
     where the atoms' centre goes (their shape kept as at the first run). ``mode``: ``"hold"``,
     ``"impulse"`` or ``"auto"`` (hold if every driven atom is held). ``error``: after each run, the
     largest distance (K atoms) between the atoms and the path where they should be now.
+    ``max_force`` (> 0, free atoms only): the bound on the driver's force (see :mod:`.motors`);
+    ``force``, ``peak_force``: the net force it gave last run and the largest so far.
     """
 
-    def __init__(self, path: Callable[[int], Any], *, relative: bool = True, mode: str = "auto") -> None:
+    def __init__(self, path: Callable[[int], Any], *, relative: bool = True, mode: str = "auto",
+                 max_force: float | None = None) -> None:  # fmt: skip
+        from .motors import check_limit
+
         if mode not in ("auto", "hold", "impulse"):
             raise ModelError(f"mode must be auto, hold or impulse, got {mode!r}")
         self.path, self.relative, self.mode = path, relative, mode
-        self.error = 0.0
+        self.max_force = check_limit("max_force", max_force)
+        self.error = self.force = self.peak_force = 0.0
         self._due: np.ndarray | None = None
 
     def _target(self, n: int) -> np.ndarray:
@@ -105,7 +113,12 @@ class Driver:
         if self.mode == "hold" and not held.all():
             raise ModelError(f"mode 'hold' needs held atoms, but atom {int(s.atoms[~held][0])} is not held")
         self._hold = self.mode == "hold" or (self.mode == "auto" and held.all())
+        if self.max_force is not None and held.any():
+            raise ModelError(
+                f"max_force bounds the push on free atoms, but atom {int(s.atoms[held][0])} is held"
+            )
         self._due = None
+        self.peak_force = 0.0
 
     def step(self, s: Senses) -> np.ndarray | None:
         pos = s.frame.positions[s.atoms]
@@ -118,4 +131,12 @@ class Driver:
         if self._hold:
             s.sim.set_velocities(s.atoms, v)
             return None
-        return v - s.frame.velocities[s.atoms]
+        j = v - s.frame.velocities[s.atoms]
+        if self.max_force is not None:
+            from .motors import bounded_impulses
+
+            j, self.force = bounded_impulses(j, self.max_force, k)
+        else:
+            self.force = float(np.linalg.norm(j.sum(axis=0))) / k
+        self.peak_force = max(self.peak_force, self.force)
+        return j

@@ -471,4 +471,7 @@ def robot_scenes() -> dict[str, S.Scene]:
         ControllerSpec("previs.control.mlp:mlp_steering", net, wheels, every, "mlp"),
     ]
     out["mlp-robot.toml"] = sc
+    from .arms import arm_scenes
+
+    out.update(arm_scenes())  # robots with joints and bounded motors
     return out
