@@ -53,7 +53,7 @@ def wrist_gripper_scene(*, squeeze: float = 0.02, gravity: float = 0.00245, tau:
     (0.00245 = 9.81 m/s^2 in the scene's units: radius 5 mm, round 0.25 ms, atom 1 g)."""
     sc = S.Scene(tau=tau, rounds=5200, name="gripper with a wrist lifting a soft ball")
     sc.units = Units(length="5 mm", time="0.25 ms", mass="1 g", tau=tau)
-    sc.add(S.plane("floor", (24, 24), 1.0, (2.0, 0.0, 0.0), bonds="none", held=True))
+    sc.add(S.plane("floor", (32, 24), 1.0, (6.0, 0.0, 0.0), bonds="none", held=True))
     sc.add(soft_ball("ball", (0.0, 0.0, 5.2), gravity=(0, 0, -gravity), damping=0.002))
     sc.add(S.block("carriage", (3, 3, 2), 1.6, (0.0, 0.0, 17.6), bonds="all"))
     sc.add(S.block("palm", (2, 7, 1), 1.6, (0.0, 0.0, 15.2), bonds="all"))
