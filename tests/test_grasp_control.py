@@ -400,3 +400,17 @@ def test_units_convert_out_of_atom_units():
     assert u.to(1.0, "length") == pytest.approx(0.002)
     assert u.to(1.0, "velocity") == pytest.approx(0.05 * 0.002 / 0.001)
     assert u.to(1.0, "torque") == pytest.approx(0.0005 * 0.05 * 0.002**2 / 1e-6)
+
+
+def test_a_path_motor_of_a_scene_file_follows_its_keyframes_within_its_force_limit():
+    text = JOINTS.split("[[joint]]")[0] + (
+        '[[motor]]\nname = "push"\natoms = "link"\nlaw = "path"\n'
+        "position = { rounds = [0, 200], values = [[0, 0, 0], [0, 0, 4]] }\nmax_force = 0.05\n"
+    )
+    sc = scenefile.loads(text, "p.toml")
+    sim = sc.simulation()
+    z0 = sim.world.positions[sim.atoms("link")][:, 2].mean()
+    sim.run(600)  # it lags the path (bounded), then stops on its end without overshooting by more than 0.3
+    d = next(h.fn.target for h in sim.hooks if h.name == "push")
+    assert d.peak_force <= 0.05 * (1 + 1e-12) and sim.logs["motor/push/force"][0]() <= 0.05
+    assert sim.world.positions[sim.atoms("link")][:, 2].mean() - z0 == pytest.approx(4.0, abs=0.01)

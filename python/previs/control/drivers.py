@@ -10,8 +10,11 @@ into desired direction". Two ways:
   exactly every ``k`` rounds, moving in straight lines between, whatever pushes on them.
 - ``"impulse"`` (for free atoms): the impulse ``(path(n + k) - c(n)) / (k tau) - v(n)``, which sets
   the velocity the path needs, to which the round's bond and collision forces still add.
-  With ``max_force`` it is bounded (:mod:`.motors`): the impulses are scaled down together so the
-  sum of their sizes is at most ``max_force`` per round, and what blocks the path stops the atoms.
+  With ``max_force`` it is bounded (:mod:`.motors`): each atom heads for the path no faster than
+  the limit can stop it (``sqrt(a |e| / tau)`` toward it, ``a = max_force / K`` a round, ``e``
+  its distance from the path; plus the path's own velocity), the impulses are scaled down
+  together so the sum of their sizes is at most ``max_force`` per round, and what blocks the path
+  stops the atoms.
 """
 
 from __future__ import annotations
@@ -131,12 +134,21 @@ class Driver:
         if self._hold:
             s.sim.set_velocities(s.atoms, v)
             return None
-        j = v - s.frame.velocities[s.atoms]
         if self.max_force is not None:
             from .motors import bounded_impulses
 
-            j, self.force = bounded_impulses(j, self.max_force, k)
+            # approach no faster than the limit can stop (half of it, for the rounds' steps):
+            # |w| <= sqrt(a |e| / tau), a = max_force / K a round, w the speed toward the path
+            tau = s.sim.world.model.tau
+            ahead = (self._target(s.round + 2 * k) - target) / (k * tau)
+            e = target - pos
+            en = np.linalg.norm(e, axis=1, keepdims=True)
+            w = en / (k * tau)
+            cap = np.sqrt(self.max_force / len(s.atoms) * en / tau)
+            v = ahead + np.where(w > cap, e / np.maximum(en, 1e-300) * cap, e / (k * tau))
+            j, self.force = bounded_impulses(v - s.frame.velocities[s.atoms], self.max_force, k)
         else:
+            j = v - s.frame.velocities[s.atoms]
             self.force = float(np.linalg.norm(j.sum(axis=0))) / k
         self.peak_force = max(self.peak_force, self.force)
         return j
