@@ -885,6 +885,7 @@ class Scene:
     extras: dict[str, Any] = field(default_factory=dict)
     robots: list[Any] = field(default_factory=list)  # previs.urdf.Robot: made the components they name
     nozzles: list[Any] = field(default_factory=list)  # previs.fluids.Nozzle: release hooks
+    units: Any = None  # previs.units.Units: what atom units stand for (a scene file's [units])
 
     # ---- editing ---------------------------------------------------------------------------
 
@@ -1116,8 +1117,10 @@ class Scene:
         """A :class:`previs.Simulation` of this scene at round 0, its component names set."""
         built = self.build()
         sim = Simulation(World(built.model, threads=threads), built.names)
+        from .control import scenekeys  # its [[joint]] and [[motor]] tables
         from .control.scenetable import attach  # the scene's [[controller]] tables, if any
 
+        scenekeys.attach(sim, self.extras)
         attach(sim, self.extras.get("controller"))
         if self.nozzles:
             from .fluids import attach_nozzles
