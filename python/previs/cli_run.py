@@ -146,6 +146,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     world = World(built.model, threads=args.threads)
     sim = Simulation(world, built.names)
     scenekeys.attach(sim, scene.extras)  # [[joint]] and [[motor]] tables
+    if scene.robots:  # [[robot]] tables: their moving joints
+        from .urdf import attach_robots
+
+        attach_robots(sim, scene)
     attach_controllers(sim, scene.extras.get("controller"))  # [[controller]] tables
     if scene.nozzles:  # [[nozzle]] tables: their release hooks
         from .fluids import attach_nozzles

@@ -1121,6 +1121,10 @@ class Scene:
         from .control.scenetable import attach  # the scene's [[controller]] tables, if any
 
         scenekeys.attach(sim, self.extras)
+        if self.robots:  # their moving joints, as hinges and sliders
+            from .urdf import attach_robots
+
+            attach_robots(sim, self)
         attach(sim, self.extras.get("controller"))
         if self.nozzles:
             from .fluids import attach_nozzles

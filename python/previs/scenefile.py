@@ -187,6 +187,12 @@ def t_held(x: Any) -> Any:
     raise _Bad(f"must be true, false or a list of atom indices, got {_show(x)}")
 
 
+def t_names_list(x: Any) -> list[str]:
+    if not (isinstance(x, list) and x and all(isinstance(v, str) for v in x)):
+        raise _Bad(f"must be a list of names, got {_show(x)}")
+    return list(x)
+
+
 def t_names(x: Any) -> list[str]:
     if not isinstance(x, list) or len(x) != 2 or not all(isinstance(v, str) for v in x):
         raise _Bad(f'must be a pair of component names, like ["a", "b"], got {_show(x)}')
@@ -254,6 +260,10 @@ ROBOT_KEYS: dict[str, Key] = {
     "rotate": Key(lambda x: x, doc="table {axis, degrees}: turns the robot about its root"),
     "root": Key(t_str, doc="folder that package:// mesh names are looked up in"),
     "held": Key(lambda x: x, doc="true: hold every link; or a list of link names (a mounted base)"),
+    "links": Key(t_names_list, doc="make atoms of these links only (an end effector of an arm)"),
+    "joints": Key(lambda x: x, doc="table: the configuration to build in, joint name = position"),
+    "max_force": Key(t_pos, doc="at most this force on any slider's motor (atom units)"),
+    "max_torque": Key(t_pos, doc="at most this torque on any hinge's motor (atom units)"),
 }
 RECORD_KEYS: dict[str, Key] = {"every": Key(t_int(1), doc="rounds between frames (default 10)")}
 COMMON_KEYS: dict[str, Key] = {
@@ -695,6 +705,15 @@ def _nozzle(t: Any, path: tuple, scene: S.Scene, r: _Reader) -> list[str]:
     return made
 
 
+def _joint_config(value: Any, path: tuple, r: _Reader) -> dict[str, float] | None:
+    if value is None:
+        return None
+    if not isinstance(value, dict) or not all(_is_num(x) for x in value.values()):
+        r.problem(path, f"joints must be a table of joint name = position, got {_show(value)}")
+        return None
+    return {str(k): float(x) for k, x in value.items()}
+
+
 def _robots(value: Any, r: _Reader) -> list[Any]:
     """The ``[[robot]]`` tables, each read into a :class:`previs.urdf.Robot`."""
     if not value:
@@ -735,6 +754,8 @@ def _robots(value: Any, r: _Reader) -> list[Any]:
                     held=held,
                     where=f"[[robot]] {i}",
                     table=table,
+                    links=v.get("links"),
+                    joints=_joint_config(v.get("joints"), (*path, "joints"), r),
                 )
             )
         except SceneError as e:

@@ -69,6 +69,7 @@ class RobotJoint:
     velocity: float | None
     mimic: tuple[str, float, float] | None = None
     line: int | None = None
+    start: float = 0.0  # its position in the configuration built (radians, or radii for a slider)
 
 
 @dataclass
@@ -160,11 +161,16 @@ def load_robot(
     held: bool | list[str] = False,
     where: str = "robot",
     table: dict[str, Any] | None = None,
+    links: list[str] | None = None,
+    joints: dict[str, float] | None = None,
 ) -> Robot:
     """Read a URDF into a :class:`Robot` (see the module's table). ``scale``: atom radii per
     metre; ``at``: where the robot's root link's origin goes; ``rotate``: ``(axis, degrees)`` about
     it; ``held``: hold every link (True) or the named links (a mounted base). ``table``: the
-    ``[[robot]]`` table it came from, written back when the scene is saved."""
+    ``[[robot]]`` table it came from, written back when the scene is saved. ``links``: make atoms
+    of these links only (an end effector out of a whole arm); ``at`` then places the first of them.
+    ``joints``: the configuration to build in, by joint name (radians, or metres for a slider;
+    mimic joints follow their leader); the rest are at 0."""
     path = Path(urdf)
     if not path.is_file():
         raise SceneError(f"{where}: urdf: {str(path)!r}: no such URDF file")
@@ -196,7 +202,8 @@ def load_robot(
         ln = lines.get((tag, name))
         return f"{fname}:{ln}" if ln else fname
 
-    links = {link.name: link for link in robot.links}
+    links_map = {link.name: link for link in robot.links}
+    keep = set(links) if links else None
     children: dict[str, list[Any]] = {}
     has_parent: set[str] = set()
     for j in robot.joints:
@@ -208,35 +215,67 @@ def load_robot(
                 f"{', '.join(JOINT_TYPES)}{extra}"
             )
         for role, link in (("parent", j.parent), ("child", j.child)):
-            if link not in links:
+            if link not in links_map:
                 raise SceneError(
                     f"{where}: {at_line('joint', j.name)}: joint {j.name!r} names {role} link {link!r}, "
                     f"which the URDF does not define"
                 )
         children.setdefault(j.parent, []).append(j)
         has_parent.add(j.child)
-    roots = [name for name in links if name not in has_parent]
+    roots = [name for name in links_map if name not in has_parent]
     if len(roots) != 1:
         raise SceneError(f"{where}: {fname}: the links must form one tree, found roots {roots}")
-    # the scene's frame: the robot's root at ``at``, turned by ``rotate``
+    # the configuration: given joints, then mimic joints from their leaders
+    by_name = {str(j.name): j for j in robot.joints}
+    q: dict[str, float] = {}
+    for name, value in (joints or {}).items():
+        if name not in by_name:
+            raise SceneError(f"{where}: joints: {fname} has no joint {name!r} (joints: {', '.join(by_name)})")
+        q[name] = float(value)
+    for j in robot.joints:
+        if j.mimic is not None and str(j.mimic.joint) in q and str(j.name) not in q:
+            q[str(j.name)] = float(j.mimic.multiplier or 1.0) * q[str(j.mimic.joint)] + float(
+                j.mimic.offset or 0.0
+            )
+    # the scene's frame: the robot's root (or the first of ``links``) at ``at``, turned by ``rotate``
     R0 = np.eye(3) if rotate is None else S._rotation(rotate[0], float(rotate[1]))
     base = _transform(R0, np.asarray(at, float))
-    poses: dict[str, np.ndarray] = {roots[0]: base}
+    poses: dict[str, np.ndarray] = {roots[0]: np.eye(4)}
     order = [roots[0]]
     joints_in: dict[str, Any] = {}
     for name in order:
         for j in children.get(name, []):
             T = np.asarray(j.origin if j.origin is not None else np.eye(4), float).copy()
             T[:3, 3] *= scale
+            qj = q.get(str(j.name), 0.0)
+            if qj and str(j.type) in ("revolute", "continuous", "prismatic"):
+                ax = np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), float)
+                ax = ax / np.linalg.norm(ax)
+                M = np.eye(4)
+                if str(j.type) == "prismatic":
+                    M[:3, 3] = ax * qj * scale
+                else:
+                    M[:3, :3] = S._rotation(ax, math.degrees(qj))
+                T = T @ M
             poses[j.child] = poses[name] @ T
             joints_in[j.child] = j
             order.append(j.child)
+    if links:
+        unknown = [x for x in links if x not in links_by_name(robot)]
+        if unknown:
+            raise SceneError(f"{where}: links: {fname} has no link {unknown[0]!r}")
+    top = links[0] if links else roots[0]
+    inv = np.linalg.inv(poses[top])
+    poses = {k: base @ inv @ v for k, v in poses.items()}
     out = Robot(name=str(robot.name), urdf=path, poses=poses, table=dict(table or {"urdf": str(path)}))
     comp_of: dict[str, str] = {}
-    held_links = set(links) if held is True else set(held or [])
+    held_links = set(links_map) if held is True else set(held or [])
     for name in order:
-        link = links[name]
+        link = links_map[name]
         elements = []
+        if keep is not None and name not in keep:
+            out.frames_only.append(name)
+            continue
         for c in link.collisions or []:
             T = poses[name] @ _scaled(
                 np.asarray(c.origin if c.origin is not None else np.eye(4), float), scale
@@ -331,6 +370,7 @@ def load_robot(
                 velocity=None if lim is None or lim.velocity is None else float(lim.velocity),
                 mimic=mimic,
                 line=lines.get(("joint", j.name)),
+                start=q.get(str(j.name), 0.0) * lin,
             )
         )
     known = {j.name for j in out.joints}
@@ -343,6 +383,10 @@ def load_robot(
     if not out.components:
         raise SceneError(f"{where}: {fname}: no link has collision geometry: nothing to make atoms of")
     return out
+
+
+def links_by_name(robot: Any) -> set[str]:
+    return {link.name for link in robot.links}
 
 
 def _scaled(T: np.ndarray, scale: float) -> np.ndarray:
@@ -367,3 +411,163 @@ def _glue_pairs(a: np.ndarray, b: np.ndarray, h: float) -> np.ndarray:
     d = np.linalg.norm(a[ia] - b[ib], axis=1)
     keep = d > 1e-6 * h
     return np.stack([ia[keep], ib[keep]], 1).astype(np.int64)
+
+
+# --------------------------------------------------------------------------------------------
+# Joint space: the moving joints as hinges and sliders of atoms, set and read by name
+# --------------------------------------------------------------------------------------------
+
+
+def _ends(p: np.ndarray, origin: np.ndarray, axis: np.ndarray, h: float, hinge: bool) -> list[int]:
+    """Two atoms of a parent (local indices) that give a joint's axis: for a hinge the two nearest
+    the axis line around the origin, as far apart along it as the parent allows (up to 6
+    spacings); for a slider the pair near the origin most nearly along the axis."""
+    rel = p - origin
+    along = rel @ axis
+    perp = np.linalg.norm(rel - np.outer(along, axis), axis=1)
+    if hinge:
+        near = np.flatnonzero((perp < 0.75 * h) & (np.abs(along) <= 6 * h))
+        if len(near) >= 2:
+            a, b = near[np.argmin(along[near])], near[np.argmax(along[near])]
+            if along[b] - along[a] >= 0.9 * h:
+                return [int(a), int(b)]
+        # the parent does not reach the axis: its atoms nearest two points of it
+        a = int(np.argmin(np.linalg.norm(p - (origin - 2 * h * axis), axis=1)))
+        b = int(np.argmin(np.linalg.norm(p - (origin + 2 * h * axis), axis=1)))
+        return [a, b] if a != b else [a, int(np.argsort(np.linalg.norm(p - origin, axis=1))[1])]
+    a = int(np.argmin(np.linalg.norm(rel, axis=1)))
+    d = p - p[a]
+    dist = np.linalg.norm(d, axis=1)
+    ok = (dist >= 1.9 * h) & (dist <= 8.1 * h)
+    cos = np.where(ok, (d @ axis) / np.maximum(dist, 1e-12), -np.inf)
+    return [a, int(np.argmax(cos))]
+
+
+class JointSpace:
+    """A robot's moving joints in a simulation, by their URDF names: ``set(name, value)`` gives a
+    joint's motor a target (radians, or radii for a slider, in the URDF's sense: from its zero,
+    not from where it was built); ``position(name)``, ``rate(name)``, ``effort(name)`` read its
+    sensors; ``positions()`` all of them. A mimic joint's target follows its leader's
+    (``multiplier * leader + offset``); setting it directly is an error."""
+
+    def __init__(self, robot: Robot, joints: dict[str, Any]) -> None:
+        self.robot, self.joints = robot, joints
+        self.spec = {j.name: j for j in robot.joints}
+        self._target: dict[str, float | None] = {}
+
+    def names(self) -> list[str]:
+        return list(self.joints)
+
+    def _need(self, name: str) -> None:
+        if name not in self.joints:
+            raise SceneError(
+                f"robot {self.robot.name!r} has no moving joint {name!r} (joints: {', '.join(self.joints)})"
+            )
+
+    def set(self, name: str, value: float) -> None:
+        self._need(name)
+        m = self.spec[name].mimic
+        if m is not None and m[0] in self.joints:
+            raise SceneError(f"joint {name!r} mimics {m[0]!r}: set {m[0]!r} instead")
+        self._target[name] = float(value)
+
+    def target(self, name: str) -> float | None:
+        """The target in the URDF's sense (a mimic joint's from its leader's)."""
+        m = self.spec[name].mimic
+        if m is not None and m[0] in self.joints:
+            lead = self.target(m[0])
+            return None if lead is None else m[1] * lead + m[2]
+        return self._target.get(name)
+
+    def position(self, name: str) -> float:
+        self._need(name)
+        return self.spec[name].start + float(self.joints[name].position)
+
+    def rate(self, name: str) -> float:
+        self._need(name)
+        return float(self.joints[name].rate)
+
+    def effort(self, name: str) -> float:
+        self._need(name)
+        return float(self.joints[name].effort)
+
+    def positions(self) -> dict[str, float]:
+        return {n: self.position(n) for n in self.joints}
+
+
+def attach_joints(sim: Any, robot: Robot, *, units: Any = None, max_force: float | None = None,
+                  max_torque: float | None = None, spacing: float = 1.0) -> JointSpace:  # fmt: skip
+    """Realise ``robot``'s moving joints in ``sim`` as :class:`previs.control.joints.Hinge` and
+    ``Slider`` objects whose motors hold their built configuration until given a target, with the
+    URDF's limits as stops and its effort limits on the motors: converted by ``units`` (the scene's
+    ``[units]``) where it has them, and at most ``max_force`` / ``max_torque`` (atom units) where
+    given. Returns the :class:`JointSpace`, also kept as ``sim.robot_joints[robot.name]``."""
+    from .control.joints import Hinge, Slider
+
+    made: dict[str, Any] = {}
+    space = JointSpace(robot, made)
+    pos = sim.world.positions
+    for j in robot.joints:
+        if j.parent is None or j.child is None:
+            continue  # a link without atoms: nothing to join
+        hinge = j.type in ("revolute", "continuous")
+        pa = sim.atoms(j.parent)
+        ends = _ends(pos[pa], np.asarray(j.origin), np.asarray(j.axis), spacing, hinge)
+        limit = max_torque if hinge else max_force
+        if units is not None and j.effort:
+            urdf_limit = units.value(f"{j.effort} {'N*m' if hinge else 'N'}", "torque" if hinge else "force")
+            limit = urdf_limit if limit is None else min(limit, urdf_limit)
+        stops = None
+        if j.lower is not None and j.upper is not None and j.upper > j.lower:
+            stops = [j.lower - j.start, j.upper - j.start]
+
+        def target(n: int, name: str = j.name, start: float = j.start) -> float:
+            t = space.target(name)
+            return 0.0 if t is None else t - start  # None: hold the built configuration
+
+        kw = {"name": f"{robot.name}/{j.name}"}
+        if hinge:
+            joint = Hinge(j.parent, j.child, ends, angle=target, max_torque=limit,
+                          angles=None if j.type == "continuous" else stops, **kw)  # fmt: skip
+        else:
+            joint = Slider(j.parent, j.child, ends, position=target, max_force=limit, travel=stops, **kw)
+        joint.attach(sim)
+        made[j.name] = joint
+    if not hasattr(sim, "robot_joints"):
+        sim.robot_joints = {}
+    sim.robot_joints[robot.name] = space
+    return space
+
+
+def attach_robots(sim: Any, scene: Any) -> None:
+    """Attach the joints of every robot of ``scene`` (their ``[[robot]]`` tables' ``max_force``,
+    ``max_torque`` and ``spacing``; the scene's ``units``)."""
+    for rb in scene.robots:
+        t = rb.table
+        attach_joints(sim, rb, units=getattr(scene, "units", None), max_force=t.get("max_force"),
+                      max_torque=t.get("max_torque"), spacing=float(t.get("spacing", 1.0)))  # fmt: skip
+
+
+class JointKeyframes:
+    """A controller that sets a robot's joint targets by name along keyframes (joint-space
+    control from a scene file): ``[[controller]] object = "previs.urdf:JointKeyframes"``,
+    ``params = { robot = "NAME", joints = { panda_finger_joint1 = [[0, 0.04], [600, 0.0]] } }``:
+    per joint, ``[round, value]`` pairs, values eased between them."""
+
+    def __init__(self, robot: str, joints: dict[str, Any]) -> None:
+        from .control.drivers import Keyframes
+
+        self.robot = robot
+        self.paths = {}
+        for name, pts in joints.items():
+            a = np.asarray(pts, float)
+            if a.ndim != 2 or a.shape[1] != 2:
+                raise SceneError(f"JointKeyframes: joint {name!r} needs [[round, value], ...], got {pts!r}")
+            self.paths[name] = Keyframes(a[:, 0], np.repeat(a[:, 1:2], 3, axis=1))
+
+    def step(self, s: Any) -> None:
+        space = getattr(s.sim, "robot_joints", {}).get(self.robot)
+        if space is None:
+            raise SceneError(f"JointKeyframes: no robot {self.robot!r} with joints in this simulation")
+        for name, path in self.paths.items():
+            space.set(name, float(path(s.round)[0]))
