@@ -50,6 +50,9 @@ def user_module(tmp_path, monkeypatch):
     name = f"user_ctl_{abs(hash(str(tmp_path))) % 10**8}"
     (tmp_path / f"{name}.py").write_text(textwrap.dedent(USER))
     monkeypatch.syspath_prepend(str(tmp_path))
+    # the user's trust list names it: a scene's code outside previs runs only when trusted
+    (tmp_path / "trust.toml").write_text(f'modules = ["{name}"]\n')
+    monkeypatch.setenv("PREVIS_TRUST_FILE", str(tmp_path / "trust.toml"))
     yield name
     sys.modules.pop(name, None)
 

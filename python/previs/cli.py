@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
+from . import trust as _trust
 from .errors import PrevisError
 
 # Modules that add subcommands, in the order they appear in --help.
@@ -21,6 +23,7 @@ COMMAND_MODULES: list[str] = ["previs.cli_run", "previs.cli_view"]
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="previs", description="Previsualization by the atomic approach.")
     p.add_argument("--traceback", action="store_true", help="show the full traceback on errors")
+    _trust.add_option(p, default=False)
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
@@ -34,7 +37,8 @@ def main(argv: list[str] | None = None) -> int:
         p.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        with _trust.using(True if args.trust else None):  # every scene the command reads
+            return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("previs: interrupted", file=sys.stderr)
         return 130
@@ -46,4 +50,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    # `python -m previs.cli` puts the current folder first on the import path; a scene's objects
+    # must not be found there (a stray os.py or a planted module would run).
+    if sys.path and sys.path[0] in ("", os.getcwd()):
+        del sys.path[0]
     sys.exit(main())

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from . import scenefile
+from . import trust as _trust
 from .control.scenetable import attach as attach_controllers
 from .errors import HookError, PrevisError, RunawayError, SceneError, StabilityError
 from .model import World
@@ -32,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     common = argparse.ArgumentParser(add_help=False)
     # also after the subcommand; SUPPRESS keeps the value given before it
     common.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    _trust.add_option(common)
     p = sub.add_parser("run", parents=[common], help="simulate a scene file and write its trajectory")
     p.add_argument("scene", help="scene file (TOML, docs/scene-format.md)")
     p.add_argument("--rounds", type=int, help="rounds to compute (default: the scene's rounds)")
@@ -217,7 +219,9 @@ def cmd_check(args: argparse.Namespace) -> int:
     bad = 0
     for f in args.scene:
         path = Path(f)
-        scene = scenefile.load(path, check_stability=False)  # every problem but stability
+        # without --trust, an audit: code the scene names outside previs is listed, not imported
+        audit = None if args.trust else _trust.Trust.from_config(audit=True)
+        scene = scenefile.load(path, check_stability=False, trust=audit)  # all problems but stability
         try:
             scene.build(check_stability=True)  # even where the scene turns the check off
             stable = True
@@ -240,6 +244,12 @@ def cmd_check(args: argparse.Namespace) -> int:
             f"(safe bound {st['gershgorin_tau']:.6g}), "
             f"stiffest around {where!r} atom {local}"
         )
+        for spec in scene.extras.get("controller") or []:
+            who = "previs" if _trust.is_own(spec.object) else ("trusted" if spec.trusted else "NOT TRUSTED")
+            print(f"  runs        {spec.object} ({who}, every {spec.every} rounds)")
+        if audit is not None and audit.refused:
+            print(f"  refused: {audit.message(audit.refused[0])}", file=sys.stderr)
+            bad += 1
         if stable:
             print(f"  ok: tau is {m.tau / st['max_tau']:.0%} of the largest stable tau")
         else:
@@ -257,8 +267,8 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f"{t.path}: {size / 1e6:.2f} MB")
         name = ""
         if t.scene_text:
-            try:
-                name = scenefile.loads(t.scene_text).name
+            try:  # an audit: code the embedded scene names is not imported for its name
+                name = scenefile.loads(t.scene_text, trust=_trust.Trust.from_config(audit=True)).name
             except PrevisError:
                 name = "(its scene no longer loads)"
         if name:

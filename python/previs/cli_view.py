@@ -12,6 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from . import trust as _trust
 from .errors import PrevisError
 
 __all__ = ["register"]
@@ -27,6 +28,7 @@ def _need_view_extra():
 def _common() -> argparse.ArgumentParser:
     c = argparse.ArgumentParser(add_help=False)
     c.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    _trust.add_option(c)
     return c
 
 

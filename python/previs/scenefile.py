@@ -34,6 +34,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 from . import scene as S
+from . import trust as _trust
 from .errors import ModelError, SceneError, SceneFileError
 
 __all__ = ["load", "loads", "save", "dumps", "register_table", "TOP_KEYS", "COMPONENT_KEYS"]
@@ -428,11 +429,20 @@ def _dotted(path: tuple) -> str:
     return out
 
 
-def loads(text: str, file: str = "<scene>", *, check_stability: bool = True) -> S.Scene:
+def loads(
+    text: str, file: str = "<scene>", *, check_stability: bool = True, trust: _trust.TrustArg = None
+) -> S.Scene:
     """Read a scene from TOML text. Raises :class:`SceneFileError` listing every problem.
 
     ``check_stability=False`` leaves out the check of ``tau`` against the bonds (``previs check``
-    reports it itself); the scene's own ``check_stability`` still applies when it is built."""
+    reports it itself); the scene's own ``check_stability`` still applies when it is built.
+    ``trust``: which code the scene may name (:mod:`previs.trust`; default the user's trust list,
+    whose folders do not apply to text); untrusted code is refused before it is imported."""
+    with _trust.using(trust, None):
+        return _loads(text, file, check_stability)
+
+
+def _loads(text: str, file: str, check_stability: bool) -> S.Scene:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -451,8 +461,10 @@ def loads(text: str, file: str = "<scene>", *, check_stability: bool = True) -> 
     return scene
 
 
-def load(path: str | Path, *, check_stability: bool = True) -> S.Scene:
-    """Read a scene file. Raises :class:`SceneFileError` listing every problem, with file and line."""
+def load(path: str | Path, *, check_stability: bool = True, trust: _trust.TrustArg = None) -> S.Scene:
+    """Read a scene file. Raises :class:`SceneFileError` listing every problem, with file and line.
+
+    ``trust``: as for :func:`loads`; the trust list's folders apply to the file's folder."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -460,7 +472,8 @@ def load(path: str | Path, *, check_stability: bool = True) -> S.Scene:
         raise SceneError(f"no scene file {str(p)!r}") from None
     except UnicodeDecodeError:
         raise SceneError(f"{p} is not a UTF-8 text file") from None
-    return loads(text, str(p), check_stability=check_stability)
+    with _trust.using(trust, p):
+        return _loads(text, str(p), check_stability)
 
 
 def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .. import scenefile
+from .. import trust as _trust
 from ..errors import ModelError
 from . import sensors as _sensors
 
@@ -49,15 +50,27 @@ class ControllerSpec:
     every: int = 1
     name: str = ""
     senses: dict[str, list] | None = None
+    # False when read from a scene whose trust did not cover the object (``previs check``'s
+    # audit): it was not imported, and making it raises previs.trust.TrustError.
+    trusted: bool = field(default=True, repr=False, compare=False)
 
     def target(self) -> Any:
+        if not self.trusted:
+            raise _trust.TrustError(_trust.Trust.of(None).message(self.object))
         return _import(self.object)
 
 
-def _import(ref: str) -> Any:
+def _parse(ref: str) -> tuple[str, str]:
     mod, sep, obj = ref.partition(":")
     if not sep or not mod or not obj:
         raise ModelError(f"object must be 'module:object', got {ref!r}")
+    return mod, obj
+
+
+def _import(ref: str) -> Any:
+    """The object ``ref`` names, imported only once the trust rule allows it (previs.trust)."""
+    mod, obj = _parse(ref)
+    _trust.require(ref)
     try:
         m = importlib.import_module(mod)
     except ImportError as e:
@@ -86,8 +99,12 @@ def load_table(value: Any, problem) -> list[ControllerSpec]:
         if not isinstance(obj, str):
             problem((i, "object"), "[[controller]] needs object = 'module:object'")
             continue
+        trusted = True
         try:
-            _import(obj)
+            _parse(obj)
+            trusted = _trust.require(obj)  # False: an audit (previs check) records it, unimported
+            if trusted:
+                _import(obj)
         except ModelError as e:
             problem((i, "object"), str(e))
             bad = True
@@ -123,7 +140,7 @@ def load_table(value: Any, problem) -> list[ControllerSpec]:
                         )
                         bad = True
         if not bad:
-            out.append(ControllerSpec(obj, dict(params), atoms, every, name, senses))
+            out.append(ControllerSpec(obj, dict(params), atoms, every, name, senses, trusted=trusted))
     return out
 
 
