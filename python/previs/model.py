@@ -10,6 +10,7 @@ core checks values (indices, finiteness, duplicates, rules, stability). Both rai
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Mapping
 from typing import Any
 
@@ -18,7 +19,72 @@ import numpy as np
 from . import _core
 from .errors import ModelError
 
-__all__ = ["Model", "World"]
+__all__ = [
+    "Model",
+    "World",
+    "MAX_ATOMS",
+    "MAX_BONDS",
+    "MAX_COORD",
+    "MAX_COMPONENTS",
+    "MAX_THREADS",
+    "check_atoms",
+]
+
+# Limits: inputs past them are refused before anything is allocated, with the number they would
+# need, instead of exhausting memory or aborting the interpreter (docs/security.md).
+MAX_ATOMS = 10**8  # atoms in one model, whatever the memory
+MAX_COMPONENTS = 2**20  # component indices (groups) and n_groups
+MAX_THREADS = max(256, 4 * (os.cpu_count() or 1))
+MAX_BONDS = 10**9  # bonds a scene may make
+MAX_COORD = 1e9  # |coordinate| of an atom, in atom radii: past it a round's steps are lost to rounding
+MAX_INDEX = 2**62  # any other integer handed to the core (a self-collision gap)
+# What a model and its world take per atom at most, by measurement (a block with within(2) bonds:
+# 13 bonds an atom, its positions, velocities and the scene's intermediate arrays, about 1.2 kB).
+BYTES_PER_ATOM = 2048
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available now (None where the system does not say)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return None
+
+
+def check_atoms(where: str, n: int, error: type[ModelError] = ModelError) -> None:
+    """Refuse ``n`` atoms past :data:`MAX_ATOMS` or the memory available, before allocating."""
+    if n > MAX_ATOMS:
+        raise error(f"{where}: {n:,} atoms is more than previs takes ({MAX_ATOMS:,} atoms in one model)")
+    mem = available_memory()
+    if mem is not None and n * BYTES_PER_ATOM > mem:
+        raise error(
+            f"{where}: {n:,} atoms would need about {n * BYTES_PER_ATOM / 1e9:.3g} GB of memory, "
+            f"more than the {mem / 1e9:.3g} GB available"
+        )
+
+
+def _bounded(name: str, value: Any, least: int, most: int) -> int:
+    """An integer argument within ``least..most`` (inclusive), refused with its name otherwise."""
+    if isinstance(value, bool):
+        raise ModelError(f"{name} must be an integer, got {value!r}")
+    try:
+        v = int(value)
+        if v != value:
+            raise ValueError
+    except (TypeError, ValueError, OverflowError):
+        raise ModelError(f"{name} must be an integer, got {value!r}") from None
+    if v < least:
+        raise ModelError(f"{name} must be >= {least}, got {v}")
+    if v > most:
+        raise ModelError(f"{name} must be <= {most:,}, got {v:,}")
+    return v
 
 
 def _check_shape(name: str, a: np.ndarray, shape: tuple[int | None, ...]) -> None:
@@ -43,11 +109,21 @@ def _real(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
 
 
 def _ints(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
-    a = np.asarray(value)
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError, OverflowError) as e:  # ragged lists, integers past 64 bits
+        raise ModelError(f"{name} cannot be read as an array of indices: {e}") from None
+    if a.dtype == object:
+        raise ModelError(f"{name} must hold integer atom or component indices (below 2**63)")
     if a.size == 0:
         a = a.reshape([0 if s is None else s for s in shape])
     if a.dtype == bool or not (np.issubdtype(a.dtype, np.integer) or a.size == 0):
-        if np.issubdtype(a.dtype, np.floating) and np.all(np.isfinite(a)) and np.all(a == np.round(a)):
+        if (
+            np.issubdtype(a.dtype, np.floating)
+            and np.all(np.isfinite(a))
+            and np.all(a == np.round(a))
+            and np.all(np.abs(a) < 2.0**63)
+        ):
             a = a.astype(np.int64)
         else:
             raise ModelError(f"{name} must hold integer atom or component indices, got dtype {a.dtype}")
@@ -147,6 +223,14 @@ class Model:
     ) -> None:
         pos = _real("positions", positions, (None, 3))
         n = len(pos)
+        check_atoms("positions", n)
+        far = np.isfinite(pos) & (np.abs(pos) > MAX_COORD)
+        if far.any():
+            at = int(np.flatnonzero(far.any(axis=1))[0])
+            raise ModelError(
+                f"positions of atom {at} is {pos[at].tolist()}: previs takes coordinates within "
+                f"+-{MAX_COORD:g} atom radii"
+            )
         vel = np.zeros((n, 3)) if velocities is None else _real("velocities", velocities, (n, 3))
         try:
             tau = float(tau)
@@ -155,23 +239,31 @@ class Model:
         b = _ints("bonds", np.zeros((0, 2), np.int64) if bonds is None else bonds, (None, 2))
         r = None if desired is None else _real("desired", desired, (len(b),))
         g = np.zeros(n, np.int64) if groups is None else _ints("groups", groups, (n,))
+        if len(g) and int(g.max()) >= MAX_COMPONENTS:  # the core checks the negative ones
+            at = int(np.argmax(g))
+            raise ModelError(
+                f"atom {at} is in component {int(g[at]):,}; previs takes components 0..{MAX_COMPONENTS - 1:,}"
+            )
+        n_groups = 0 if n_groups is None else _bounded("n_groups", n_groups, 0, MAX_COMPONENTS)
         pairs = []
         for row, p in enumerate(collide):
             try:
                 a, c = p
-                pairs.append((int(a), int(c)))
             except (TypeError, ValueError):
                 raise ModelError(
                     f"collide entry {row} must be a pair of component indices, got {p!r}"
                 ) from None
+            pairs.append(
+                tuple(_bounded(f"collide entry {row}", x, -MAX_COMPONENTS, MAX_COMPONENTS) for x in (a, c))
+            )
         gaps = []
         for comp, gap in dict(self_collide or {}).items():
-            try:
-                gaps.append((int(comp), int(gap)))
-            except (TypeError, ValueError):
-                raise ModelError(f"self_collide {comp!r}: {gap!r} must be component: integer gap") from None
+            where = f"self_collide {comp!r}: {gap!r}"
+            gaps.append(
+                (_bounded(f"{where}: component", comp, 0, MAX_COMPONENTS), _bounded(where, gap, 0, MAX_INDEX))
+            )
         self._m = _core.Model(
-            pos, vel, tau, b, r, g, int(n_groups or 0), pairs, gaps,
+            pos, vel, tau, b, r, g, n_groups, pairs, gaps,
             _per_atom("damping", damping, n, 0.0), _per_atom3("gravity", gravity, n),
             _mask("held", held, n), bool(check_stability),
         )  # fmt: skip
@@ -222,10 +314,10 @@ class World:
     def __init__(self, model: Model, threads: int | None = None) -> None:
         if not isinstance(model, Model):
             raise ModelError(f"World needs a previs.Model, got {type(model).__name__}")
-        if threads is not None and int(threads) < 1:
-            raise ModelError(f"threads must be >= 1, got {threads}")
+        if threads is not None:
+            threads = _bounded("threads", threads, 1, MAX_THREADS)
         self.model = model
-        self._w = _core.World(model._m, None if threads is None else int(threads))
+        self._w = _core.World(model._m, threads)
 
     round = property(lambda self: self._w.round, doc="Rounds computed since round 0.")
     threads = property(lambda self: self._w.threads, doc="Threads the rounds run on.")

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ModelError, SceneError
-from .model import Model, World
+from .model import MAX_BONDS, Model, World, available_memory, check_atoms
 from .simulation import Simulation
 
 __all__ = [
@@ -130,16 +130,18 @@ class BondRule:
         if self.rule == "none":
             p = np.zeros((0, 2), np.int64)
         elif self.rule == "all":
+            check_bonds(where, n * (n - 1) // 2)
             i, k = np.triu_indices(n, 1)
             p = np.stack([i, k], 1)
         elif self.rule == "chain":
             if self.k < 1:
                 raise SceneError(f"{where}: chain reach k must be >= 1, got {self.k}")
+            check_bonds(where, n * min(self.k, max(n - 1, 0)))
             p = chain_pairs(n, self.k, self.cyclic)
         elif self.rule == "within":
             if not self.distance > 0:
                 raise SceneError(f"{where}: within distance must be > 0, got {self.distance}")
-            p = pairs_within(pos, self.distance)
+            p = pairs_within(pos, self.distance, where)
         else:
             p = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
             bad = (p < 0) | (p >= n)
@@ -196,7 +198,17 @@ _HALF = [
 ]
 
 
-def pairs_within(pos: np.ndarray, distance: float) -> np.ndarray:
+def check_bonds(where: str, b: int) -> None:
+    """Refuse ``b`` bonds (24 bytes each, a few times over while built) past the memory available."""
+    mem = available_memory()
+    if b > MAX_BONDS or (mem is not None and b * 96 > mem):
+        raise SceneError(
+            f"{where}: {b:,} bonds would need about {b * 96 / 1e9:.3g} GB of memory; previs takes at most "
+            f"{MAX_BONDS:,} bonds" + (f" and {mem / 1e9:.3g} GB are available" if mem is not None else "")
+        )
+
+
+def pairs_within(pos: np.ndarray, distance: float, where: str = "within") -> np.ndarray:
     """``(B, 2)`` pairs ``i < k`` with ``0 < |c_k - c_i| < distance``, in lexicographic order.
 
     A cell list (cells of side ``distance``), so large lattices build in O(N) memory and time; the
@@ -210,6 +222,13 @@ def pairs_within(pos: np.ndarray, distance: float) -> np.ndarray:
     key = (c[:, 2] * dims[1] + c[:, 1]) * dims[0] + c[:, 0]
     order = np.argsort(key, kind="stable")
     cells, starts, counts = np.unique(key[order], return_index=True, return_counts=True)
+    candidates = 0
+    for dx, dy, dz in _HALF:  # the candidate pairs, counted before any is made
+        nk = cells + (dz * dims[1] + dy) * dims[0] + dx
+        j = np.minimum(np.searchsorted(cells, nk), len(cells) - 1)
+        ok = cells[j] == nk
+        candidates += int((counts[ok] * counts[j[ok]]).sum())
+    check_bonds(where, candidates // 2)
     out = []
     for dx, dy, dz in _HALF:
         nk = cells + (dz * dims[1] + dy) * dims[0] + dx
@@ -336,6 +355,7 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
     """``(n, 3)`` float64 positions of a shape from its parameters."""
     if shape == "string":
         n = _int(f"{where}: n", p["n"], 1)
+        check_atoms(where, n, SceneError)  # before allocating
         start = np.array(_vec(f"{where}: start", p["start"]))
         step = np.array(_vec(f"{where}: step", p["step"]))
         return start + np.arange(n)[:, None] * step
@@ -345,7 +365,10 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
             nu = nv = _int(f"{where}: n", nn, 1)
         else:
             nu, nv = _pair_int(where, nn)
+        check_atoms(where, nu * nv, SceneError)
         su, sv = _pair_num(f"{where}: spacing", p["spacing"])
+        if su <= 0 or sv <= 0:
+            raise SceneError(f"{where}: spacing must be > 0, got {p['spacing']!r}")
         u = _unit(f"{where}: u", _vec(f"{where}: u", p["u"]))
         v = _unit(f"{where}: v", _vec(f"{where}: v", p["v"]))
         if abs(float(u @ v)) > 1e-12:
@@ -364,6 +387,7 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
         return center + a.ravel()[:, None] * step_u + b.ravel()[:, None] * (sv * v)
     if shape == "ring":
         n = _int(f"{where}: n", p["n"], 1)
+        check_atoms(where, n, SceneError)
         r = _num(f"{where}: radius", p["radius"])
         u = _unit(f"{where}: u", _vec(f"{where}: u", p["u"]))
         v = _unit(f"{where}: v", _vec(f"{where}: v", p["v"]))
@@ -380,8 +404,11 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
             nx, ny, nz = (_int(f"{where}: n", x, 1) for x in nn)
         except (TypeError, ValueError):
             raise SceneError(f"{where}: n must be an integer or 3 integers, got {p['n']!r}") from None
+        check_atoms(where, nx * ny * nz, SceneError)
         sp = p["spacing"]
         s = np.array(_vec(f"{where}: spacing", sp) if np.ndim(sp) else (_num(f"{where}: spacing", sp),) * 3)
+        if (s <= 0).any():  # 0 would put every atom at one point; a negative spacing only mirrors
+            raise SceneError(f"{where}: spacing must be > 0, got {sp!r}")
         center = np.array(_vec(f"{where}: center", p["center"]))
         z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
         grid = np.stack([x.ravel(), y.ravel(), z.ravel()], 1).astype(float)  # x fastest

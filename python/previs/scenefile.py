@@ -448,6 +448,8 @@ def _loads(text: str, file: str, check_stability: bool) -> S.Scene:
     except tomllib.TOMLDecodeError as e:
         m = re.search(r"\(at line (\d+), column \d+\)", str(e))
         raise SceneFileError([(file, int(m.group(1)) if m else None, "", f"not valid TOML: {e}")]) from None
+    except RecursionError:  # arrays or tables nested thousands deep
+        raise SceneFileError([(file, None, "", "not a scene: values nested too deeply to read")]) from None
     r = _Reader(text, file)
     scene = _read(data, r)
     if not r.problems and scene is not None:
