@@ -134,10 +134,26 @@ def _source(target):
     return open_source(target)
 
 
+def _check_address(host: str, port: int) -> None:
+    """``--host`` and ``--port`` usable here, checked before the server tries (viser would retry
+    1,000 ports on an address this machine does not have, then hang)."""
+    import socket
+
+    if not 0 <= port <= 65535:
+        raise PrevisError(f"--port must be between 0 and 65535, got {port}")
+    try:
+        infos = socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
+        with socket.socket(infos[0][0], socket.SOCK_STREAM) as s:
+            s.bind((infos[0][4][0], 0))
+    except (OSError, UnicodeError) as e:
+        raise PrevisError(f"cannot serve on --host {host!r}: {getattr(e, 'strerror', None) or e}") from None
+
+
 def _view(args) -> int:
     _need_view_extra()
     from .view.app import SPHERE_LIMIT, LiveView, TrajectoryView
 
+    _check_address(args.host, args.port)
     src = _source(args.target)
     limit = SPHERE_LIMIT if args.sphere_limit is None else args.sphere_limit
     title = f"previs: {src.label}"
@@ -171,7 +187,11 @@ def _view(args) -> int:
     )
     print(f"open {view.url} in a browser (Ctrl-C to stop)", flush=True)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
-        print(f"note: serving on {args.host}: other machines can connect", file=sys.stderr)
+        print(
+            f"note: serving on {args.host}: other machines reach the page, but only with the URL's "
+            "token (keep it secret; replace 127.0.0.1 in both places by this machine's address)",
+            file=sys.stderr,
+        )
     view.serve_forever()
     return 0
 

@@ -21,12 +21,13 @@ import io
 import threading
 import time
 from collections.abc import Mapping
+from urllib.parse import quote
 
 import numpy as np
 import viser
 
 from ..simulation import Simulation
-from . import colours
+from . import colours, guard
 from .camera import camera_for, pick_atom, up_for
 from .runner import Runner
 
@@ -215,6 +216,7 @@ class _ViewBase:
         self.desired = np.asarray(desired, float)
         self.fps = float(fps)
         self.server = quiet_server(host, port, label=title)
+        self.token = guard.protect(self.server)  # only the page of :attr:`url` may connect
         frame_scene(self.server, positions, gravity)
         self.server.scene.add_grid("/floor", width=200, height=200, visible=False)
         self.atoms = AtomsNode(self.server, positions, colours.by_component(self.groups), sphere_limit)
@@ -246,6 +248,8 @@ class _ViewBase:
 
         @self.gui_colour.on_update
         def _(_e) -> None:
+            if self.gui_colour.value not in COLOUR_MODES:  # a forged message
+                return
             self._colour_mode = self.gui_colour.value
             self._colour_seq += 1
             self._dirty.set()
@@ -278,8 +282,10 @@ class _ViewBase:
     # -- the frame thread --------------------------------------------------------------------
     @property
     def url(self) -> str:
+        """The page's address, with the launch's secret: the page hands it to its WebSocket."""
         host = self.server.get_host()
-        return f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{self.server.get_port()}/"
+        hp = f"{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{self.server.get_port()}"
+        return f"http://{hp}/?websocket=" + quote(f"ws://{hp}/?token={self.token}", safe="")
 
     def _colors(self, pos: np.ndarray, vel: np.ndarray | None) -> np.ndarray | None:
         m = self._colour_mode
@@ -458,7 +464,7 @@ class LiveView(_ViewBase):
 
         @self.gui_speed.on_update
         def _(_e) -> None:
-            self.runner.speed = int(self.gui_speed.value)
+            self.runner.speed = guard.bounded(self.gui_speed.value, 1, 500, self.runner.speed)
 
         @self.gui_max.on_update
         def _(_e) -> None:
@@ -616,7 +622,7 @@ class TrajectoryView(_ViewBase):
 
         @self.gui_time.on_update
         def _(_e) -> None:
-            self._frame = int(self.gui_time.value)
+            self._frame = int(guard.bounded(self.gui_time.value, 0, len(self.rounds) - 1, self._frame))
             self._dirty.set()
 
     def _current(self):
@@ -647,7 +653,7 @@ class TrajectoryView(_ViewBase):
 
     def _push(self) -> None:
         now = time.perf_counter()
-        if self._playing and now - self._t_last >= 1.0 / self.gui_rate.value:
+        if self._playing and now - self._t_last >= 1.0 / guard.bounded(self.gui_rate.value, 1, 60, 30):
             self._t_last = now
             self._frame = (self._frame + 1) % len(self.rounds)
             self.gui_time.value = self._frame

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..simulation import Simulation
+from . import guard
 
 __all__ = ["Runner", "Snapshot", "Poke"]
 
@@ -80,7 +81,14 @@ class Runner:
     ``frame_hz``: frames per second the runner paces itself to when ``max_speed`` is off, so the
     round rate is ``speed * frame_hz`` where the machine allows; with ``max_speed`` on it computes
     flat out. Starts paused unless ``playing``.
+
+    Every control value is checked here, whoever sends it (the page, a forged message): ``speed``
+    is kept within 1..:attr:`MAX_SPEED`, ``frame_hz`` within 1..:attr:`MAX_HZ`, and a poke of an
+    atom that does not exist or toward a target that is not finite and within reach is ignored.
     """
+
+    MAX_SPEED = 10_000  # rounds per frame: an engine call stays well under a second at 10^4 atoms
+    MAX_HZ = 120.0
 
     def __init__(
         self,
@@ -93,8 +101,8 @@ class Runner:
     ) -> None:
         self.sim = sim
         self.world = sim.world
-        self.speed = max(1, int(speed))
-        self.frame_hz = float(frame_hz)
+        self.speed = speed
+        self.frame_hz = frame_hz
         self.max_speed = bool(max_speed)
         self.lock = threading.RLock()
         self._playing = threading.Event()
@@ -113,6 +121,22 @@ class Runner:
         self._thread = threading.Thread(target=self._loop, name="previs-sim", daemon=True)
 
     # -- control ---------------------------------------------------------------------------
+    @property
+    def speed(self) -> int:
+        return self._speed
+
+    @speed.setter
+    def speed(self, value) -> None:
+        self._speed = int(guard.bounded(value, 1, self.MAX_SPEED, getattr(self, "_speed", 10)))
+
+    @property
+    def frame_hz(self) -> float:
+        return self._frame_hz
+
+    @frame_hz.setter
+    def frame_hz(self, value) -> None:
+        self._frame_hz = guard.bounded(value, 1.0, self.MAX_HZ, getattr(self, "_frame_hz", 30.0))
+
     @property
     def playing(self) -> bool:
         return self._playing.is_set()
@@ -145,14 +169,22 @@ class Runner:
             self._publish()
 
     def poke(self, atom: int | None, target=None) -> None:
-        """Start or move a poke of ``atom`` toward ``target``; ``atom=None`` ends it."""
+        """Start or move a poke of ``atom`` toward ``target``; ``atom=None`` ends it. A poke of an
+        atom that does not exist, or toward a target not finite and within reach, is ignored."""
         with self.lock:
             if atom is None:
                 self._poke = None
-            elif self._poke is not None and self._poke.atom == atom:
-                self._poke.target = np.asarray(target, float)
+                return
+            n = self.world.model.n_atoms
+            if isinstance(atom, bool) or not isinstance(atom, (int, np.integer)) or not 0 <= atom < n:
+                return
+            t = guard.poke_target(target, self._snap.positions)
+            if t is None:
+                return
+            if self._poke is not None and self._poke.atom == atom:
+                self._poke.target = t
             else:
-                self._poke = Poke(int(atom), np.asarray(target, float))
+                self._poke = Poke(int(atom), t)
 
     def snapshot(self) -> Snapshot:
         """The latest state (a copy; cheap to call from any thread)."""
