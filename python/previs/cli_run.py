@@ -26,7 +26,7 @@ from .control.scenetable import attach as attach_controllers
 from .errors import HookError, PrevisError, RunawayError, SceneError, StabilityError
 from .model import World
 from .simulation import Simulation
-from .trajectory import Trajectory, TrajectoryError, TrajectoryWriter, export_xyz
+from .trajectory import Trajectory, TrajectoryError, TrajectoryWriter, export_xyz, scene_hash
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -58,6 +58,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--resume", action="store_true", help="continue the trajectory in --out from its last frame"
     )
+    p.add_argument("--force", action="store_true", help="replace an existing trajectory in --out")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
 
@@ -154,12 +155,23 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.no_trajectory:
             raise SceneError("--resume continues a trajectory; it cannot go with --no-trajectory")
         with Trajectory(out) as t:
-            if t.scene_text is not None and t.scene_text != text:
+            if t.scene_text is None and t.scene_hash is None:
+                raise TrajectoryError(
+                    f"{out} does not record the scene that made it, so previs cannot tell it comes from "
+                    f"{path}; run with --force to start it over"
+                )
+            if (t.scene_text is not None and t.scene_text != text) or (
+                t.scene_hash is not None and t.scene_hash != scene_hash(text)
+            ):
                 raise TrajectoryError(
                     f"{out} was made by a different version of {path}; run without --resume"
                 )
             world.set_state(*t.state(-1))
         rounds = max(0, rounds - world.round)
+    if not args.no_trajectory and not args.resume and out.exists() and not args.force:
+        raise TrajectoryError(
+            f"{out} exists; pass --resume to continue it or --force to replace it (or another --out)"
+        )
     if not args.no_trajectory:
         out.parent.mkdir(parents=True, exist_ok=True)
         writer = TrajectoryWriter(
@@ -177,7 +189,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         status, code = f"interrupted at round {world.round}", 130
     except (RunawayError, HookError) as e:  # a blow-up, or a controller that raised: keep the frames
         progress.stop()
-        if writer is not None:
+        if isinstance(e.__cause__, TrajectoryError):  # the trajectory itself (a full disk): its sentence
+            raise e.__cause__ from None
+        if writer is not None and writer.open:
             if writer.last_round != world.round:
                 writer.write()  # the last good round, to see what ran away
             writer.close()
@@ -278,12 +292,23 @@ def cmd_info(args: argparse.Namespace) -> int:
         for g, n in enumerate(t.names):
             print(f"  component   {n:<12} {int((t.groups == g).sum()):6d} atoms")
         print(f"  exact state {'yes (float64 positions and velocities: can resume)' if t.exact else 'no'}")
+        if t.checked:
+            for i in range(t.frames):  # every frame against its checksum
+                t.verify(i)
+            print(f"  checksums   all {t.frames} frames match their state")
+        else:
+            print("  checksums   none (written before previs checked frames): corruption would go unseen")
     return 0
 
 
 def cmd_export_xyz(args: argparse.Namespace) -> int:
     if args.every < 1:
         raise SceneError(f"--every must be >= 1, got {args.every}")
+    src, out = Path(args.trajectory), Path(args.out)
+    if out.exists() and src.exists() and out.samefile(src):
+        raise TrajectoryError(f"{out} is the trajectory being exported; give another file to write")
+    if out.exists() and out.suffix == ".gsd":
+        raise TrajectoryError(f"{out} is an existing trajectory; export-xyz does not write over it")
     with Trajectory(args.trajectory) as t:
         n = export_xyz(t, args.out, range(0, t.frames, args.every))
     print(f"{args.out}: {n} frames")

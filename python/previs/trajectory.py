@@ -8,7 +8,11 @@ A frame holds the state of one round, in the HOOMD schema:
   the round, ``configuration.box`` = a box around the atoms (previs has no periodic box);
 - and, in the frame's ``log``, the exact state: ``previs/position`` and ``previs/velocity``
   ``(N, 3)`` float64, so a run continues bit-identically from any frame; frame 0 also logs
-  ``previs/tau`` and ``previs/scene`` (the scene file's text, UTF-8 bytes).
+  ``previs/tau`` and ``previs/scene`` (the scene file's text, UTF-8 bytes);
+- integrity: each frame logs ``previs/checksum``, the SHA-256 of its exact state (round, then the
+  float64 positions and velocities), and frame 0 ``previs/scene_sha256`` (of the scene's text).
+  Reading a frame's state checks its checksum and names the frame if it does not match; files
+  written before checksums read as before (``Trajectory.checked`` is False).
 
 :class:`TrajectoryWriter` appends frames and flushes each one: an interrupted or failed run keeps
 every frame written so far, readable. :class:`Trajectory` reads them (frames, rounds, positions,
@@ -17,6 +21,8 @@ names, groups, bonds). :func:`export_xyz` writes extended XYZ for other tools.
 
 from __future__ import annotations
 
+import hashlib
+import shutil
 import time
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -29,7 +35,27 @@ import numpy as np
 from .errors import PrevisError
 from .model import World
 
-__all__ = ["TrajectoryWriter", "Trajectory", "TrajectoryError", "record", "export_xyz"]
+__all__ = ["TrajectoryWriter", "Trajectory", "TrajectoryError", "record", "export_xyz", "scene_hash"]
+
+
+def _free_bytes(path: Path) -> int:
+    try:
+        return shutil.disk_usage(path.parent).free
+    except OSError:  # pragma: no cover - the folder vanished: the write will say so
+        return 1 << 62
+
+
+def state_digest(positions: np.ndarray, velocities: np.ndarray, rnd: int) -> np.ndarray:
+    """(32,) uint8 SHA-256 of a frame's exact state: the round (int64), positions, velocities."""
+    h = hashlib.sha256(np.int64(rnd).tobytes())
+    h.update(np.ascontiguousarray(positions, np.float64).tobytes())
+    h.update(np.ascontiguousarray(velocities, np.float64).tobytes())
+    return np.frombuffer(h.digest(), np.uint8)
+
+
+def scene_hash(text: str) -> str:
+    """The hex SHA-256 of a scene's text, as frame 0 logs it."""
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 class TrajectoryError(PrevisError):
@@ -78,13 +104,14 @@ class TrajectoryWriter:
         self.types, self.typeid = _types(names or {}, n)
         self.scene_text = scene_text
         self.frames = 0
+        self.synced = 0  # frames synced to disk: what a killed run or a full disk leaves
         self.last_round: int | None = None
         try:
             self._f = gsd.hoomd.open(str(self.path), mode="a" if append else "w")
         except (OSError, RuntimeError) as e:
             raise TrajectoryError(f"cannot write trajectory {str(self.path)!r}: {e}") from None
         if append:
-            self.frames = len(self._f)
+            self.frames = self.synced = len(self._f)
             if self.frames:
                 self.last_round = int(self._f[self.frames - 1].configuration.step)
 
@@ -109,17 +136,60 @@ class TrajectoryWriter:
         f.bonds.group = b.astype(np.int32)
         f.log["previs/position"] = pos
         f.log["previs/velocity"] = vel
+        f.log["previs/checksum"] = state_digest(pos, vel, rnd)
         if self.frames == 0:
             f.log["previs/tau"] = np.array([w.model.tau])
             if self.scene_text is not None:
                 f.log["previs/scene"] = np.frombuffer(self.scene_text.encode("utf-8"), np.uint8)
-        self._f.append(f)
-        now = time.perf_counter()
-        if now - self._flushed >= self.flush_seconds:
-            self._f.flush()
-            self._flushed = now
-        self.frames += 1
-        self.last_round = int(rnd)
+                f.log["previs/scene_sha256"] = np.frombuffer(
+                    bytes.fromhex(scene_hash(self.scene_text)), np.uint8
+                )
+        if self._f is None:
+            raise TrajectoryError(f"{self.path} is closed (a write failed): it keeps {self.synced} frames")
+        try:
+            self._f.append(f)
+            self.frames += 1
+            self.last_round = int(rnd)
+            now = time.perf_counter()
+            # sync on time, and at every frame once the disk has little room left: the frames not
+            # yet synced are the ones a full disk would take
+            frame_bytes = pos.nbytes * 3 + len(b) * 8 + 4096
+            low = _free_bytes(self.path) < 8 * frame_bytes * (self.frames - self.synced + 1)
+            if low or now - self._flushed >= self.flush_seconds:
+                self._f.flush()
+                self._flushed = now
+                self.synced = self.frames
+        except OSError as e:
+            self._failed(e)
+
+    def _failed(self, e: OSError) -> None:
+        """A write or sync failed (a full disk): abandon the buffered frames, say what the file keeps."""
+        f, self._f = self._f, None
+        try:
+            f.close()
+        except OSError:
+            pass  # the same failure again: the buffered frames are lost
+        try:
+            with gsd.fl.open(name=str(self.path), mode="r") as g:
+                kept = int(g.nframes)
+                step = "configuration/step"
+                last = None
+                if kept:  # HOOMD leaves out a step of 0
+                    has = g.chunk_exists(frame=kept - 1, name=step)
+                    last = int(g.read_chunk(frame=kept - 1, name=step)[0]) if has else 0
+        except (OSError, RuntimeError, ValueError, KeyError):
+            kept, last = 0, None
+        self.synced = self.frames = kept
+        upto = f", up to round {last}" if last is not None else ""
+        raise TrajectoryError(
+            f"cannot write {self.path}: {e.strerror or e}; it keeps {kept} complete "
+            f"frame{'' if kept == 1 else 's'}{upto}, readable"
+        ) from None
+
+    @property
+    def open(self) -> bool:
+        """False once closed, or after a write failed."""
+        return getattr(self, "_f", None) is not None
 
     def hook(self, sim: Any = None) -> None:
         """A :class:`~previs.Simulation` observer: write the current round (once)."""
@@ -129,6 +199,11 @@ class TrajectoryWriter:
     def close(self) -> None:
         """Flush and close the file (safe to call twice)."""
         if getattr(self, "_f", None) is not None:
+            try:
+                self._f.flush()
+            except OSError as e:
+                self._failed(e)
+            self.synced = self.frames
             self._f.close()
             self._f = None
 
@@ -183,8 +258,38 @@ class Trajectory:
         tau = self._chunk(0, "log/previs/tau", None)
         self.tau = None if tau is None else float(tau[0])
         scene = self._chunk(0, "log/previs/scene", None)
-        self.scene_text = None if scene is None else bytes(scene).decode("utf-8")
+        try:
+            self.scene_text = None if scene is None else bytes(scene).decode("utf-8")
+        except UnicodeDecodeError:
+            self._f.close()
+            raise TrajectoryError(f"{self.path}: frame 0 is corrupt: its scene text is not UTF-8") from None
+        sh = self._chunk(0, "log/previs/scene_sha256", None)
+        self.scene_hash = bytes(sh).hex() if sh is not None else None
+        if self.scene_hash and self.scene_text is not None and scene_hash(self.scene_text) != self.scene_hash:
+            self._f.close()
+            raise TrajectoryError(f"{self.path}: frame 0 is corrupt: its scene text does not match its hash")
         self.exact = bool(self._f.chunk_exists(frame=0, name="log/previs/position"))
+        # False for files written before frames carried checksums: they read, unchecked
+        self.checked = bool(self._f.chunk_exists(frame=0, name="log/previs/checksum"))
+        self._verified: set[int] = set()
+
+    def verify(self, frame: int) -> None:
+        """Check a frame's exact state against its checksum (once); raises naming the frame."""
+        f = self._frame(frame)
+        if f in self._verified or not self._f.chunk_exists(frame=f, name="log/previs/checksum"):
+            return
+        want = self._f.read_chunk(frame=f, name="log/previs/checksum")
+        names = ("log/previs/position", "log/previs/velocity")
+        if all(self._f.chunk_exists(frame=f, name=n) for n in names):
+            pos, vel = (self._f.read_chunk(frame=f, name=n) for n in names)
+            got = state_digest(pos, vel, int(self.rounds[f]))
+            if len(want) == len(got) and (want == got).all():
+                self._verified.add(f)
+                return
+        raise TrajectoryError(
+            f"{self.path}: frame {f} (round {int(self.rounds[f])}) is corrupt: its state does not match "
+            "its checksum"
+        )
 
     def _chunk(self, frame: int, name: str, default: Any) -> Any:
         """The chunk in ``frame``, else in frame 0 (the GSD rule), else ``default``."""
@@ -223,12 +328,14 @@ class Trajectory:
         """``(N, 3)`` float64 positions of a frame: exact where the file logs them, else float32's."""
         f = self._frame(frame)
         if self.exact and self._f.chunk_exists(frame=f, name="log/previs/position"):
+            self.verify(f)
             return self._f.read_chunk(frame=f, name="log/previs/position").reshape(-1, 3).astype(np.float64)
         return self._chunk(f, "particles/position", None).reshape(-1, 3).astype(np.float64)
 
     def velocities(self, frame: int) -> np.ndarray:
         """``(N, 3)`` float64 velocities of a frame (zeros if the file has none)."""
         f = self._frame(frame)
+        self.verify(f)
         for name in ("log/previs/velocity", "particles/velocity"):
             if self._f.chunk_exists(frame=f, name=name):
                 return self._f.read_chunk(frame=f, name=name).reshape(-1, 3).astype(np.float64)
