@@ -143,7 +143,10 @@ class BondRule:
                 raise SceneError(f"{where}: within distance must be > 0, got {self.distance}")
             p = pairs_within(pos, self.distance, where)
         else:
-            p = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
+            try:
+                p = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
+            except (TypeError, ValueError, OverflowError):
+                raise SceneError(f"{where}: pairs must be [i, k] pairs of atom indices below 2**63") from None
             bad = (p < 0) | (p >= n)
             if bad.any():
                 row = int(np.argmax(bad.any(axis=1)))
@@ -478,8 +481,8 @@ class Component:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.match(self.name):
             raise SceneError(
-                f"component name {self.name!r} must start with a letter or _ and hold only letters, "
-                "digits, _ and -"
+                f"component name {self.name!r} must start with an ASCII letter or _ and hold only ASCII "
+                "letters, digits, _ and -"
             )
         where = f"component {self.name!r}"
         if self.shape not in SHAPES:
@@ -506,7 +509,11 @@ class Component:
         if self.self_collide is not None:
             self.self_collide = _int(f"{where}: self_collide", self.self_collide, 1)
         if not isinstance(self.held, bool):
-            self.held = tuple(_int(f"{where}: held atom", i) for i in np.asarray(self.held).ravel().tolist())
+            try:
+                held = np.asarray(self.held).ravel().tolist()
+            except (TypeError, ValueError, OverflowError):
+                raise SceneError(f"{where}: held must be true, false or a list of atom indices") from None
+            self.held = tuple(_int(f"{where}: held atom", i) for i in held)
         self._pos: np.ndarray | None = None
         self._pos_key = ""
         self.positions()  # a bad shape fails here, naming the component
@@ -855,12 +862,12 @@ class Scene:
             if c.held is True:
                 h[:] = True
             elif c.held:
-                idx = np.asarray(c.held, np.int64)
-                if (idx >= n).any():
+                far = [i for i in c.held if i >= n]  # Python ints: past 64 bits too
+                if far:
                     raise SceneError(
-                        f"{c.where}: held names atom {int(idx[idx >= n][0])}, "
-                        f"but it has {n} atoms (0..{n - 1})"
+                        f"{c.where}: held names atom {far[0]}, but it has {n} atoms (0..{n - 1})"
                     )
+                idx = np.asarray(c.held, np.int64)
                 h[idx] = True
             held.append(h)
             groups.append(np.full(n, g, np.int64))

@@ -569,10 +569,11 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
         if isinstance(c.get("name"), str)
         else f"[[component]] {path[1]}"
     )
-    if isinstance(shape, str) and shape not in SHAPE_KEYS:
-        near = difflib.get_close_matches(shape, list(SHAPE_KEYS), n=1, cutoff=0.5)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
-        r.problem((*path, "shape"), f"unknown shape {shape!r} (shapes: {', '.join(SHAPE_KEYS)}){hint}")
+    if not isinstance(shape, str) or shape not in SHAPE_KEYS:  # only its shape is reported missing
+        if isinstance(shape, str):
+            near = difflib.get_close_matches(shape, list(SHAPE_KEYS), n=1, cutoff=0.5)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            r.problem((*path, "shape"), f"unknown shape {shape!r} (shapes: {', '.join(SHAPE_KEYS)}){hint}")
         keys = {k: Key(spec.check) for k, spec in COMPONENT_KEYS.items() if k not in ("name", "shape")}
         keys = {"name": COMMON_KEYS["name"], "shape": COMMON_KEYS["shape"], **keys}
         shape = None
