@@ -74,3 +74,18 @@ def test_threads_are_bounded(threads, message):
     with pytest.raises(previs.ModelError, match=message):
         World(Model(P, tau=0.01), threads=threads)
     World(Model(P, tau=0.01), threads=MAX_THREADS // 64 or 1)
+
+
+def test_a_small_trajectory_embedding_a_bomb_of_a_scene_is_read_safely(tmp_path):
+    from previs.trajectory import TrajectoryWriter
+
+    bomb = scene('shape = "block"\nn = 1000\n')
+    w = World(Model(P, tau=0.01))
+    path = tmp_path / "bomb.gsd"
+    with TrajectoryWriter(path, w, {"a": [0, 1]}, scene_text=bomb) as t:
+        t.write()
+    assert path.stat().st_size < 20_000
+    code = f"import sys; from previs import cli; sys.exit(cli.main(['info', {str(path)!r}]))"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "(its scene no longer loads)" in r.stdout and "frames      1" in r.stdout
