@@ -175,7 +175,9 @@ def test_the_trust_list_names_modules_or_folders(tmp_path, monkeypatch):
         scenefile.load(f)
     # trust=True in Python trusts everything; trust=False only previs
     lst.unlink()
-    assert scenefile.load(f, trust=True).extras["controller"][0].object == "mylab:Ctl"
+    mark.unlink()
+    scenefile.load(f, trust=True).simulation()  # the decision holds after loading
+    assert mark.exists()
     with pytest.raises(SceneFileError, match="not trusted"):
         scenefile.load(f, trust=False)
 

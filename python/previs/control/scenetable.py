@@ -55,6 +55,7 @@ class ControllerSpec:
     trusted: bool = field(default=True, repr=False, compare=False)
 
     def target(self) -> Any:
+        """The object, imported; the trust decision was taken when the scene was read."""
         if not self.trusted:
             raise _trust.TrustError(_trust.Trust.of(None).message(self.object))
         return _import(self.object)
@@ -68,9 +69,9 @@ def _parse(ref: str) -> tuple[str, str]:
 
 
 def _import(ref: str) -> Any:
-    """The object ``ref`` names, imported only once the trust rule allows it (previs.trust)."""
+    """The object ``ref`` names. Only for a reference the trust rule allowed (previs.trust): by
+    :func:`load_table` as the scene was read, or made in the user's own code."""
     mod, obj = _parse(ref)
-    _trust.require(ref)
     try:
         m = importlib.import_module(mod)
     except ImportError as e:
