@@ -22,18 +22,20 @@ import numpy as np
 
 from . import scene as S
 from . import scenefile
+from . import trust as _trust
 from .control import scenekeys
 from .control.scenetable import attach as attach_controllers
 from .errors import HookError, PrevisError, RunawayError, SceneError, StabilityError
 from .model import World
 from .simulation import Simulation
-from .trajectory import Trajectory, TrajectoryError, TrajectoryWriter, export_xyz
+from .trajectory import Trajectory, TrajectoryError, TrajectoryWriter, export_xyz, scene_hash
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     common = argparse.ArgumentParser(add_help=False)
     # also after the subcommand; SUPPRESS keeps the value given before it
     common.add_argument("--traceback", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    _trust.add_option(common)
     p = sub.add_parser("run", parents=[common], help="simulate a scene file and write its trajectory")
     p.add_argument("scene", help="scene file (TOML, docs/scene-format.md)")
     p.add_argument("--rounds", type=int, help="rounds to compute (default: the scene's rounds)")
@@ -58,6 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--resume", action="store_true", help="continue the trajectory in --out from its last frame"
     )
+    p.add_argument("--force", action="store_true", help="replace an existing trajectory in --out")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
 
@@ -163,12 +166,23 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.no_trajectory:
             raise SceneError("--resume continues a trajectory; it cannot go with --no-trajectory")
         with Trajectory(out) as t:
-            if t.scene_text is not None and t.scene_text != text:
+            if t.scene_text is None and t.scene_hash is None:
+                raise TrajectoryError(
+                    f"{out} does not record the scene that made it, so previs cannot tell it comes from "
+                    f"{path}; run with --force to start it over"
+                )
+            if (t.scene_text is not None and t.scene_text != text) or (
+                t.scene_hash is not None and t.scene_hash != scene_hash(text)
+            ):
                 raise TrajectoryError(
                     f"{out} was made by a different version of {path}; run without --resume"
                 )
             world.set_state(*t.state(-1))
         rounds = max(0, rounds - world.round)
+    if not args.no_trajectory and not args.resume and out.exists() and not args.force:
+        raise TrajectoryError(
+            f"{out} exists; pass --resume to continue it or --force to replace it (or another --out)"
+        )
     if not args.no_trajectory:
         out.parent.mkdir(parents=True, exist_ok=True)
         writer = TrajectoryWriter(
@@ -192,7 +206,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         status, code = f"interrupted at round {world.round}", 130
     except (RunawayError, HookError) as e:  # a blow-up, or a controller that raised: keep the frames
         progress.stop()
-        if writer is not None:
+        if isinstance(e.__cause__, TrajectoryError):  # the trajectory itself (a full disk): its sentence
+            raise e.__cause__ from None
+        if writer is not None and writer.open:
             if writer.last_round != world.round:
                 writer.write()  # the last good round, to see what ran away
             writer.close()
@@ -243,7 +259,9 @@ def cmd_check(args: argparse.Namespace) -> int:
     bad = 0
     for f in args.scene:
         path = Path(f)
-        scene = scenefile.load(path, check_stability=False)  # every problem but stability
+        # without --trust, an audit: code the scene names outside previs is listed, not imported
+        audit = None if args.trust else _trust.Trust.from_config(audit=True)
+        scene = scenefile.load(path, check_stability=False, trust=audit)  # all problems but stability
         try:
             scene.build(check_stability=True)  # even where the scene turns the check off
             stable = True
@@ -269,6 +287,12 @@ def cmd_check(args: argparse.Namespace) -> int:
             f"(safe bound {st['gershgorin_tau']:.6g}), "
             f"stiffest around {where!r} atom {local}"
         )
+        for spec in scene.extras.get("controller") or []:
+            who = "previs" if _trust.is_own(spec.object) else ("trusted" if spec.trusted else "NOT TRUSTED")
+            print(f"  runs        {spec.object} ({who}, every {spec.every} rounds)")
+        if audit is not None and audit.refused:
+            print(f"  refused: {audit.message(audit.refused[0])}", file=sys.stderr)
+            bad += 1
         if stable:
             print(f"  ok: tau is {m.tau / st['max_tau']:.0%} of the largest stable tau")
         else:
@@ -304,8 +328,8 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f"{t.path}: {size / 1e6:.2f} MB")
         name = ""
         if t.scene_text:
-            try:
-                name = scenefile.loads(t.scene_text).name
+            try:  # an audit: code the embedded scene names is not imported for its name
+                name = scenefile.loads(t.scene_text, trust=_trust.Trust.from_config(audit=True)).name
             except PrevisError:
                 name = "(its scene no longer loads)"
         if name:
@@ -320,12 +344,23 @@ def cmd_info(args: argparse.Namespace) -> int:
                 + (f"  ({fill})" if fill else "")
             )
         print(f"  exact state {'yes (float64 positions and velocities: can resume)' if t.exact else 'no'}")
+        if t.checked:
+            for i in range(t.frames):  # every frame against its checksum
+                t.verify(i)
+            print(f"  checksums   all {t.frames} frames match their state")
+        else:
+            print("  checksums   none (written before previs checked frames): corruption would go unseen")
     return 0
 
 
 def cmd_export_xyz(args: argparse.Namespace) -> int:
     if args.every < 1:
         raise SceneError(f"--every must be >= 1, got {args.every}")
+    src, out = Path(args.trajectory), Path(args.out)
+    if out.exists() and src.exists() and out.samefile(src):
+        raise TrajectoryError(f"{out} is the trajectory being exported; give another file to write")
+    if out.exists() and out.suffix == ".gsd":
+        raise TrajectoryError(f"{out} is an existing trajectory; export-xyz does not write over it")
     with Trajectory(args.trajectory) as t:
         n = export_xyz(t, args.out, range(0, t.frames, args.every))
     print(f"{args.out}: {n} frames")

@@ -41,7 +41,7 @@ import numpy as np
 
 from . import geometry as G
 from .errors import ModelError, SceneError
-from .model import Model, World
+from .model import MAX_BONDS, Model, World, available_memory, check_atoms
 from .simulation import Simulation
 
 __all__ = [
@@ -146,11 +146,13 @@ class BondRule:
         if self.rule == "none":
             p = np.zeros((0, 2), np.int64)
         elif self.rule == "all":
+            check_bonds(where, n * (n - 1) // 2)
             i, k = np.triu_indices(n, 1)
             p = np.stack([i, k], 1)
         elif self.rule == "chain":
             if self.k < 1:
                 raise SceneError(f"{where}: chain reach k must be >= 1, got {self.k}")
+            check_bonds(where, n * min(self.k, max(n - 1, 0)))
             p = chain_pairs(n, self.k, self.cyclic)
         elif self.rule == "clusters":
             if self.k < 1:
@@ -163,9 +165,12 @@ class BondRule:
         elif self.rule == "within":
             if not self.distance > 0:
                 raise SceneError(f"{where}: within distance must be > 0, got {self.distance}")
-            p = pairs_within(pos, self.distance)
+            p = pairs_within(pos, self.distance, where)
         else:
-            p = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
+            try:
+                p = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
+            except (TypeError, ValueError, OverflowError):
+                raise SceneError(f"{where}: pairs must be [i, k] pairs of atom indices below 2**63") from None
             bad = (p < 0) | (p >= n)
             if bad.any():
                 row = int(np.argmax(bad.any(axis=1)))
@@ -220,7 +225,17 @@ _HALF = [
 ]
 
 
-def pairs_within(pos: np.ndarray, distance: float) -> np.ndarray:
+def check_bonds(where: str, b: int) -> None:
+    """Refuse ``b`` bonds (24 bytes each, a few times over while built) past the memory available."""
+    mem = available_memory()
+    if b > MAX_BONDS or (mem is not None and b * 96 > mem):
+        raise SceneError(
+            f"{where}: {b:,} bonds would need about {b * 96 / 1e9:.3g} GB of memory; previs takes at most "
+            f"{MAX_BONDS:,} bonds" + (f" and {mem / 1e9:.3g} GB are available" if mem is not None else "")
+        )
+
+
+def pairs_within(pos: np.ndarray, distance: float, where: str = "within") -> np.ndarray:
     """``(B, 2)`` pairs ``i < k`` with ``0 < |c_k - c_i| < distance``, in lexicographic order.
 
     A cell list (cells of side ``distance``), so large lattices build in O(N) memory and time; the
@@ -234,6 +249,13 @@ def pairs_within(pos: np.ndarray, distance: float) -> np.ndarray:
     key = (c[:, 2] * dims[1] + c[:, 1]) * dims[0] + c[:, 0]
     order = np.argsort(key, kind="stable")
     cells, starts, counts = np.unique(key[order], return_index=True, return_counts=True)
+    candidates = 0
+    for dx, dy, dz in _HALF:  # the candidate pairs, counted before any is made
+        nk = cells + (dz * dims[1] + dy) * dims[0] + dx
+        j = np.minimum(np.searchsorted(cells, nk), len(cells) - 1)
+        ok = cells[j] == nk
+        candidates += int((counts[ok] * counts[j[ok]]).sum())
+    check_bonds(where, candidates // 2)
     out = []
     for dx, dy, dz in _HALF:
         nk = cells + (dz * dims[1] + dy) * dims[0] + dx
@@ -420,6 +442,7 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
     """``(n, 3)`` float64 positions of a shape from its parameters."""
     if shape == "string":
         n = _int(f"{where}: n", p["n"], 1)
+        check_atoms(where, n, SceneError)  # before allocating
         start = np.array(_vec(f"{where}: start", p["start"]))
         step = np.array(_vec(f"{where}: step", p["step"]))
         return start + np.arange(n)[:, None] * step
@@ -429,7 +452,10 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
             nu = nv = _int(f"{where}: n", nn, 1)
         else:
             nu, nv = _pair_int(where, nn)
+        check_atoms(where, nu * nv, SceneError)
         su, sv = _pair_num(f"{where}: spacing", p["spacing"])
+        if su <= 0 or sv <= 0:
+            raise SceneError(f"{where}: spacing must be > 0, got {p['spacing']!r}")
         u = _unit(f"{where}: u", _vec(f"{where}: u", p["u"]))
         v = _unit(f"{where}: v", _vec(f"{where}: v", p["v"]))
         if abs(float(u @ v)) > 1e-12:
@@ -448,6 +474,7 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
         return center + a.ravel()[:, None] * step_u + b.ravel()[:, None] * (sv * v)
     if shape == "ring":
         n = _int(f"{where}: n", p["n"], 1)
+        check_atoms(where, n, SceneError)
         r = _num(f"{where}: radius", p["radius"])
         u = _unit(f"{where}: u", _vec(f"{where}: u", p["u"]))
         v = _unit(f"{where}: v", _vec(f"{where}: v", p["v"]))
@@ -464,8 +491,11 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
             nx, ny, nz = (_int(f"{where}: n", x, 1) for x in nn)
         except (TypeError, ValueError):
             raise SceneError(f"{where}: n must be an integer or 3 integers, got {p['n']!r}") from None
+        check_atoms(where, nx * ny * nz, SceneError)
         sp = p["spacing"]
         s = np.array(_vec(f"{where}: spacing", sp) if np.ndim(sp) else (_num(f"{where}: spacing", sp),) * 3)
+        if (s <= 0).any():  # 0 would put every atom at one point; a negative spacing only mirrors
+            raise SceneError(f"{where}: spacing must be > 0, got {sp!r}")
         center = np.array(_vec(f"{where}: center", p["center"]))
         z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
         grid = np.stack([x.ravel(), y.ravel(), z.ravel()], 1).astype(float)  # x fastest
@@ -587,8 +617,8 @@ class Component:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.match(self.name):
             raise SceneError(
-                f"component name {self.name!r} must start with a letter or _ and hold only letters, "
-                "digits, _ and -"
+                f"component name {self.name!r} must start with an ASCII letter or _ and hold only ASCII "
+                "letters, digits, _ and -"
             )
         where = f"component {self.name!r}"
         if self.shape not in SHAPES:
@@ -615,7 +645,11 @@ class Component:
         if self.self_collide is not None:
             self.self_collide = _int(f"{where}: self_collide", self.self_collide, 1)
         if not isinstance(self.held, bool):
-            self.held = tuple(_int(f"{where}: held atom", i) for i in np.asarray(self.held).ravel().tolist())
+            try:
+                held = np.asarray(self.held).ravel().tolist()
+            except (TypeError, ValueError, OverflowError):
+                raise SceneError(f"{where}: held must be true, false or a list of atom indices") from None
+            self.held = tuple(_int(f"{where}: held atom", i) for i in held)
         self._pos: np.ndarray | None = None
         self._pos_key = ""
         self.positions()  # a bad shape fails here, naming the component
@@ -1017,12 +1051,12 @@ class Scene:
             if c.held is True:
                 h[:] = True
             elif c.held:
-                idx = np.asarray(c.held, np.int64)
-                if (idx >= n).any():
+                far = [i for i in c.held if i >= n]  # Python ints: past 64 bits too
+                if far:
                     raise SceneError(
-                        f"{c.where}: held names atom {int(idx[idx >= n][0])}, "
-                        f"but it has {n} atoms (0..{n - 1})"
+                        f"{c.where}: held names atom {far[0]}, but it has {n} atoms (0..{n - 1})"
                     )
+                idx = np.asarray(c.held, np.int64)
                 h[idx] = True
             held.append(h)
             groups.append(np.full(n, g, np.int64))

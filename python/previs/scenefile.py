@@ -34,6 +34,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 from . import scene as S
+from . import trust as _trust
 from . import units as U
 from .errors import ModelError, SceneError, SceneFileError
 
@@ -536,16 +537,27 @@ def _dotted(path: tuple) -> str:
     return out
 
 
-def loads(text: str, file: str = "<scene>", *, check_stability: bool = True) -> S.Scene:
+def loads(
+    text: str, file: str = "<scene>", *, check_stability: bool = True, trust: _trust.TrustArg = None
+) -> S.Scene:
     """Read a scene from TOML text. Raises :class:`SceneFileError` listing every problem.
 
     ``check_stability=False`` leaves out the check of ``tau`` against the bonds (``previs check``
-    reports it itself); the scene's own ``check_stability`` still applies when it is built."""
+    reports it itself); the scene's own ``check_stability`` still applies when it is built.
+    ``trust``: which code the scene may name (:mod:`previs.trust`; default the user's trust list,
+    whose folders do not apply to text); untrusted code is refused before it is imported."""
+    with _trust.using(trust, None):
+        return _loads(text, file, check_stability)
+
+
+def _loads(text: str, file: str, check_stability: bool) -> S.Scene:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         m = re.search(r"\(at line (\d+), column \d+\)", str(e))
         raise SceneFileError([(file, int(m.group(1)) if m else None, "", f"not valid TOML: {e}")]) from None
+    except RecursionError:  # arrays or tables nested thousands deep
+        raise SceneFileError([(file, None, "", "not a scene: values nested too deeply to read")]) from None
     r = _Reader(text, file)
     units = None
     if "units" in data:  # values with units -> atom units, before anything reads them
@@ -566,8 +578,10 @@ def loads(text: str, file: str = "<scene>", *, check_stability: bool = True) -> 
     return scene
 
 
-def load(path: str | Path, *, check_stability: bool = True) -> S.Scene:
-    """Read a scene file. Raises :class:`SceneFileError` listing every problem, with file and line."""
+def load(path: str | Path, *, check_stability: bool = True, trust: _trust.TrustArg = None) -> S.Scene:
+    """Read a scene file. Raises :class:`SceneFileError` listing every problem, with file and line.
+
+    ``trust``: as for :func:`loads`; the trust list's folders apply to the file's folder."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -575,7 +589,8 @@ def load(path: str | Path, *, check_stability: bool = True) -> S.Scene:
         raise SceneError(f"no scene file {str(p)!r}") from None
     except UnicodeDecodeError:
         raise SceneError(f"{p} is not a UTF-8 text file") from None
-    return loads(text, str(p), check_stability=check_stability)
+    with _trust.using(trust, p):
+        return _loads(text, str(p), check_stability)
 
 
 def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
@@ -774,10 +789,11 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
         if isinstance(c.get("name"), str)
         else f"[[component]] {path[1]}"
     )
-    if isinstance(shape, str) and shape not in SHAPE_KEYS:
-        near = difflib.get_close_matches(shape, list(SHAPE_KEYS), n=1, cutoff=0.5)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
-        r.problem((*path, "shape"), f"unknown shape {shape!r} (shapes: {', '.join(SHAPE_KEYS)}){hint}")
+    if not isinstance(shape, str) or shape not in SHAPE_KEYS:  # only its shape is reported missing
+        if isinstance(shape, str):
+            near = difflib.get_close_matches(shape, list(SHAPE_KEYS), n=1, cutoff=0.5)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            r.problem((*path, "shape"), f"unknown shape {shape!r} (shapes: {', '.join(SHAPE_KEYS)}){hint}")
         keys = {k: Key(spec.check) for k, spec in COMPONENT_KEYS.items() if k not in ("name", "shape")}
         keys = {"name": COMMON_KEYS["name"], "shape": COMMON_KEYS["shape"], **keys}
         shape = None

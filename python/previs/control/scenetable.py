@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .. import scenefile
+from .. import trust as _trust
 from ..errors import ModelError
 from . import sensors as _sensors
 
@@ -49,15 +50,28 @@ class ControllerSpec:
     every: int = 1
     name: str = ""
     senses: dict[str, list] | None = None
+    # False when read from a scene whose trust did not cover the object (``previs check``'s
+    # audit): it was not imported, and making it raises previs.trust.TrustError.
+    trusted: bool = field(default=True, repr=False, compare=False)
 
     def target(self) -> Any:
+        """The object, imported; the trust decision was taken when the scene was read."""
+        if not self.trusted:
+            raise _trust.TrustError(_trust.Trust.of(None).message(self.object))
         return _import(self.object)
 
 
-def _import(ref: str) -> Any:
+def _parse(ref: str) -> tuple[str, str]:
     mod, sep, obj = ref.partition(":")
     if not sep or not mod or not obj:
         raise ModelError(f"object must be 'module:object', got {ref!r}")
+    return mod, obj
+
+
+def _import(ref: str) -> Any:
+    """The object ``ref`` names. Only for a reference the trust rule allowed (previs.trust): by
+    :func:`load_table` as the scene was read, or made in the user's own code."""
+    mod, obj = _parse(ref)
     try:
         m = importlib.import_module(mod)
     except ImportError as e:
@@ -86,8 +100,12 @@ def load_table(value: Any, problem) -> list[ControllerSpec]:
         if not isinstance(obj, str):
             problem((i, "object"), "[[controller]] needs object = 'module:object'")
             continue
+        trusted = True
         try:
-            _import(obj)
+            _parse(obj)
+            trusted = _trust.require(obj)  # False: an audit (previs check) records it, unimported
+            if trusted:
+                _import(obj)
         except ModelError as e:
             problem((i, "object"), str(e))
             bad = True
@@ -123,7 +141,7 @@ def load_table(value: Any, problem) -> list[ControllerSpec]:
                         )
                         bad = True
         if not bad:
-            out.append(ControllerSpec(obj, dict(params), atoms, every, name, senses))
+            out.append(ControllerSpec(obj, dict(params), atoms, every, name, senses, trusted=trusted))
     return out
 
 
