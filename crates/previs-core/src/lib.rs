@@ -64,6 +64,8 @@ pub mod neighbours;
 mod spans;
 pub mod stability;
 pub mod threads;
+#[cfg(feature = "workloads")]
+pub mod workloads;
 pub mod world;
 
 pub use diagnostics::{momentum, Energy};
