@@ -110,7 +110,7 @@ mod gathers {
     /// Can the passes run on `pos` here: the CPU has the instruction sets, and every coordinate's
     /// offset fits a 32-bit gather index.
     pub(super) fn usable(pos: &[Vec3]) -> bool {
-        crate::neighbours::wide_available() && pos.len() <= (i32::MAX / 3) as usize
+        crate::cpu::has_avx512() && pos.len() <= (i32::MAX / 3) as usize
     }
 
     /// The offsets `3 i` of the x coordinates of atoms `ms[t..t + 8]`, which must be rows of
