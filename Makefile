@@ -42,6 +42,7 @@ browsers:
 lint: setup
 	cargo fmt --all --check
 	cargo clippy --all-targets --release -- -D warnings
+	RUSTDOCFLAGS="-D warnings" cargo doc --no-deps -p previs-core --all-features --document-private-items
 	$(VENV)/bin/ruff check python tests examples scripts docs bench
 	$(VENV)/bin/ruff format --check python tests examples scripts docs bench
 

@@ -100,7 +100,7 @@ fn each_item<'p, T>(
 /// The grid's passes over its members eight at a time with AVX-512 F/VL, gathering their
 /// positions: the bounding box, the dense cells and the single-precision copies, each the same
 /// as its scalar pass gives. Each takes the whole groups of eight and returns how many members
-/// it took; the scalar pass does the rest. Callers check [`usable`] first.
+/// it took; the scalar pass does the rest. Callers check [`usable`](gathers::usable) first.
 #[cfg(target_arch = "x86_64")]
 mod gathers {
     use std::arch::x86_64::*;
@@ -369,7 +369,7 @@ pub struct CellGrid {
     item_x: Vec<f64>,
     item_y: Vec<f64>,
     item_z: Vec<f64>,
-    /// Dense with single-precision copies only (see [`CellGrid::narrow`]), `(members,)`: the
+    /// Dense with single-precision copies only (see [`CellGrid::narrow_items`]), `(members,)`: the
     /// members' positions at the build less `lo`, by axis, rounded to `f32`.
     item_xf: Vec<f32>,
     item_yf: Vec<f32>,

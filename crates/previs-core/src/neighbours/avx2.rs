@@ -76,7 +76,7 @@ pub(super) unsafe fn load8(
 
 /// The lanes (bits) of `valid` whose candidate `c` is not `me` and is closer to `q` than
 /// `sqrt(rc2)`, by the scalar test's products and sums in its order (no fused multiply-add):
-/// the members [`gather_narrow`] and the AVX-512 scan keep.
+/// the members [`gather_narrow`](super::gather::gather_narrow) and the AVX-512 scan keep.
 ///
 /// # Safety
 /// As [`load8`].
@@ -130,7 +130,7 @@ pub(super) fn valid8(t: usize, hi: usize) -> u32 {
     (1u32 << (hi - t).min(8)) - 1
 }
 
-/// [`gather_narrow_avx512`] with AVX2: eight candidates at a time, the same members.
+/// [`gather_narrow_avx512`](super::avx512::gather_narrow_avx512) with AVX2: eight candidates at a time, the same members.
 ///
 /// # Safety
 /// The CPU must have AVX2. Always inlined into the AVX2 build of the list fill.
@@ -185,7 +185,7 @@ pub(super) const fn partner8(j: usize) -> [i32; 8] {
 
 /// For each of four registers of eight lanes (lane `i = 8 r + l` of up to 32), all ones where the
 /// bitonic network's compare-exchange at distance `j` within sequences of `k` keeps the larger
-/// value: as [`upper_lanes`].
+/// value: as [`upper_lanes`](super::avx512::upper_lanes).
 pub(super) const fn upper8(j: usize, k: usize) -> [[i32; 8]; 4] {
     let mut a = [[0; 8]; 4];
     let mut i = 0;

@@ -3,7 +3,7 @@
 
 use crate::cells::Run;
 
-/// [`gather_narrow`] for every member but `own` (no `keep`) of the runs `items[lo..hi]` of a
+/// [`gather_narrow`](super::gather::gather_narrow) for every member but `own` (no `keep`) of the runs `items[lo..hi]` of a
 /// grid's single-precision copies, sixteen candidates at a time with AVX-512: the same products
 /// and sums in the same order (no fused multiply-add), so the same members.
 #[cfg(target_arch = "x86_64")]

@@ -13,7 +13,7 @@ pub const CHUNK: usize = 512;
 pub struct BlockList {
     pub(crate) start: Vec<u32>,
     pub(crate) partner: Vec<u32>,
-    /// The block's far atoms at the build (see [`Neighbours`]' `far`).
+    /// The block's far atoms at the build (see [`Neighbours`](super::Neighbours)' `far`).
     pub(super) far: Vec<Far>,
 }
 

@@ -34,7 +34,7 @@ pub(super) struct CellCache {
 
 pub(super) const NOT_YET: u32 = u32::MAX;
 
-/// [`Neighbours`]' caches (scratch: a clone starts without), each on cache lines of its own: a
+/// [`Neighbours`](super::Neighbours)' caches (scratch: a clone starts without), each on cache lines of its own: a
 /// task writes its cache's lengths at every list, and two threads' caches sharing a line made
 /// the fill of 10^4 atoms on two threads 1.4x slower.
 #[derive(Debug, Default)]
@@ -118,7 +118,7 @@ impl CellCache {
     /// The lists of the listed members of atom `i`'s cell of `grid` (whole-cutoff cells with
     /// single-precision copies) that are in this task, sorted: its 3 x 3 x 3 cells' candidates are
     /// loaded sixteen at a time and tested against up to four members at once. Each member gets
-    /// what [`gather_narrow_avx512`] would give it: the same runs (a member's cell is the cell of
+    /// what [`gather_narrow_avx512`](super::avx512::gather_narrow_avx512) would give it: the same runs (a member's cell is the cell of
     /// the point it queries from), the same test, in the same order.
     ///
     /// # Safety

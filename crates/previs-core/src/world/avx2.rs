@@ -48,10 +48,10 @@ pub(super) unsafe fn load4_at(
     )
 }
 
-/// [`bond_sum`] with explicit AVX2 and FMA: the same four lanes, the same operations in the same
+/// [`bond_sum`](super::scalar::bond_sum) with explicit AVX2 and FMA: the same four lanes, the same operations in the same
 /// order (its fused multiply-adds as `_mm256_fmadd_pd`), so bit-identical results; partners'
 /// coordinates come from [`load4`]. For one atom alone (the rows of four go through
-/// [`row_step_avx2`]).
+/// [`row_step_avx2`](super::rows::row_step_avx2)).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn bond_sum_avx2(
@@ -197,7 +197,7 @@ pub(super) unsafe fn slot_term(
     ([dx, dy, dz], f)
 }
 
-/// `|d|^2` lane by lane from `d` by axis, as [`length2`]: `dz dz + (dy dy + dx dx)`, both
+/// `|d|^2` lane by lane from `d` by axis, as [`length2`](crate::forces::length2): `dz dz + (dy dy + dx dx)`, both
 /// additions fused.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
@@ -207,7 +207,7 @@ pub(super) unsafe fn length2_axes([dx, dy, dz]: Axes) -> std::arch::x86_64::__m2
     _mm256_fmadd_pd(dz, dz, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dx, dx)))
 }
 
-/// `a + f d` by axis, one fused multiply-add an axis, as [`add_term`].
+/// `a + f d` by axis, one fused multiply-add an axis, as [`add_term`](crate::forces::add_term).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline]

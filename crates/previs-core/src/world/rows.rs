@@ -17,7 +17,7 @@ use super::scalar::list_of;
 use crate::forces::CONTACT2;
 
 /// Four atoms `i .. i + 4` (`i = c CHUNK + o`, a row of the model's bond rows, none held), one per
-/// lane, all phases: exactly [`atom_step`]'s operations in its order, so the same bits. Bond `s`
+/// lane, all phases: exactly [`atom_step`](super::fused::atom_step)'s operations in its order, so the same bits. Bond `s`
 /// of each atom goes into partial sum `s % 4` of its lane; an atom with fewer bonds than its row
 /// has slots adds exact zeros (`f` forced to `+0` past its count, and a partial sum that starts at
 /// `+0` is never `-0`, so adding `+-0` leaves it unchanged). The collision lists are walked side by
