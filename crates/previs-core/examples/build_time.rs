@@ -1,5 +1,5 @@
 //! The neighbour search timed on its own, for changes of a few percent that whole rounds on a
-//! shared machine cannot resolve (docs/performance.md). Run the old and the new build of this
+//! shared machine cannot resolve. Run the old and the new build of this
 //! example in turn, several times, and compare minima:
 //!
 //!     cargo run --release --example build_time -- fill 97336    # list builds, one thread
@@ -12,44 +12,20 @@
 //! `pair N` times a list build alone, two at once on two threads (each its own), and one on a
 //! pool of two: what the second core gives, and what a pooled build makes of it.
 //!
-//! `fill` and `grid` use a fluid like the benchmark's `fluid-N` (a lattice of spacing 1.9 with
-//! offsets, released hot) after 30 rounds; `far` times paper-ring's and paper-balls' models with
-//! far atoms off and on in one process.
+//! `fill` and `grid` use the benchmark's `fluid-N` after 30 rounds; `far` times paper-ring's and
+//! paper-balls' models with far atoms off and on in one process (all from
+//! `previs_core::workloads`, as the benchmark builds them).
 
 use std::time::Instant;
 
 use previs_core::cells::CellGrid;
-use previs_core::{Model, ModelSpec, Neighbours, Vec3, World};
+use previs_core::workloads;
+use previs_core::{Model, Neighbours, Vec3, World};
 
-/// A value in [-0.5, 0.5) for `(i, axis)`, scattered (Weyl sequences): offsets and velocities.
-fn jitter(i: usize, axis: usize) -> f64 {
-    let x = (i as f64 * 0.618_033_988_749_895 + axis as f64 * 0.414_213_562_373_095).fract();
-    x - 0.5
-}
-
-/// A fluid of about `n` atoms after 30 rounds, and its model.
+/// The benchmark's fluid of about `n` atoms (`workloads::fluid`) after 30 rounds, and its model.
 fn fluid(n: usize) -> (Model, Vec<Vec3>) {
     let side = (n as f64).cbrt().round() as usize;
-    let mut positions = vec![];
-    let mut velocities = vec![];
-    for c in 0..side {
-        for b in 0..side {
-            for a in 0..side {
-                let i = positions.len();
-                let (lattice, k) = ([a, b, c], [0, 1, 2]);
-                positions.push(k.map(|x| 1.9 * lattice[x] as f64 + 0.1 * jitter(i, x)));
-                velocities.push(k.map(|x| 0.2 * jitter(3 * i + 1, x + 3)));
-            }
-        }
-    }
-    let m = Model::new(&ModelSpec {
-        positions,
-        velocities,
-        tau: 0.1,
-        collide: vec![[0, 0]],
-        ..Default::default()
-    })
-    .expect("a valid fluid");
+    let m = Model::new(&workloads::fluid(side).spec).expect("a valid fluid");
     let mut w = World::new(m.clone(), Some(1));
     w.step(30).expect("a sound fluid");
     let pos = w.positions().to_vec();
@@ -151,82 +127,9 @@ fn grid(n: usize) {
     );
 }
 
-/// paper-ring's model (workloads.py): a bonded ring of 20 falling on a held surface of 289.
-fn ring() -> Model {
-    let mut positions: Vec<Vec3> = (0..20)
-        .map(|i| {
-            let th = i as f64 * std::f64::consts::PI / 10.0;
-            [4.0 * th.cos() - 4.3, 6.0 + 4.0 * th.sin(), 0.0]
-        })
-        .collect();
-    for y in 0..17 {
-        for x in 0..17 {
-            let x = x as f64 - 8.0;
-            positions.push([2.6 * x, 0.1 * x, 2.0 * (y as f64 - 8.0)]);
-        }
-    }
-    let n = positions.len();
-    let mut bonds = std::collections::BTreeSet::new();
-    for i in 0..20i64 {
-        for dj in 1..10 {
-            let k = (i + dj) % 20;
-            bonds.insert([i.min(k), i.max(k)]);
-        }
-    }
-    Model::new(&ModelSpec {
-        positions,
-        tau: 0.05,
-        bonds: bonds.into_iter().collect(),
-        groups: (0..n).map(|i| (i >= 20) as i64).collect(),
-        collide: vec![[0, 1]],
-        held: (0..n).map(|i| i >= 20).collect(),
-        gravity: (0..n)
-            .map(|i| if i < 20 { [0.0, -0.005, 0.0] } else { [0.0; 3] })
-            .collect(),
-        ..Default::default()
-    })
-    .expect("paper-ring's model")
-}
-
-/// paper-balls' model (workloads.py): two balls falling on a bonded sheet of 25 x 25.
-fn balls() -> Model {
-    let mut positions = vec![];
-    for y in 0..25 {
-        for x in 0..25 {
-            positions.push([x as f64 - 12.0, y as f64 - 12.0, 0.0]);
-        }
-    }
-    let mut bonds = vec![];
-    for i in 0..625usize {
-        for k in i + 1..625 {
-            let (dx, dy) = (
-                positions[k][0] - positions[i][0],
-                positions[k][1] - positions[i][1],
-            );
-            if dx * dx + dy * dy < 4.0 {
-                bonds.push([i as i64, k as i64]);
-            }
-        }
-    }
-    positions.push([3.0, 2.0, 4.0]);
-    positions.push([-4.0, -3.0, 7.0]);
-    let n = positions.len();
-    Model::new(&ModelSpec {
-        positions,
-        tau: 0.05,
-        bonds,
-        groups: (0..n).map(|i| (i >= 625) as i64).collect(),
-        collide: vec![[0, 1], [1, 1]],
-        gravity: (0..n)
-            .map(|i| if i < 625 { [0.0; 3] } else { [0.0, 0.0, -0.002] })
-            .collect(),
-        ..Default::default()
-    })
-    .expect("paper-balls' model")
-}
-
 fn far() {
-    for (name, m) in [("paper-ring", ring()), ("paper-balls", balls())] {
+    for w in [workloads::paper_ring(), workloads::paper_balls()] {
+        let (name, m) = (w.name, Model::new(&w.spec).expect("a valid workload"));
         let mut got = [vec![], vec![]];
         let mut rebuilds = [0; 2];
         for _ in 0..15 {

@@ -508,7 +508,8 @@ fn check_counts(atoms: usize, bonds: usize) -> Result<(), ModelError> {
 
 /// The first row of `bonds` (pairs `[low, high]` of atoms below `n`) that binds a pair an earlier
 /// row already binds, and that earlier row. Linear in the bonds (a counting sort by the lower atom,
-/// then each atom's few bonds sorted), where a hash set of 12.7 M pairs took a second and 350 MB.
+/// then each atom's few bonds sorted), without a hash set of every pair (for millions of bonds,
+/// hundreds of MB).
 fn first_repeat(bonds: &[[u32; 2]], n: usize) -> Option<(usize, usize)> {
     // Rows fit 32 bits (`check_counts`).
     debug_assert!(bonds.len() <= MAX_BONDS);
@@ -595,10 +596,9 @@ impl SlotPatterns {
     const MAX: usize = 4096;
     /// Only with at least this many slots per pattern: fewer, and the table is not worth it.
     const SLOTS_PER_PATTERN: usize = 16;
-    /// Only where the rows take at least this many bytes (48 a slot), beyond a core's caches.
-    /// Measured, one thread, patterns against rows: block-1000 (0.3 MB of rows) 0.96-1.00,
-    /// block-10648 (3.3 MB) 0.96-1.18, block-97336 (30 MB) 1.9; block-1M (312 MB) 1.4-1.7 on two
-    /// threads (docs/performance.md).
+    /// Only where the rows take at least this many bytes (48 a slot), beyond a core's caches:
+    /// rows that stay in cache are read as fast as the patterns, and the patterns save only the
+    /// memory traffic of rows that do not.
     const MIN_ROW_BYTES: usize = 16 << 20;
 
     /// The patterns of the rows `start`, `partner`, `r2` ([`BondRows`]), or `None` where there

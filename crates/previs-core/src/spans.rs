@@ -6,18 +6,17 @@
 //! counter per span. Against a rayon split of the range this does two things:
 //! - **balance**: once a rayon split has run out of splits, the halves stay with the threads
 //!   that took them, so a thread whose half costs more (a block's bottom layer against its
-//!   floor, atoms that collide more) or whose core runs slower (on the 2-core virtual machine
-//!   the two cores ran one kernel up to 1.5x apart, by the spell) finishes last while the other
-//!   waits; here the other takes the last blocks of the busy span. A thread held up by the
-//!   machine's load gets help the same way.
-//! - **the same blocks in the round and in the list build**: the build split its tasks (several
-//!   blocks each) on its own, so nothing tied a block's list to the thread that reads it in the
-//!   rounds; now, on a quiet machine, the thread that reads a block's list built it.
+//!   floor, atoms that collide more) or whose core runs slower (a virtual machine's cores can
+//!   run one kernel at different speeds) finishes last while the other waits; here the other
+//!   takes the last blocks of the busy span. A thread held up by the machine's load gets help
+//!   the same way.
+//! - **the same blocks in the round and in the list build**: the rounds and the builds use the
+//!   same spans, so on a quiet machine the thread that reads a block's list built it (a split
+//!   of the build's tasks of its own would tie nothing to the thread that reads them).
 //!
-//! On a quiet machine each thread still computes the same blocks in every round (as a rayon
-//! split does: measured in a lab program, about 99% of the blocks ran on the thread of the round
-//! before), and the results never depend on which thread computes what: every reduction merged
-//! this way is order-independent. Measured: docs/performance.md, fourteenth pass.
+//! On a quiet machine each thread computes the same blocks in every round (as a rayon split
+//! does, nearly always), and the results never depend on which thread computes what: every
+//! reduction merged this way is order-independent.
 
 use std::marker::PhantomData;
 use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};

@@ -1,30 +1,27 @@
 //! Whether a round uses the world's thread pool, chosen by measuring the rounds.
 //!
-//! On a quiet machine a model of a few thousand atoms runs 1.5-1.8x faster on two threads than
-//! on one. On a busy one (another process wanting a core) a round on two threads waits at its end
-//! for the thread that lost its core, up to a whole time slice; measured on the 2-core machine
-//! with a busy loop beside it, ms a round on one / two threads: block-1000 0.025 / 0.042,
-//! fluid-10648 0.41 / 0.57 (docs/performance.md, "Threads"). No thread count fixed by size is
-//! right in both cases. So a world whose thread count was not given ([`crate::World::new`] with
+//! On a quiet machine a model of a few thousand atoms runs faster on two threads than on one. On
+//! a busy one (another process wanting a core) a round on two threads waits at its end for the
+//! thread that lost its core, up to a whole time slice, and can be slower than one thread alone.
+//! No thread count fixed by size is right in both cases. So a world whose thread count was not given ([`crate::World::new`] with
 //! `None`) times its rounds and runs them on the pool or on the calling thread alone, whichever
 //! is faster now. Results are the same bits either way (every sum runs in an order fixed by the
 //! model), so the choice changes only the time.
 //!
 //! The policy compares means over windows long enough to hold several time slices: a pool
 //! round's time on a busy machine is fast or stalled by turns of a few milliseconds, and a
-//! probe of two or three rounds mostly catches one or the other (measured: it switched modes
-//! back and forth and kept fluid-10648 on the pool most of the time, 0.63 ms a round against
-//! 0.41 on one thread). The rounds run in the chosen mode and their mean is kept. Once they have
+//! probe of two or three rounds mostly catches one or the other (and so switches modes back and
+//! forth on chance). The rounds run in the chosen mode and their mean is kept. Once they have
 //! run [`FIRST_GAP_S`] (and at least [`MIN_ROUNDS`] rounds), the other mode is probed: for the
 //! pool, one untimed round first (it may wake the pool's sleeping threads, tens of microseconds,
 //! longer than a round of a thousand atoms); then rounds until [`PROBE_S`] and [`MIN_ROUNDS`] are
 //! timed, or only until one of the two is if their mean is plainly slower ([`REJECT`]: on a quiet
-//! machine, one thread against the pool; at 10^6 atoms one round is 30-70 ms, several time
+//! machine, one thread against the pool; a round of 10^6 atoms spans several time
 //! slices, so such a probe is one round). A probe mean under [`SWITCH`] times the chosen mode's
 //! switches modes and the wait starts again at [`FIRST_GAP_S`]; otherwise the wait doubles, up to
 //! [`LAST_GAP_S`], and is at least [`COST_FACTOR`] times what the probe lost, so that on a steady
-//! machine the probes cost about 1% at most, rounds of 40 ms included (measured before this
-//! rule: 17-20% of block-1M's and fluid-1M's 200 timed rounds were probes). Either way both
+//! machine the probes cost about 1% at most, long rounds included (without this rule a probe of
+//! rounds of several time slices each would recur after every doubling). Either way both
 //! means start again. Rounds that rebuilt the neighbour list (a few times the cost of the
 //! others) are not timed.
 
@@ -33,8 +30,8 @@ pub const FIRST_GAP_S: f64 = 0.02;
 /// The longest wait between probes that doubling reaches, in seconds of timed rounds.
 pub const LAST_GAP_S: f64 = 3.2;
 /// After a probe that did not switch, the wait is also at least this many times the time the
-/// probe lost (so that probes of long rounds cost at most 2%: at 10^6 atoms a probe of one round
-/// on one thread loses about 0.03 s, and the next waits at least 1.6 s), up to [`MAX_GAP_S`].
+/// probe lost (so that probes of long rounds cost at most 2%: a probe that lost `t` seconds is
+/// followed by at least `50 t` seconds of rounds in the chosen mode), up to [`MAX_GAP_S`].
 pub const COST_FACTOR: f64 = 50.0;
 /// The longest wait between probes.
 pub const MAX_GAP_S: f64 = 30.0;

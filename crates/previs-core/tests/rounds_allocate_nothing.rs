@@ -1,12 +1,13 @@
-//! The rounds allocate no memory once their buffers have grown to what the model needs (the
-//! issue's "no allocation inside a round"): counted by a global allocator that counts, on one
-//! thread and on pools of two and three, with the SIMD builds and the portable one, for a block on
-//! a floor (its list built once) and for a released fluid (its list rebuilt every few rounds).
+//! The rounds allocate no memory once their buffers have grown to what the model needs: counted
+//! by a global allocator that counts, on one thread and on pools of two and three, with the SIMD
+//! builds and the portable one, for the benchmark's block on a floor (its list built once) and
+//! its fluid (its list rebuilt as it spreads), both from `previs_core::workloads`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
 
-use previs_core::{Model, ModelSpec, Vec3, World};
+use previs_core::workloads;
+use previs_core::{Model, World};
 
 struct Counting;
 
@@ -30,87 +31,25 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// A cube of `n^3` bonded atoms (every pair closer than 2) resting on a held floor, with damping
-/// and gravity: the benchmark's block-N, small.
-fn block(n: usize) -> Model {
-    let mut positions: Vec<Vec3> = vec![];
-    for c in 0..n {
-        for b in 0..n {
-            for a in 0..n {
-                positions.push([a as f64, b as f64, c as f64]);
-            }
-        }
-    }
-    let free = positions.len();
-    let mut bonds = vec![];
-    for i in 0..free {
-        for k in i + 1..free {
-            let d: f64 = (0..3).map(|x| (positions[k][x] - positions[i][x]).powi(2)).sum();
-            if d < 4.0 {
-                bonds.push([i as i64, k as i64]);
-            }
-        }
-    }
-    for b in 0..n + 4 {
-        for a in 0..n + 4 {
-            positions.push([a as f64 - 2.0, b as f64 - 2.0, -2.0]);
-        }
-    }
-    let all = positions.len();
-    Model::new(&ModelSpec {
-        positions,
-        tau: 0.02,
-        bonds,
-        groups: (0..all).map(|i| (i >= free) as i64).collect(),
-        collide: vec![[0, 1]],
-        damping: (0..all).map(|i| if i < free { 0.01 } else { 0.0 }).collect(),
-        gravity: (0..all)
-            .map(|i| if i < free { [0.0, 0.0, -0.001] } else { [0.0; 3] })
-            .collect(),
-        held: (0..all).map(|i| i >= free).collect(),
-        ..Default::default()
-    })
-    .expect("a valid block")
-}
-
-/// `n^3` unbonded atoms at spacing 1.9 with scattered offsets and velocities, all colliding: the
-/// benchmark's fluid-N, small; it expands into a gas whose list is rebuilt every few rounds.
-fn fluid(n: usize) -> Model {
-    let jitter = |i: usize, axis: usize| {
-        (i as f64 * 0.618_033_988_749_895 + axis as f64 * 0.414_213_562_373_095).fract() - 0.5
-    };
-    let (mut positions, mut velocities) = (vec![], vec![]);
-    for c in 0..n {
-        for b in 0..n {
-            for a in 0..n {
-                let i = positions.len();
-                let at = [a, b, c];
-                positions.push([0, 1, 2].map(|x| 1.9 * at[x] as f64 + 0.1 * jitter(i, x)));
-                velocities.push([0, 1, 2].map(|x| 0.6 * jitter(3 * i + 1, x + 3)));
-            }
-        }
-    }
-    Model::new(&ModelSpec {
-        positions,
-        velocities,
-        tau: 0.05,
-        collide: vec![[0, 0]],
-        ..Default::default()
-    })
-    .expect("a valid fluid")
+/// A workload's model (`previs_core::workloads`, as the benchmark builds it).
+fn model(w: workloads::Workload) -> Model {
+    Model::new(&w.spec).expect("a valid workload")
 }
 
 /// Allocations made by rounds `2 ..= rounds` of `world`, replayed from round 0 after a first run
-/// of the same rounds: that run grows the buffers to what these rounds need (a fluid's lists and
-/// its far atoms grow while it spreads), and the first round after `reset` finds again which atoms
-/// move (as after any state set from outside).
-fn replayed(world: &mut World, rounds: u64) -> usize {
+/// of the same rounds, and the list builds among those rounds: the first run grows the buffers to
+/// what these rounds need (a fluid's lists and its far atoms grow while it spreads), and the first
+/// round after `reset` finds again which atoms move (as after any state set from outside).
+fn replayed(world: &mut World, rounds: u64) -> (usize, u64) {
     world.step(rounds).expect("sound");
     world.reset();
     world.step(1).expect("sound");
-    let before = ALLOCATIONS.load(Relaxed);
+    let (before, built) = (ALLOCATIONS.load(Relaxed), world.neighbours().rebuilds);
     world.step(rounds - 1).expect("sound");
-    ALLOCATIONS.load(Relaxed) - before
+    (
+        ALLOCATIONS.load(Relaxed) - before,
+        world.neighbours().rebuilds - built,
+    )
 }
 
 /// One test for both models: the counter is the whole process's, and the test harness allocates
@@ -122,27 +61,26 @@ fn replayed(world: &mut World, rounds: u64) -> usize {
 fn replayed_rounds_allocate_nothing() {
     let mut worlds = vec![];
     for (threads, simd) in [(1, true), (2, true), (3, true), (2, false)] {
-        let mut w = World::new(block(10), Some(threads));
+        let mut w = World::new(model(workloads::block(10)), Some(threads));
         w.set_simd(simd);
         std::thread::sleep(std::time::Duration::from_millis(50));
-        let n = replayed(&mut w, 100);
+        let (n, _) = replayed(&mut w, 100);
         assert_eq!(
             n, 0,
             "a block on a floor, {threads} thread(s), SIMD {simd}: {n} allocations in 99 rounds"
         );
         worlds.push(w);
-        let mut w = World::new(fluid(14), Some(threads));
+        let mut w = World::new(model(workloads::fluid(14)), Some(threads));
         w.set_simd(simd);
         std::thread::sleep(std::time::Duration::from_millis(50));
-        let n = replayed(&mut w, 100);
-        let built = w.neighbours().rebuilds;
+        let (n, built) = replayed(&mut w, 300);
         assert!(
-            built >= 2 * 10,
-            "the fluid's list was built only {built} times in two runs"
+            built >= 2,
+            "the fluid's list was built only {built} times in the counted rounds"
         );
         assert_eq!(
             n, 0,
-            "a fluid, {threads} thread(s), SIMD {simd}: {n} allocations in 99 rounds (its list built {built} times in both runs)"
+            "a fluid, {threads} thread(s), SIMD {simd}: {n} allocations in 299 rounds (its list built {built} times in them)"
         );
         worlds.push(w);
     }

@@ -41,7 +41,7 @@ pub(super) unsafe fn gather_narrow_avx512(
         }
         while t < hi {
             // The lanes `t..hi` (all sixteen from 16 on). `bzhi` reads only the low byte of its
-            // count, so a run of 256 or more must not pass `hi - t` itself: it lost lanes there.
+            // count, so a run of 256 or more must not pass `hi - t` itself (it would lose lanes).
             let m = _bzhi_u32(0xffff, (hi - t).min(16) as u32) as __mmask16;
             // SAFETY: masked loads read only lanes `t..hi` of the members (asserted in bounds);
             // the store writes sixteen entries at `len`, within the capacity reserved above
@@ -132,9 +132,8 @@ pub(super) unsafe fn merge16(v: std::arch::x86_64::__m512i) -> std::arch::x86_64
 ///
 /// # Safety
 /// The CPU must have AVX-512 F. Always inlined, into the AVX-512 build of the list fill (which
-/// enables the feature), not compiled with it on its own: with `#[target_feature]` it stayed a
-/// call of its own for every list (perf showed it apart from the fill); inlined, the build is
-/// about 1% faster (`examples/build_time.rs`, minima of six alternations, 10^4 and 10^5 atoms).
+/// enables the feature), not compiled with it on its own: with `#[target_feature]` it would stay
+/// a call of its own for every list.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 pub(super) unsafe fn sort32_avx512(a: &mut [u32]) {

@@ -24,7 +24,8 @@ pub(crate) fn listed(m: &Model, i: usize) -> bool {
 }
 
 /// The most far atoms of a build, and of a block (its fastest). Up to that many, none are
-/// sorted: choosing the fastest at every build had cost a ring of 20 atoms 5% of its rounds.
+/// sorted: a build with few candidates chooses nothing (a small model's build is a few
+/// microseconds, and a selection a noticeable part of it).
 pub(super) const FAR_MOST: usize = 64;
 
 /// A far atom (or, in a block's build, a candidate).

@@ -35,8 +35,8 @@ pub(super) struct CellCache {
 pub(super) const NOT_YET: u32 = u32::MAX;
 
 /// [`Neighbours`](super::Neighbours)' caches (scratch: a clone starts without), each on cache lines of its own: a
-/// task writes its cache's lengths at every list, and two threads' caches sharing a line made
-/// the fill of 10^4 atoms on two threads 1.4x slower.
+/// task writes its cache's lengths at every list, and two threads' caches sharing a line would
+/// move the line between their cores at every list.
 #[derive(Debug, Default)]
 pub(super) struct Caches(pub(super) Vec<Lines<Mutex<CellCache>>>);
 

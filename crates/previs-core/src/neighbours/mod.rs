@@ -48,7 +48,7 @@ pub use block_list::{BlockList, CHUNK};
 use cell_scan::{Caches, CellCache};
 use fill::fill_block;
 
-/// The default skin (atom radii): measured on the benchmark workloads (docs/performance.md).
+/// The default skin (atom radii): a wider one rebuilds the lists less often, and makes them longer.
 pub const DEFAULT_SKIN: f64 = 1.0;
 
 /// The Verlet list of a model and what it needs to rebuild itself.
@@ -77,7 +77,7 @@ pub struct Neighbours {
     /// target is itself, every member may collide with every other, and the SIMD scan has its
     /// single-precision copies in whole-cutoff cells)? The candidates around a cell are then
     /// loaded once for up to four of its members in the same task of the fill, not once for
-    /// each (docs/performance.md). The lists are the same.
+    /// each. The lists are the same.
     grouped: Vec<bool>,
     /// Find lists a cell at a time where it can ([`Neighbours::set_cell_scan`]).
     cell_scan: bool,
@@ -282,8 +282,8 @@ impl Neighbours {
 
     /// At the next builds, only atoms faster than `speed` become far. Leaving a slow atom out of
     /// the two largest gains nothing, and costs: the round then compares more steps against a
-    /// lower second largest (paper-balls, whose sheet atoms far from the balls had been far,
-    /// ran 3-4% slower). The world gives half the speed of its fastest tracked atom in the last
+    /// lower second largest (a still sheet far from two balls would make every one of its atoms
+    /// far). The world gives half the speed of its fastest tracked atom in the last
     /// round it measured, so that a fast atom stays far and atoms at rest never are.
     pub fn set_far_speed(&mut self, speed: f64) {
         self.far_speed = speed;
@@ -320,8 +320,8 @@ impl Neighbours {
         let rc = self.cutoff();
         // The SIMD scans test eight (AVX2) or sixteen (AVX-512) candidates at a time on
         // single-precision copies: whole-cutoff cells (9 runs of about 12 candidates in a fluid)
-        // beat half cells (25 runs of about 2.5) there, and lose in the scalar scan
-        // (docs/performance.md).
+        // beat half cells (25 runs of about 2.5) there, and lose in the scalar scan, which tests
+        // one candidate at a time.
         let build = Build::allowed(simd, self.wide);
         let simd = build >= Build::Avx2;
         let reach = if simd { 1 } else { 2 };

@@ -7,7 +7,8 @@ use crate::forces::Vec3;
 use super::scalar::Lanes;
 
 /// The coordinates of the four atoms `ks` by axis, as `(x, y, z)` vectors: each atom's `(x, y)`
-/// and `z` loaded and shuffled into place, which measured faster than three gathers here.
+/// and `z` loaded and shuffled into place: five loads and a few shuffles, where three gathers
+/// would each load the four atoms again.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]

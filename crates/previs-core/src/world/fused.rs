@@ -90,7 +90,7 @@ pub(super) fn block_body<const SIMD: bool, const WIDE: bool>(
 
 // The fused round in its three builds. With AVX-512 F/VL the same 256-bit code has 32 vector
 // registers instead of 16, so the row kernel's twelve partial sums, its centres and its
-// temporaries need no spills (7-16% on bond-heavy rounds, measured).
+// temporaries need no spills to the stack.
 cpu_builds!(
     pub(super) fn fused_block(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut =
         block_body::<[false, false], [true, false], [true, true]>

@@ -55,7 +55,7 @@ pub use profile::Profile;
 const NAMED: usize = 8;
 
 /// Below this many atoms (two blocks of [`CHUNK`]: a second thread needs a second full block to
-/// do) a world runs on one thread by default (measured: docs/performance.md).
+/// do) a world runs on one thread by default.
 pub const PARALLEL_MIN_ATOMS: usize = 2 * CHUNK;
 
 /// [`World::step_until`] reads the clock after every this many rounds of a model below
@@ -312,12 +312,10 @@ impl World {
     ///
     /// With a thread pool, the rounds on it run inside one entry into it: the pool's other
     /// threads stay awake between the rounds' parallel regions, instead of going to sleep after
-    /// each and being woken for the next (measured on a 2-core virtual machine: block-10648 on
-    /// two threads 0.20 -> 0.16 ms a round; docs/performance.md, fourth pass). Where the world
-    /// chooses its mode round by round (no thread count given), the rounds it runs on one thread
-    /// do not enter the pool at all, and the cost of entering it (waking its threads: about
-    /// 70 us on a 2-core virtual machine, when a caller steps one round at a time) counts
-    /// against the pool's rounds.
+    /// each and being woken for the next. Where the world chooses its mode round by round (no
+    /// thread count given), the rounds it runs on one thread do not enter the pool at all, and
+    /// the cost of entering it (waking its threads, when a caller steps one round at a time)
+    /// counts against the pool's rounds.
     pub fn step(&mut self, rounds: u64) -> Result<(), RunError> {
         self.step_until(rounds, None).map(|_| ())
     }

@@ -63,7 +63,7 @@ pub(super) unsafe fn row_impulse<const WIDE: bool>(inp: &RoundIn<'_>, i: usize, 
     // Every lane has a bond in the slots below `full`; the rest are masked. Slot s goes into
     // partial sum s % 4, from the bond rows or from their patterns (the same bonds). With
     // AVX-512's 32 registers, the four partial sums (twelve registers) go side by side; in the
-    // AVX2 build's sixteen they spilled (docs/performance.md), so there one at a time where a
+    // AVX2 build's sixteen they would spill to the stack, so there one at a time where a
     // row has more than two groups of four slots (three accumulators live, the centres kept in
     // registers): each still adds its slots in ascending order, so the same sums.
     macro_rules! slot_loop {
