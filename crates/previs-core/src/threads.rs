@@ -1,12 +1,12 @@
 //! Whether a round uses the world's thread pool, chosen by measuring the rounds.
 //!
-//! On a quiet machine a model of a few thousand atoms runs faster on two threads than on one. On
-//! a busy one (another process wanting a core) a round on two threads waits at its end for the
-//! thread that lost its core, up to a whole time slice, and can be slower than one thread alone.
-//! No thread count fixed by size is right in both cases. So a world whose thread count was not given ([`crate::World::new`] with
-//! `None`) times its rounds and runs them on the pool or on the calling thread alone, whichever
-//! is faster now. Results are the same bits either way (every sum runs in an order fixed by the
-//! model), so the choice changes only the time.
+//! On a quiet machine a model of a few thousand atoms runs faster on two threads than on one. On a
+//! busy one (another process wanting a core) a round on two threads waits at its end for the thread
+//! that lost its core, up to a whole time slice, and can be slower than one thread alone. No thread
+//! count fixed by size is right in both cases. So a world whose thread count was not given
+//! ([`crate::World::new`] with `None`) times its rounds and runs them on the pool or on the calling
+//! thread alone, whichever is faster now. Results are the same bits either way (every sum runs in
+//! an order fixed by the model), so the choice changes only the time.
 //!
 //! The policy compares means over windows long enough to hold several time slices: a pool
 //! round's time on a busy machine is fast or stalled by turns of a few milliseconds, and a

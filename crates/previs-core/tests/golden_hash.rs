@@ -172,12 +172,10 @@ fn the_fluid_draws_numpys_numbers() {
     ];
     for (i, pos, vel) in numpy {
         assert_eq!(w.spec.positions[i], pos, "atom {i}'s position");
-        for x in 0..3 {
-            let v = w.spec.velocities[i][x];
+        for (x, (v, numpy)) in w.spec.velocities[i].into_iter().zip(vel).enumerate() {
             assert!(
-                (v - vel[x]).abs() <= 4.0 * f64::EPSILON * vel[x].abs(),
-                "atom {i}'s velocity {x}: {v} against numpy's {}",
-                vel[x]
+                (v - numpy).abs() <= 4.0 * f64::EPSILON * numpy.abs(),
+                "atom {i}'s velocity {x}: {v} against numpy's {numpy}"
             );
         }
     }

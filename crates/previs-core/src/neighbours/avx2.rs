@@ -130,7 +130,8 @@ pub(super) fn valid8(t: usize, hi: usize) -> u32 {
     (1u32 << (hi - t).min(8)) - 1
 }
 
-/// [`gather_narrow_avx512`](super::avx512::gather_narrow_avx512) with AVX2: eight candidates at a time, the same members.
+/// [`gather_narrow_avx512`](super::avx512::gather_narrow_avx512) with AVX2: eight candidates at a
+/// time, the same members.
 ///
 /// # Safety
 /// The CPU must have AVX2. Always inlined into the AVX2 build of the list fill.

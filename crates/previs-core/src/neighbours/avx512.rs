@@ -3,9 +3,10 @@
 
 use crate::cells::Run;
 
-/// [`gather_narrow`](super::gather::gather_narrow) for every member but `own` (no `keep`) of the runs `items[lo..hi]` of a
-/// grid's single-precision copies, sixteen candidates at a time with AVX-512: the same products
-/// and sums in the same order (no fused multiply-add), so the same members.
+/// [`gather_narrow`](super::gather::gather_narrow) for every member but `own` (no `keep`) of the
+/// runs `items[lo..hi]` of a grid's single-precision copies, sixteen candidates at a time with
+/// AVX-512: the same products and sums in the same order (no fused multiply-add), so the same
+/// members.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,popcnt,bmi2")]
 pub(super) unsafe fn gather_narrow_avx512(

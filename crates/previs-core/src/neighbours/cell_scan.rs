@@ -9,15 +9,7 @@ use crate::forces::Vec3;
 use crate::model::Model;
 
 #[cfg(target_arch = "x86_64")]
-use super::avx2::hits8;
-#[cfg(target_arch = "x86_64")]
-use super::avx2::load8;
-#[cfg(target_arch = "x86_64")]
-use super::avx2::pack8;
-#[cfg(target_arch = "x86_64")]
-use super::avx2::sort_append8x;
-#[cfg(target_arch = "x86_64")]
-use super::avx2::valid8;
+use super::avx2::{hits8, load8, pack8, sort_append8x, valid8};
 use super::block_list::listed;
 use super::gather::{append_list, sort_list};
 
@@ -34,9 +26,9 @@ pub(super) struct CellCache {
 
 pub(super) const NOT_YET: u32 = u32::MAX;
 
-/// [`Neighbours`](super::Neighbours)' caches (scratch: a clone starts without), each on cache lines of its own: a
-/// task writes its cache's lengths at every list, and two threads' caches sharing a line would
-/// move the line between their cores at every list.
+/// [`Neighbours`](super::Neighbours)' caches (scratch: a clone starts without), each on cache lines
+/// of its own: a task writes its cache's lengths at every list, and two threads' caches sharing a
+/// line would move the line between their cores at every list.
 #[derive(Debug, Default)]
 pub(super) struct Caches(pub(super) Vec<Lines<Mutex<CellCache>>>);
 
@@ -118,8 +110,9 @@ impl CellCache {
     /// The lists of the listed members of atom `i`'s cell of `grid` (whole-cutoff cells with
     /// single-precision copies) that are in this task, sorted: its 3 x 3 x 3 cells' candidates are
     /// loaded sixteen at a time and tested against up to four members at once. Each member gets
-    /// what [`gather_narrow_avx512`](super::avx512::gather_narrow_avx512) would give it: the same runs (a member's cell is the cell of
-    /// the point it queries from), the same test, in the same order.
+    /// what [`gather_narrow_avx512`](super::avx512::gather_narrow_avx512) would give it: the same
+    /// runs (a member's cell is the cell of the point it queries from), the same test, in the same
+    /// order.
     ///
     /// # Safety
     /// The CPU must have AVX-512 F and VL, POPCNT and BMI2.

@@ -13,8 +13,8 @@ use super::cell_scan::CellCache;
 use super::gather::{append_list, gather_near, sort_list};
 
 /// Fill block `c`'s lists at `pos` (velocities `vel`); with `far_min` finite, also its far atoms
-/// (see [`Neighbours`](super::Neighbours)' `far`): of its atoms with an empty list faster than `sqrt(far_speed2)`,
-/// the [`FAR_MOST`] fastest, and of those the ones with a clearance of at least
+/// (see [`Neighbours`](super::Neighbours)' `far`): of its atoms with an empty list faster than
+/// `sqrt(far_speed2)`, the [`FAR_MOST`] fastest, and of those the ones with a clearance of at least
 /// `far_min`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]

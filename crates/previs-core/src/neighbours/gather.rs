@@ -2,16 +2,13 @@
 //! single-precision copies in the portable, AVX2 or AVX-512 scan), and sorting and appending the
 //! lists found.
 
-#[cfg(target_arch = "x86_64")]
-use super::avx2::gather_narrow_avx2;
-#[cfg(target_arch = "x86_64")]
-use super::avx2::sort32_avx2;
-#[cfg(target_arch = "x86_64")]
-use super::avx512::gather_narrow_avx512;
-#[cfg(target_arch = "x86_64")]
-use super::avx512::sort32_avx512;
 use crate::cells::{CellGrid, Run};
 use crate::forces::{dot, sub, Vec3};
+
+#[cfg(target_arch = "x86_64")]
+use super::avx2::{gather_narrow_avx2, sort32_avx2};
+#[cfg(target_arch = "x86_64")]
+use super::avx512::{gather_narrow_avx512, sort32_avx512};
 
 /// Append to `out` the members `k` of `run` closer than `sqrt(rc2)` to `p` that pass `keep(k)`,
 /// without a branch per candidate.

@@ -26,7 +26,7 @@ use rayon::prelude::*;
 
 use crate::cells::CellGrid;
 use crate::cpu::Build;
-use crate::forces::{sub, Vec3, CONTACT};
+use crate::forces::{dot, sub, Vec3, CONTACT};
 use crate::model::Model;
 use crate::spans::{by_spans, Disjoint};
 
@@ -41,7 +41,6 @@ mod gather;
 #[cfg(test)]
 mod tests;
 
-use crate::forces::dot;
 pub(crate) use block_list::listed;
 use block_list::{keep_fastest, Far, FAR_MOST};
 pub use block_list::{BlockList, CHUNK};
@@ -306,9 +305,9 @@ impl Neighbours {
         CONTACT + self.skin
     }
 
-    /// Rebuild at `pos` (velocities `vel`), on `pool` if given (the blocks in parallel) or on this thread, with the
-    /// SIMD builds if `simd` (where the CPU has AVX2; AVX-512 where it has that too and
-    /// [`Neighbours::set_wide`] allows it).
+    /// Rebuild at `pos` (velocities `vel`), on `pool` if given (the blocks in parallel) or on this
+    /// thread, with the SIMD builds if `simd` (where the CPU has AVX2; AVX-512 where it has that
+    /// too and [`Neighbours::set_wide`] allows it).
     pub fn rebuild(
         &mut self,
         m: &Model,

@@ -57,7 +57,7 @@ const PCG_MULT: u128 = 0x2360_ed05_1fc6_5da4_4385_df64_9fcc_f645;
 
 /// The ziggurat's rightmost layer edge `r` and the area `v` of each of its 256 layers
 /// (`r f(r)` plus the tail's, with `f(x) = exp(-x^2 / 2)`).
-const ZIGGURAT_R: f64 = 3.654_152_885_361_008_8;
+const ZIGGURAT_R: f64 = 3.654_152_885_361_009;
 const ZIGGURAT_V: f64 = 0.004_928_673_233_974_658;
 
 /// The ziggurat's tables, numpy's `ki_double`, `wi_double` and `fi_double`: for layer `i`, the

@@ -49,10 +49,10 @@ pub(super) unsafe fn load4_at(
     )
 }
 
-/// [`bond_sum`](super::scalar::bond_sum) with explicit AVX2 and FMA: the same four lanes, the same operations in the same
-/// order (its fused multiply-adds as `_mm256_fmadd_pd`), so bit-identical results; partners'
-/// coordinates come from [`load4`]. For one atom alone (the rows of four go through
-/// [`row_step_avx2`](super::rows::row_step_avx2)).
+/// [`bond_sum`](super::scalar::bond_sum) with explicit AVX2 and FMA: the same four lanes, the same
+/// operations in the same order (its fused multiply-adds as `_mm256_fmadd_pd`), so bit-identical
+/// results; partners' coordinates come from [`load4`]. For one atom alone (the rows of four go
+/// through [`row_step_avx2`](super::rows::row_step_avx2)).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 pub(super) unsafe fn bond_sum_avx2(
@@ -198,8 +198,8 @@ pub(super) unsafe fn slot_term(
     ([dx, dy, dz], f)
 }
 
-/// `|d|^2` lane by lane from `d` by axis, as [`length2`](crate::forces::length2): `dz dz + (dy dy + dx dx)`, both
-/// additions fused.
+/// `|d|^2` lane by lane from `d` by axis, as [`length2`](crate::forces::length2): `dz dz + (dy dy +
+/// dx dx)`, both additions fused.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline]

@@ -21,7 +21,8 @@ pub(super) struct RoundIn<'a> {
     /// The collision lists by block; empty when no collision can act.
     pub(super) blocks: &'a [BlockList],
     /// `(n_atoms,)`, empty when no collision can act: the atoms whose displacements count in the
-    /// two largest ([`Neighbours`](crate::neighbours::Neighbours)' `tracked`: colliding atoms that are not far).
+    /// two largest ([`Neighbours`](crate::neighbours::Neighbours)' `tracked`: colliding atoms that
+    /// are not far).
     pub(super) tracked: &'a [bool],
     /// The positions that colliding atoms' displacements are measured from: the list's reference
     /// positions (the displacements since its build), or `pos` (this round's steps); empty when

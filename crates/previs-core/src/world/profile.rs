@@ -8,17 +8,11 @@ use crate::forces::Vec3;
 use crate::neighbours::CHUNK;
 
 #[cfg(target_arch = "x86_64")]
-use super::avx2::axes;
-#[cfg(target_arch = "x86_64")]
-use super::avx2::store_rows;
+use super::avx2::{axes, store_rows};
 use super::blocks::{run_blocks, run_blocks1, runs_of, BlockOut, RoundIn};
 use super::fused::{bonds_impulse, whole_row};
 #[cfg(target_arch = "x86_64")]
-use super::rows::row_collisions;
-#[cfg(target_arch = "x86_64")]
-use super::rows::row_impulse;
-#[cfg(target_arch = "x86_64")]
-use super::rows::row_integrate;
+use super::rows::{row_collisions, row_impulse, row_integrate};
 use super::scalar::{add, base_impulse, collision_sum, integrate, list_of};
 
 /// Time and work per phase, summed over the profiled rounds.

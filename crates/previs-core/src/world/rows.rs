@@ -2,26 +2,22 @@
 //! impulse and the bond sums from the model's bond rows, the collision sums along the four lists
 //! side by side, and the integration, in exactly the per-atom order of `super::scalar`.
 
-use crate::forces::Vec3;
+use crate::forces::{Vec3, CONTACT2};
 use crate::neighbours::CHUNK;
 
-use super::avx2::by_axis;
-use super::avx2::length2_axes;
-use super::avx2::load4;
-use super::avx2::load4_at;
-use super::avx2::{add3, add_terms, axes, below, slot_term, store_rows, Axes};
-use super::blocks::top_two;
-use super::blocks::RUNAWAY_COORDINATE;
-use super::blocks::{BlockOut, RoundIn};
+use super::avx2::{
+    add3, add_terms, axes, below, by_axis, length2_axes, load4, load4_at, slot_term, store_rows, Axes,
+};
+use super::blocks::{top_two, BlockOut, RoundIn, RUNAWAY_COORDINATE};
 use super::scalar::list_of;
-use crate::forces::CONTACT2;
 
 /// Four atoms `i .. i + 4` (`i = c CHUNK + o`, a row of the model's bond rows, none held), one per
-/// lane, all phases: exactly [`atom_step`](super::fused::atom_step)'s operations in its order, so the same bits. Bond `s`
-/// of each atom goes into partial sum `s % 4` of its lane; an atom with fewer bonds than its row
-/// has slots adds exact zeros (`f` forced to `+0` past its count, and a partial sum that starts at
-/// `+0` is never `-0`, so adding `+-0` leaves it unchanged). The collision lists are walked side by
-/// side ([`row_collisions`]). Writes the four new positions and velocities into `pn`, `vn`.
+/// lane, all phases: exactly [`atom_step`](super::fused::atom_step)'s operations in its order, so
+/// the same bits. Bond `s` of each atom goes into partial sum `s % 4` of its lane; an atom with
+/// fewer bonds than its row has slots adds exact zeros (`f` forced to `+0` past its count, and a
+/// partial sum that starts at `+0` is never `-0`, so adding `+-0` leaves it unchanged). The
+/// collision lists are walked side by side ([`row_collisions`]). Writes the four new positions and
+/// velocities into `pn`, `vn`.
 ///
 /// Not compiled on its own: always inlined into the AVX2 and the AVX-512 builds of the block
 /// (`fused_block`), whose instruction sets its intrinsics then use.
