@@ -1,6 +1,6 @@
 """Real units for a scene: what an atom radius, a round and an atom's mass stand for.
 
-The engine works in atom units (docs: MODEL.md): lengths in atom radii, one round per step, unit
+The engine works in atom units (docs/model.md): lengths in atom radii, one round per step, unit
 masses, and ``c(n+1) = c(n) + tau v(n+1)``, ``v(n+1) = v(n) + j(n)``. A scene file may say what
 those stand for::
 
@@ -21,7 +21,7 @@ quantity of each kind stands for (``kind -> factor``)::
     velocity      tau L / T          (an atom moves tau v radii a round)
     acceleration  tau L / T^2        (an impulse per round per atom: gravity)
     force         M tau L / T^2      (impulse per round summed over atoms: docs of control.motors)
-    torque        M tau L^2 / T^2    energy  M tau L^2 / T^2 (H of MODEL.md)
+    torque        M tau L^2 / T^2    energy  M tau L^2 / T^2 (H of docs/model.md)
     momentum      M tau L / T        rate    tau / T (radians per engine time unit)
     angle         1 radian           degrees 1 degree    mass  M
 

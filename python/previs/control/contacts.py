@@ -3,7 +3,7 @@ and per atom (a tactile array), computed from the state with the model's own law
 
 For a pair ``(i, k)`` colliding now (``d = c_k - c_i``, ``s = |d| < 2``, ``n = d / s``):
 
-- the **normal** force on ``i`` is the collision law of MODEL.md, ``d min(0, 1 - 4 / s^2)``: size
+- the **normal** force on ``i`` is the collision law of docs/model.md, ``d min(0, 1 - 4 / s^2)``: size
   ``N = (4 / s^2 - 1) s`` along ``-n`` (an impulse per round; force in the sense of
   :mod:`.motors`);
 - the **tangential** force on ``i`` is the Coulomb friction law of docs/grasping.md: with

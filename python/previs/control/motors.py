@@ -1,7 +1,7 @@
 """Bounded actuators: motors that push atoms toward a target with at most a given force and torque.
 
 **What force means in atom units.** An atom has unit mass, and a round adds the impulse ``j`` on
-an atom (velocity per round) to its velocity: ``v(n+1) = v(n) + j(n)`` (docs: MODEL.md). So the
+an atom (velocity per round) to its velocity: ``v(n+1) = v(n) + j(n)`` (docs/model.md). So the
 *force* of an actuator is its impulse per round **summed over the atoms it pushes**: momentum per
 round. A force ``F`` spread evenly over a body of ``M`` atoms is an impulse ``F / M`` on each atom
 each round; gravity ``g`` on ``M`` atoms weighs ``M |g|``; two colliding atoms ``s`` apart push
