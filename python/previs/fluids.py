@@ -87,9 +87,24 @@ def _num(what: str, x: Any, *, least: float | None = None, above: float | None =
 
 def _region_volume(region: str, p: Mapping[str, Any], where: str) -> float:
     if region == "mesh":
-        f = G.cached_mesh_fill(str(p["file"]), p.get("scale", 1.0), 1.0, "solid", where)
-        return f.volume
+        m = G.load_mesh(str(p["file"]), where)
+        m.apply_scale(G._scale(p.get("scale", 1.0), where))
+        return G._mesh_volume(m)
     return G.fill_primitive(region, dict(p), 1e9, "solid", where=where).volume
+
+
+MOST_SITES = 100_000_000  # as many as a model holds atoms
+
+
+def _sites_limit(region: str, p: Mapping[str, Any], spacing: float, where: str) -> None:
+    """Refuse, before allocating, a region that would hold more lattice sites than a model atoms."""
+    volume = _region_volume(region, p, where)
+    sites = volume / spacing**3
+    if not sites <= MOST_SITES:
+        raise SceneError(
+            f"{where}: the region holds about {sites:.3g} sites at spacing {spacing:.3g}, more than a model "
+            f"takes ({MOST_SITES:,} atoms): use a smaller region or a lower denseness"
+        )
 
 
 def region_lattice(region: str, p: Mapping[str, Any], spacing: float, where: str) -> np.ndarray:
@@ -98,6 +113,7 @@ def region_lattice(region: str, p: Mapping[str, Any], spacing: float, where: str
     lowest first (z, then y, then x): the order a fluid fills a container in."""
     if region not in REGIONS:
         raise SceneError(f"{where}: region must be one of {', '.join(map(repr, REGIONS))}, got {region!r}")
+    _sites_limit(region, p, spacing, where)
     if region == "mesh":
         f = G.cached_mesh_fill(str(p["file"]), p.get("scale", 1.0), spacing, "solid", where)
         pos = f.positions

@@ -154,7 +154,7 @@ def _grid_points(mask: np.ndarray, first: np.ndarray, h: float) -> np.ndarray:
     return np.ascontiguousarray(first + np.stack([x, y, z], 1) * h)
 
 
-def _cells_limit(n: np.ndarray, where: str, cap: int = 400_000_000) -> None:
+def _cells_limit(n: np.ndarray, where: str, cap: int = 200_000_000) -> None:
     cells = int(np.prod(n.astype(object)))
     if cells > cap:
         raise SceneError(
@@ -345,9 +345,13 @@ def fill_primitive(kind: str, params: dict[str, Any], spacing: float = 1.0, fill
     n, first = _lattice(-half, half, h)
     _cells_limit(n, where)
     axes = [first[d] + np.arange(n[d]) * h for d in range(3)]
-    z, y, x = np.meshgrid(axes[2], axes[1], axes[0], indexing="ij")
-    pts = np.stack([x.ravel(), y.ravel(), z.ravel()], 1)
-    pos = np.ascontiguousarray(pts[primitive_inside(kind, size, pts, 1e-9 * h)])
+    y, x = np.meshgrid(axes[1], axes[0], indexing="ij")
+    layer = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], 1)
+    parts = []
+    for z in axes[2]:  # a layer at a time: memory for the atoms, not for the whole lattice
+        layer[:, 2] = z
+        parts.append(layer[primitive_inside(kind, size, layer, 1e-9 * h)])
+    pos = np.ascontiguousarray(np.vstack(parts))
     if len(pos) == 0:
         raise SceneError(
             f"{where}: no lattice point of spacing {h:g} lies inside the {kind}: use a smaller spacing"
