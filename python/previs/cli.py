@@ -15,7 +15,7 @@ import sys
 from .errors import PrevisError
 
 # Modules that add subcommands, in the order they appear in --help.
-COMMAND_MODULES: list[str] = ["previs.cli_run", "previs.cli_view"]
+COMMAND_MODULES: list[str] = ["previs.cli_run", "previs.cli_view", "previs.cli_sweep"]
 
 
 def parser() -> argparse.ArgumentParser:
