@@ -234,7 +234,13 @@ class Sweep:
                         base = st.get(k, K.get(sc, k))
                         moved = seed or self.seeds.kind != "step"
                         st[k] = base + self.seeds.shift(seed, k, amount) if moved else base
-                    doc = {"scene": text, "settings": _canon(st), "every": self.every, "measures": measures}
+                    doc = {
+                        "scene": text,
+                        "settings": _canon(st),
+                        "seed": seed,
+                        "every": self.every,
+                        "measures": measures,
+                    }
                     key = hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[
                         :16
                     ]
@@ -320,13 +326,21 @@ def _values(v: Any, where: str, seed: int, name: str) -> list[Any]:
         if v.get("log"):
             if a <= 0 or b <= 0:
                 raise SweepError(f"{where}: a log range needs start and stop > 0")
-            return np.geomspace(a, b, n).tolist()
-        return np.linspace(a, b, n).tolist()
+            return _decimal(np.geomspace(a, b, n).tolist())
+        return _decimal(np.linspace(a, b, n).tolist())
     s = v["step"]
     if not _num(s) or s == 0 or (b - a) * s < 0:
         raise SweepError(f"{where}: the range from {a} to {b} by step {s!r} has no values")
     n = int(math.floor((b - a) / s + 1e-9)) + 1
-    return [a + i * s for i in range(n)]
+    if all(isinstance(x, int) for x in (a, b, s)):
+        return [a + i * s for i in range(n)]
+    return _decimal([a + i * s for i in range(n)])
+
+
+def _decimal(xs: list[float]) -> list[float]:
+    """A range's values to 12 significant digits: 0.04, not 0.039999999999999994 (what the table
+    shows is what runs)."""
+    return [float(f"{x:.12g}") for x in xs]
 
 
 def _measure(m: Any, file: str, i: int) -> Measure:
