@@ -60,8 +60,8 @@ def ray_local():
 
 def test_ray_is_installed_for_the_tests():
     # the ray fixture's importorskip must never skip silently: make build installs the ray extra
-    import ray  # noqa: F401
     import pyarrow  # noqa: F401
+    import ray  # noqa: F401
 
 
 def test_values_expand_into_runs_grid_zip_ranges_random_and_set():
@@ -118,8 +118,8 @@ def test_a_rerun_skips_the_runs_already_in_the_table(tmp_path):
 
 
 def test_a_failing_run_is_a_row_with_its_error_and_the_others_go_on(tmp_path):
-    sw = eight(values={"ring.n": [20, 0, 21]}, seeds=S.Seeds(1),
-               measures=[*MEASURES, {"use": "tests.sweep_helpers:fails", "key": "ring.n", "at": 21}])  # fmt: skip
+    fails = {"use": "tests.sweep_helpers:fails", "key": "ring.n", "at": 21}
+    sw = eight(values={"ring.n": [20, 0, 21]}, seeds=S.Seeds(1), measures=[*MEASURES, fails])
     res = S.run(sw, tmp_path, backend="local", workers=2, quiet=True, plot=False)
     by = {r["ring.n"]: r for r in res.rows}
     assert by[20]["status"] == "done" and by[20]["error"] == ""
