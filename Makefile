@@ -24,9 +24,9 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # Incremental release build of the Rust extension into the virtual environment (editable: the
-# Python sources are used in place), with the test dependencies and the view extra.
+# Python sources are used in place), with the test dependencies and the view, sweep and ray extras.
 build: setup
-	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q -E test,view
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release -q -E test,view,sweep,ray
 
 # The view's tests drive Debian's Chromium (Playwright cannot download browsers here) and OVITO
 # renders through Vulkan (libvulkan1, mesa's software drivers). Installed only when missing;
