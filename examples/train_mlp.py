@@ -1,10 +1,19 @@
 """Improve the neural-net controller of the wheeled robot by random search over previs runs.
 
     python examples/train_mlp.py [--iterations 30] [--population 4] [--out scenes/robotics/steer_mlp.json]
+                                 [--backend local|serial|ray] [--workers N] [--address HOST:PORT]
 
 Each candidate net steers the robot from two starting headings (0.6 and -0.6 rad off the goal's
 direction) on a held floor; its score is minus the closest it came to the goal, minus the rounds it
 took (/ 500). Writes the best weights (JSON) and ``train_mlp.png``: best score per iteration.
+
+An iteration's candidates x headings are independent previs runs: they go to a sweep backend
+(``previs.sweep``: the local process pool by default, or Ray tasks) and run in parallel, and the
+search gives the same weights, bit for bit, on every backend and worker count. Plain Ray tasks,
+not Ray Tune: the (1 + lambda) strategy needs each iteration's best before it draws the next
+candidates (step size by the 1/5 rule), which is one batch of tasks an iteration; Tune's
+searchers and schedulers are other algorithms, and its trials, checkpoints and result folders
+add a second run model beside the sweep's for no gain here.
 """
 
 from __future__ import annotations
@@ -15,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from previs import sweep
 from previs.control import robots
 from previs.control.mlp import MLP, MLPSteering, random_search
 
@@ -32,12 +42,26 @@ def run(net: MLP, yaw: float, goal, rounds: int = 2400) -> tuple[float, int | No
     return ctl.closest, ctl.arrived
 
 
+def case_score(net: MLP, yaw: float, goal, rounds: int = 2400) -> float:
+    """Minus the closest the net came to the goal from one heading, minus its rounds / 500."""
+    closest, arrived = run(net, yaw, goal, rounds)
+    return -(closest + (rounds if arrived is None else arrived) / 500)
+
+
 def score(net: MLP, rounds: int = 2400) -> float:
-    total = 0.0
-    for yaw, goal in CASES:
-        closest, arrived = run(net, yaw, goal, rounds)
-        total -= closest + (rounds if arrived is None else arrived) / 500
-    return total / len(CASES)
+    return sum(case_score(net, yaw, goal, rounds) for yaw, goal in CASES) / len(CASES)
+
+
+def batch_scorer(backend, net: MLP, rounds: int):
+    """Scores of a batch of weight vectors: every (candidate, heading) run at once on ``backend``."""
+
+    def scores(points: list[np.ndarray]) -> list[float]:
+        args = [(net.with_params(p), yaw, goal, rounds) for p in points for yaw, goal in CASES]
+        runs = sweep.map_calls(backend, case_score, args)
+        n = len(CASES)
+        return [sum(runs[i * n : (i + 1) * n]) / n for i in range(len(points))]
+
+    return scores
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -49,6 +73,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--plot", type=Path, default=ROOT / "examples" / "train_mlp.png")
     ap.add_argument("--start", type=Path, help="weights to start from (default: a small random net)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the search")
+    ap.add_argument("--backend", default="local", help="where the runs go: local (default), serial, ray")
+    ap.add_argument("--workers", type=int, help="runs at once (default: the cores)")
+    ap.add_argument("--address", help="a Ray cluster to join (with --backend ray)")
     args = ap.parse_args(argv)
 
     net = MLP.load(args.start) if args.start else MLP((4, 4, 2), seed=0, scale=0.1)
@@ -58,16 +85,21 @@ def main(argv: list[str] | None = None) -> None:
         dt = time.perf_counter() - t0
         print(f"iteration {it:3d}: best score {best:8.3f}  step {sigma:.3f}  ({dt:.0f} s)")
 
-    start = score(net, args.rounds)
-    print(f"start: score {start:.3f}")
-    best, history = random_search(
-        lambda p: score(net.with_params(p), args.rounds),
-        net.params(),
-        iterations=args.iterations,
-        population=args.population,
-        seed=args.seed,
-        log=log,
-    )
+    backend = sweep.make(args.backend, args.workers, 1, address=args.address)
+    try:
+        scores = batch_scorer(backend, net, args.rounds)
+        print(f"start: score {scores([net.params()])[0]:.3f} ({backend.name}, {backend.workers} workers)")
+        best, history = random_search(
+            None,
+            net.params(),
+            iterations=args.iterations,
+            population=args.population,
+            seed=args.seed,
+            log=log,
+            scores=scores,
+        )
+    finally:
+        backend.close()
     net.with_params(best).save(args.out)
     print(f"best score {history[-1]:.3f} (start {history[0]:.3f}); weights in {args.out}")
     for yaw, goal in CASES:

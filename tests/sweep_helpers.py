@@ -44,3 +44,8 @@ def fails(values, at: float = 0.0, key: str = "tau") -> float:
     if values.get(key) == at:
         raise ValueError(f"this measure refuses {key} = {at}")
     return 0.0
+
+
+def bowl(x) -> float:
+    """A score for the controller search's test: highest at (1, 1, 1)."""
+    return -float(np.sum((np.asarray(x) - 1.0) ** 2))

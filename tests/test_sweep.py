@@ -275,3 +275,19 @@ def test_ctrl_c_stops_the_sweep_and_keeps_the_finished_rows(tmp_path):
     assert again.returncode == 0, again.stderr
     assert f"{12 - len(rows)} ran, {len(rows)} already in the table" in again.stdout
     assert len(S.read_rows(out)) == 12
+
+
+def test_the_controller_search_runs_its_candidates_on_a_backend_with_the_same_result():
+    from previs.control.mlp import random_search
+    from tests.sweep_helpers import bowl
+
+    alone = random_search(bowl, np.zeros(3), iterations=6, population=4)
+    pool = S.make("local", 2, 1)
+    try:
+        on_pool = random_search(None, np.zeros(3), iterations=6, population=4,
+                                scores=lambda xs: S.map_calls(pool, bowl, [(x,) for x in xs]))  # fmt: skip
+        with pytest.raises(PrevisError, match=r"^bowl call 1 of 2 failed: TypeError: unsupported operand"):
+            S.map_calls(pool, bowl, [(np.zeros(3),), (None,)])
+    finally:
+        pool.close()
+    assert np.array_equal(alone[0], on_pool[0]) and alone[1] == on_pool[1]

@@ -127,26 +127,36 @@ class MLPSteering(GoalSeeking):
         return (self.speed * (1 + out[0] - out[1]), self.speed * (1 + out[0] + out[1]))
 
 
-def random_search(score: Callable[[np.ndarray], float], x0: Any, *, sigma: float = 0.3,
+def random_search(score: Callable[[np.ndarray], float] | None, x0: Any, *, sigma: float = 0.3,
                   iterations: int = 20, population: int = 4, seed: int = 0,
-                  log: Callable[[int, float, float], Any] | None = None):  # fmt: skip
+                  log: Callable[[int, float, float], Any] | None = None,
+                  scores: Callable[[list[np.ndarray]], list[float]] | None = None):  # fmt: skip
     """Maximise ``score(x)`` from ``x0`` by an elitist (1 + lambda) evolution strategy.
 
     Each iteration scores ``population`` Gaussian perturbations of the best point (step
     ``sigma``) and keeps the best if it beats the incumbent; ``sigma`` grows by 1.5 on a success and
     shrinks by 1.5^(-1/4) otherwise (the 1/5 rule). Returns ``(best_x, history)``: ``history`` the
     best score after each iteration (index 0: the start), never decreasing.
+
+    ``scores(points) -> list of scores``, if given, scores a whole batch at once (the start alone,
+    then each iteration's candidates) in place of ``score``: a sweep backend's workers run an
+    iteration's candidates in parallel (``examples/train_mlp.py``), and the search is the same,
+    bit for bit, since each score is.
     """
+    if scores is None:
+        if score is None:
+            raise ModelError("random_search needs score or scores")
+        scores = lambda xs: [score(x) for x in xs]  # noqa: E731
     rng = np.random.default_rng(seed)
     best = np.asarray(x0, float).copy()
-    best_score = float(score(best))
+    best_score = float(scores([best])[0])
     history = [best_score]
     for it in range(iterations):
         cands = best + sigma * rng.standard_normal((population, len(best)))
-        scores = [float(score(c)) for c in cands]
-        k = int(np.argmax(scores))
-        if scores[k] > best_score:
-            best, best_score = cands[k], scores[k]
+        batch = [float(s) for s in scores(list(cands))]
+        k = int(np.argmax(batch))
+        if batch[k] > best_score:
+            best, best_score = cands[k], batch[k]
             sigma *= 1.5
         else:
             sigma *= 1.5**-0.25

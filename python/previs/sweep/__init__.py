@@ -16,7 +16,7 @@ execute), :mod:`~previs.sweep.table`, :mod:`~previs.sweep.runner`, :mod:`~previs
 
 from __future__ import annotations
 
-from .backends import BackendError, cores, make
+from .backends import BackendError, cores, make, map_calls
 from .measures import Measure, MeasureError
 from .runner import Results, run, summary
 from .spec import Axis, RunSpec, Seeds, Sweep, SweepError, load, loads
@@ -35,6 +35,7 @@ __all__ = [
     "summary",
     "read_rows",
     "make",
+    "map_calls",
     "cores",
     "SweepError",
     "MeasureError",

@@ -26,9 +26,9 @@ from multiprocessing.connection import wait
 from typing import Any
 
 from ..errors import PrevisError
-from .worker import Task, run_one
+from .worker import Call, Task, run_one
 
-__all__ = ["Backend", "Serial", "LocalPool", "RayPool", "make", "cores", "BackendError"]
+__all__ = ["Backend", "Serial", "LocalPool", "RayPool", "make", "cores", "BackendError", "map_calls"]
 
 
 class BackendError(PrevisError, RuntimeError):
@@ -281,3 +281,19 @@ def make(name: str, workers: int | None, threads: int, *, retries: int = 1, addr
     if name == "local":
         return LocalPool(workers, retries)
     raise BackendError(f"unknown backend {name!r} (backends: local, serial, ray)")
+
+
+def map_calls(backend: Backend, fn: Any, args: list[tuple]) -> list[Any]:
+    """``[fn(*a) for a in args]`` on an open backend, in parallel, in order. A call that raises or
+    whose worker is lost raises :class:`BackendError` naming it (the controller search's batches)."""
+    for i, a in enumerate(args):
+        backend.submit(Call(i, str(i), fn, tuple(a)))
+    rows = {r["index"]: r for r in backend.results()}
+    out = []
+    for i in range(len(args)):
+        r = rows[i]
+        if r["status"] != "done":
+            name = getattr(fn, "__name__", "the function")
+            raise BackendError(f"{name} call {i} of {len(args)} {r['status']}: {r['error']}")
+        out.append(r["value"])
+    return out

@@ -23,7 +23,7 @@ from ..scene import Scene
 from . import keys as K
 from .measures import Measure, evaluate
 
-__all__ = ["Task", "run_one"]
+__all__ = ["Task", "Call", "run_one"]
 
 
 @dataclass
@@ -43,20 +43,38 @@ class Task:
     paths: tuple[str, ...] = ()
 
 
+@dataclass
+class Call:
+    """A run that is a plain function call ``fn(*args)`` (a controller search's candidate): its row
+    has the returned ``value``. ``fn`` must be picklable (a module's function)."""
+
+    index: int
+    key: str
+    fn: Any
+    args: tuple = ()
+
+
 def _error(e: BaseException) -> str:
     msg = str(e).strip().splitlines()[0] if str(e).strip() else ""
     return f"{type(e).__name__}: {msg}" if msg else type(e).__name__
 
 
-def run_one(task: Task) -> dict[str, Any]:
+def run_one(task: Task | Call) -> dict[str, Any]:
     """The row of one run: ``index``, ``key``, ``status``, ``error``, ``rounds``, ``wall_s``,
     ``worker`` and one column per measure."""
-    for p in task.paths:
-        if p not in sys.path:
-            sys.path.insert(0, p)
     t0 = time.perf_counter()
     row: dict[str, Any] = {"index": task.index, "key": task.key, "status": "done", "error": ""}
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    if isinstance(task, Call):
+        try:
+            row["value"] = task.fn(*task.args)
+        except Exception as e:
+            row["status"], row["error"] = "failed", _error(e)
+        row["wall_s"] = time.perf_counter() - t0
+        return row
+    for p in task.paths:
+        if p not in sys.path:
+            sys.path.insert(0, p)
     sim = None
     try:
         scene = K.apply(task.scene, task.settings)
