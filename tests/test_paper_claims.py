@@ -28,7 +28,7 @@ DOWNHILL = np.array([-2.6, -0.1, 0.0]) / np.hypot(2.6, 0.1)  # the tilted surfac
 RECHOOSE = (
     "the shipped ring drop no longer rolls as it did. The drop is chaotic: if the shifted-drops test "
     "of the same scene passes, the engine's rounding changed (not its physics) and the scene's free "
-    "values need choosing again (scripts/sweep_paper.py rings; docs/paper.md)"
+    "values need choosing again (previs sweep sweeps/ring-tau.toml; docs/paper.md)"
 )
 
 
