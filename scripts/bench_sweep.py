@@ -6,7 +6,7 @@
 
 - ``overhead``: short runs (the paper's ring, 100 rounds) on a warm local pool of one worker: the
   wall time per run minus the run's own time (measured inside the worker), and the same through
-  ``previs.sweep.run`` (expansion, journal, table) with a cold pool (its start-up included).
+  ``previs.sweep.run`` (expansion, a new pool from the running fork server, journal, table).
 - ``scaling``: runs of about ``--seconds`` each (the balls on the surface, rounds calibrated here)
   on 1 worker and on 2; the ratio of the walls.
 - ``ray``: the same sweep on a local Ray of 2 workers: Ray's start-up and its wall beside the pool's.
@@ -44,12 +44,12 @@ def overhead(args) -> None:
     sc = sw.scenes[str(RING)]
     tasks = [Task(s.index, s.key, sc, s.settings, None, sw.measures) for s in specs]
     print(load())
+    t0 = time.perf_counter()
     be = S.make("local", 1, 1)
     try:
-        t0 = time.perf_counter()
         be.submit(tasks[0])
         list(be.results())
-        print(f"pool start-up (spawn, imports, first run): {time.perf_counter() - t0:.2f} s")
+        print(f"pool start-up (fork server, imports, first run): {time.perf_counter() - t0:.2f} s")
         t0 = time.perf_counter()
         for t in tasks:
             be.submit(t)
@@ -64,8 +64,9 @@ def overhead(args) -> None:
         res = S.run(sw, d, workers=1, quiet=True, plot=False)
     run = np.mean([r["wall_s"] for r in res.rows])
     per = res.wall_s / len(res.rows)
-    print(f"previs.sweep.run, cold pool, 1 worker: {per * 1e3:.1f} ms a run, of which the run "
-          f"{run * 1e3:.1f} ms: overhead {(per - run) * 1e3:.1f} ms a run, start-up included")  # fmt: skip
+    print(f"previs.sweep.run, a new pool, 1 worker: {per * 1e3:.1f} ms a run, of which the run "
+          f"{run * 1e3:.1f} ms: overhead {(per - run) * 1e3:.1f} ms a run, its start, the journal and "
+          "the table included")  # fmt: skip
     print(load())
 
 

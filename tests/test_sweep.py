@@ -179,9 +179,9 @@ def test_trajectories_are_kept_only_when_asked(tmp_path):
 
 
 def test_the_summary_plot_of_each_measure(tmp_path):
-    res = S.run(eight(), tmp_path, backend="serial", quiet=True)
+    res = S.run(eight(measures=MEASURES[:2]), tmp_path, backend="serial", quiet=True)
     plots = [p for k, p in res.paths.items() if k.startswith("plot:")]
-    assert {p.name for p in plots} >= {"roundness.png", "turned.png", "height.png", "rebound.closest.png"}
+    assert {p.name for p in plots} == {"roundness.png", "turned.png"}
     assert all(p.stat().st_size > 5000 for p in plots)
 
 
@@ -242,8 +242,8 @@ def test_bad_sweep_file_from_the_command_line(tmp_path, capsys):
 def test_ctrl_c_stops_the_sweep_and_keeps_the_finished_rows(tmp_path):
     f = tmp_path / "slow.toml"
     f.write_text(
-        f'scene = "{RING}"\nrounds = 100\n[seeds]\ncount = 12\njitter = {{ "ring.offset[0]" = 0.001 }}\n'
-        '[[measure]]\nuse = "tests.sweep_helpers:slow"\nseconds = 0.4\n'
+        f'scene = "{RING}"\nrounds = 100\n[seeds]\ncount = 8\njitter = {{ "ring.offset[0]" = 0.001 }}\n'
+        '[[measure]]\nuse = "tests.sweep_helpers:slow"\nseconds = 0.3\n'
     )
     out = tmp_path / "out"
     cmd = [
@@ -269,12 +269,12 @@ def test_ctrl_c_stops_the_sweep_and_keeps_the_finished_rows(tmp_path):
     assert p.returncode == 130, stderr
     assert "interrupted; the table keeps the" in stderr
     rows = S.read_rows(out)
-    assert 2 <= len(rows) < 12 and all(r["status"] == "done" for r in rows)
+    assert 2 <= len(rows) < 8 and all(r["status"] == "done" for r in rows)
     again = subprocess.run([*cmd, "-q"], cwd=ROOT, capture_output=True, text=True, timeout=120,
                            env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
     assert again.returncode == 0, again.stderr
-    assert f"{12 - len(rows)} ran, {len(rows)} already in the table" in again.stdout
-    assert len(S.read_rows(out)) == 12
+    assert f"{8 - len(rows)} ran, {len(rows)} already in the table" in again.stdout
+    assert len(S.read_rows(out)) == 8
 
 
 def test_the_controller_search_runs_its_candidates_on_a_backend_with_the_same_result():

@@ -122,14 +122,20 @@ class _Worker:
 
 
 class LocalPool(Backend):
-    """``workers`` processes on this machine (started by ``spawn``: no state inherited)."""
+    """``workers`` processes on this machine, forked from a fresh server process that has imported
+    previs (``forkserver``: no state of this process inherited, and a replaced worker starts in
+    milliseconds)."""
 
     name = "local"
 
     def __init__(self, workers: int, retries: int = 1) -> None:
         self.workers = workers
         self.retries = retries
-        self.ctx = mp.get_context("spawn")
+        if "forkserver" in mp.get_all_start_methods():  # workers forked from a clean process
+            self.ctx = mp.get_context("forkserver")  # that has imported previs once
+            self.ctx.set_forkserver_preload(["previs.sweep.worker"])
+        else:  # pragma: no cover - not Linux
+            self.ctx = mp.get_context("spawn")
         self.pool = [_Worker(self.ctx) for _ in range(workers)]
         self.queue: deque[Task] = deque()
         self.tries: dict[int, int] = {}
