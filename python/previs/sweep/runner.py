@@ -145,7 +145,7 @@ def run(sweep: Sweep, out: str | Path, *, backend: str = "local", workers: int |
     todo = [s for s in specs if s.key not in keep]
     by_index = {s.index: s for s in specs}
     res = Results(sweep, [], folder, skipped=len(specs) - len(todo))
-    paths = tuple(dict.fromkeys([str(sweep.base.resolve()), str(Path.cwd())]))
+    paths = sweep.import_paths
     t0 = time.perf_counter()
     errors = folder / "errors.log"
     be = None

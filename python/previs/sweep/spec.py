@@ -166,8 +166,17 @@ class Sweep:
     def axes(self) -> list[Axis]:
         return list(self._axes)
 
+    @property
+    def import_paths(self) -> tuple[str, ...]:
+        """Where ``module:function`` measures are imported from, besides the installed packages:
+        the sweep file's folder and the current folder (on the driver and on every worker)."""
+        return tuple(dict.fromkeys([str(Path(self.base).resolve()), str(Path.cwd())]))
+
     def _check(self) -> None:
         f = self.file
+        for p in self.import_paths:
+            if p not in sys.path:
+                sys.path.append(p)
         if self.combine not in ("grid", "zip"):
             raise SweepError(f'{f}: combine must be "grid" or "zip", got {self.combine!r}')
         if self.combine == "zip" and len({len(a.values) for a in self._axes}) > 1:
