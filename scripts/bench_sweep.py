@@ -9,7 +9,8 @@
   ``previs.sweep.run`` (expansion, a new pool from the running fork server, journal, table).
 - ``scaling``: runs of about ``--seconds`` each (the balls on the surface, rounds calibrated here)
   on 1 worker and on 2; the ratio of the walls.
-- ``ray``: the same sweep on a local Ray of 2 workers: Ray's start-up and its wall beside the pool's.
+- ``ray``: the same sweep on a local Ray of 2 workers: Ray's start-up, then the sweep twice (its
+  workers starting, then warm), beside the pool's.
 
 Each prints the machine's load (``os.getloadavg``) before and after: other processes on these
 cores change every figure.
@@ -97,16 +98,28 @@ def scaling(args) -> None:
 
 
 def ray(args) -> None:
+    import ray as ray_
+
     print(load())
     sw = calibrated(args.seconds, args.runs)
     with tempfile.TemporaryDirectory() as d:
         pool = S.run(sw, d, workers=2, quiet=True, plot=False)
-    with tempfile.TemporaryDirectory() as d:
-        r = S.run(sw, d, backend="ray", workers=2, quiet=True, plot=False)
+    t0 = time.perf_counter()
+    ray_.init(num_cpus=2, _node_ip_address="127.0.0.1", include_dashboard=False, log_to_driver=False,
+              configure_logging=False)  # fmt: skip
+    start = time.perf_counter() - t0
+    try:
+        walls = []
+        for _ in range(2):  # its workers start with the first sweep; the second finds them running
+            with tempfile.TemporaryDirectory() as d:
+                r = S.run(sw, d, backend="ray", workers=2, quiet=True, plot=False)
+            walls.append(r.wall_s)
+    finally:
+        ray_.shutdown()
     same = [a["tilt"] for a in pool.rows] == [b["tilt"] for b in r.rows]
-    print(f"local pool, 2 workers: {pool.wall_s:.2f} s; Ray, 2 workers: {r.wall_s:.2f} s, of which Ray's "
-          f"start-up {r.startup_s:.2f} s (so {r.wall_s - r.startup_s:.2f} s for the runs); "
-          f"measures the same: {same}")  # fmt: skip
+    print(f"local pool, 2 workers: {pool.wall_s:.2f} s (its start included); Ray's start-up (ray.init) "
+          f"{start:.2f} s; then Ray, 2 workers: {walls[0]:.2f} s (its workers starting), {walls[1]:.2f} s "
+          f"(warm); measures the same: {same}")  # fmt: skip
     print(load())
 
 

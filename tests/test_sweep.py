@@ -218,6 +218,9 @@ def test_bad_input_gets_one_clear_sentence(tmp_path, monkeypatch):
     with pytest.raises(PrevisError) as e:
         S.run(eight(), tmp_path, backend="local", workers=S.cores() + 1, quiet=True)
     assert "more than this machine's" in one_sentence(e.value)
+    with pytest.raises(PrevisError) as e:
+        S.run(eight(), tmp_path, backend="ray", address="127.0.0.1:1", quiet=True)  # nothing listens there
+    assert one_sentence(e.value).startswith("cannot reach a Ray cluster at 127.0.0.1:1: ")
     monkeypatch.setitem(sys.modules, "ray", None)  # as if the ray extra were not installed
     with pytest.raises(PrevisError) as e:
         S.run(eight(), tmp_path, backend="ray", quiet=True)

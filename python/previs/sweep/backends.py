@@ -186,6 +186,20 @@ class LocalPool(Backend):
         self.pool = []
 
 
+def _reachable(address: str, timeout: float = 5.0) -> None:
+    """Refuse at once a cluster address nothing answers at (Ray itself retries for minutes)."""
+    import socket
+
+    hostport = address.removeprefix("ray://")
+    host, sep, port = hostport.rpartition(":")
+    if address == "auto" or not sep or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise BackendError(f"cannot reach a Ray cluster at {address}: {e.strerror or e}") from None
+
+
 class RayPool(Backend):
     """Ray tasks: ``address`` None starts a local Ray on 127.0.0.1 (stopped by :meth:`close`);
     else it joins that cluster ("auto", "HOST:PORT" or "ray://HOST:PORT")."""
@@ -206,10 +220,16 @@ class RayPool(Backend):
         kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
         if runtime_env:
             kw["runtime_env"] = runtime_env
+        n = workers * threads if workers else cores()
+        if address is None and not ray.is_initialized() and n > cores():
+            raise BackendError(
+                f"{workers} workers x {threads} engine threads is more than this machine's {cores()} cores"
+            )
+        if address is not None and not ray.is_initialized():
+            _reachable(address)
         if not ray.is_initialized():
             try:
                 if address is None:
-                    n = workers * threads if workers else cores()
                     ray.init(num_cpus=n, _node_ip_address="127.0.0.1", **kw)
                 else:
                     ray.init(address=address, **kw)
