@@ -50,18 +50,13 @@ def measures(rows) -> dict[int, dict[str, int]]:
 @pytest.fixture(scope="module")
 def ray_local():
     """A real local Ray on the loopback address, stopped after this module's tests."""
-    ray = pytest.importorskip("ray", reason="the ray extra must be installed (make build installs it)")
+    import ray  # the ray extra: make build installs it, and these tests never skip without it
+
     ray.init(num_cpus=2, _node_ip_address="127.0.0.1", include_dashboard=False, log_to_driver=False,
              configure_logging=False)  # fmt: skip
     yield ray
     ray.shutdown()
     assert not ray.is_initialized()
-
-
-def test_ray_is_installed_for_the_tests():
-    # the ray fixture's importorskip must never skip silently: make build installs the ray extra
-    import pyarrow  # noqa: F401
-    import ray  # noqa: F401
 
 
 def test_values_expand_into_runs_grid_zip_ranges_random_and_set():

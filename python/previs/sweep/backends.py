@@ -225,7 +225,7 @@ class RayPool(Backend):
             raise BackendError(
                 f"{workers} workers x {threads} engine threads is more than this machine's {cores()} cores"
             )
-        if address is not None and not ray.is_initialized():
+        if address is not None:
             _reachable(address)
         if not ray.is_initialized():
             try:
