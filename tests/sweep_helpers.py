@@ -49,3 +49,12 @@ def fails(values, at: float = 0.0, key: str = "tau") -> float:
 def bowl(x) -> float:
     """A score for the controller search's test: highest at (1, 1, 1)."""
     return -float(np.sum((np.asarray(x) - 1.0) ** 2))
+
+
+def goal_x(sim) -> float:
+    """The goal the scene's steering controller was made with (its first coordinate)."""
+    for h in sim.hooks:
+        goal = getattr(getattr(h.fn, "target", h.fn), "goal", None)
+        if goal is not None:
+            return float(np.asarray(goal)[0])
+    return float("nan")

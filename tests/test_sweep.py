@@ -289,3 +289,11 @@ def test_the_controller_search_runs_its_candidates_on_a_backend_with_the_same_re
     finally:
         pool.close()
     assert np.array_equal(alone[0], on_pool[0]) and alone[1] == on_pool[1]
+
+
+def test_controller_params_are_swept_by_dotted_key(tmp_path):
+    robot = ROOT / "scenes" / "robotics" / "mlp-robot.toml"
+    sw = S.Sweep(scene=robot, values={"controller.mlp.params.goal[0]": [50.0, 40.0]}, rounds=20,
+                 measures=["tests.sweep_helpers:goal_x"])  # fmt: skip
+    res = S.run(sw, tmp_path, backend="serial", quiet=True, plot=False)
+    assert [(r["status"], r["goal_x"]) for r in res.rows] == [("done", 50.0), ("done", 40.0)]

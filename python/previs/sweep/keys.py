@@ -6,7 +6,8 @@ A key names one value of a loaded :class:`~previs.Scene`, in the words of its sc
 - ``<component>.<key>``: any key of ``[[component]]`` but its name, shape and bonds (``ring.gravity``,
   ``ring.offset``, ``surface.rise``, ``ring.rotate.degrees``), and ``<component>.bonds.k``,
   ``.cyclic``, ``.distance``, ``.desired`` of its one bond rule (``bonds[j].k`` where it has several);
-- ``controller[i].params.<name>``, ``controller[i].every`` (or ``controller.<its name>...``);
+- ``controller[i].params.<name>``, ``controller[i].every`` (or ``controller.<its name>...``): any
+  keyword argument, also one the file does not set (previs never imports a controller to check);
 - ``[i]`` after a list value picks one entry: ``ring.gravity[1]``, ``ring.offset[0]``.
 
 :func:`valid_keys` lists a scene's keys (for the nearest one to suggest); :func:`apply` returns a
@@ -19,7 +20,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
-import inspect
 import re
 from typing import Any
 
@@ -58,16 +58,6 @@ def _controllers(scene: Scene) -> list:
     return list(scene.extras.get("controller") or [])
 
 
-def _controller_params(spec: Any) -> list[str]:
-    names = list(spec.params)
-    try:
-        sig = inspect.signature(spec.target())
-        names += [p for p in sig.parameters if p not in names and p not in ("self", "kw", "kwargs")]
-    except (TypeError, ValueError, SceneError, ImportError):
-        pass
-    return names
-
-
 def valid_keys(scene: Scene) -> list[str]:
     """Every dotted key (without ``[i]``) a sweep may set in ``scene``."""
     out = list(TOP)
@@ -81,7 +71,7 @@ def valid_keys(scene: Scene) -> list[str]:
         heads = [f"controller[{i}]"] + ([f"controller.{s.name}"] if s.name else [])
         for h in heads:
             out.append(f"{h}.every")
-            out += [f"{h}.params.{p}" for p in _controller_params(s)]
+            out += [f"{h}.params.{p}" for p in s.params]
     return out
 
 
@@ -90,6 +80,11 @@ def check_key(scene: Scene, key: str, where: str) -> None:
     base, _ = _split(key)
     keys = valid_keys(scene)
     if base in keys:
+        return
+    m = re.fullmatch(r"(controller(?:\[\d+\]|\.[A-Za-z0-9_\-]+))\.params\.\w+", base)
+    if m and f"{m.group(1)}.every" in keys:
+        # a keyword the file does not set: the controller's own code says whether it takes it (that
+        # run fails with its error if not); previs does not import it to look
         return
     near = difflib.get_close_matches(base, keys, n=1, cutoff=0.5)
     hint = f"; did you mean {near[0]!r}?" if near else f" (keys look like {', '.join(keys[:6])}, ...)"
