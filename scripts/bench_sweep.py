@@ -93,7 +93,10 @@ def scaling(args) -> None:
             res = S.run(sw, d, workers=w, quiet=True, plot=False)
         walls[w] = res.wall_s
         run = np.mean([r["wall_s"] for r in res.rows])
-        print(f"  {w} worker(s): {res.wall_s:.2f} s (a run {run:.2f} s inside its worker)  {load()}")
+        cpu = np.mean([r["cpu_s"] for r in res.rows])
+        busy = sum(r["wall_s"] for r in res.rows) / (w * res.wall_s)
+        print(f"  {w} worker(s): {res.wall_s:.2f} s (a run {run:.2f} s in its worker, {cpu:.2f} s of CPU; "
+              f"the workers busy {busy:.0%} of the wall)  {load()}")  # fmt: skip
     print(f"2 workers vs 1: {walls[1] / walls[2]:.2f}x")
 
 

@@ -45,7 +45,8 @@ def cores() -> int:
 
 def _lost(task: Task, how: str, tries: int) -> dict[str, Any]:
     error = f"WorkerDied: the worker {how} while running it ({tries} tries)"
-    return {"index": task.index, "key": task.key, "status": "lost", "rounds": 0, "wall_s": float("nan"),
+    nan = float("nan")
+    return {"index": task.index, "key": task.key, "status": "lost", "rounds": 0, "wall_s": nan, "cpu_s": nan,
             "worker": "", "error": error}  # fmt: skip
 
 

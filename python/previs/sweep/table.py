@@ -9,7 +9,7 @@ In the output folder:
 
 Columns, in order: ``run`` (its index in the sweep), ``scene``, one per swept axis, ``seed``, one
 per jittered key (its value in this run), the measures (``name`` or ``name.key``), then ``rounds``,
-``wall_s``, ``status`` (done, failed, lost), ``error``, ``worker``, ``key`` (the resume key).
+``wall_s``, ``cpu_s``, ``status`` (done, failed, lost), ``error``, ``worker``, ``key`` (the resume key).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from ..errors import PrevisError
 
 __all__ = ["Journal", "write_table", "read_rows", "need_pyarrow", "TAIL"]
 
-TAIL = ("rounds", "wall_s", "status", "error", "worker", "key")
+TAIL = ("rounds", "wall_s", "cpu_s", "status", "error", "worker", "key")
 
 
 def need_pyarrow():

@@ -61,8 +61,9 @@ def _error(e: BaseException) -> str:
 
 def run_one(task: Task | Call) -> dict[str, Any]:
     """The row of one run: ``index``, ``key``, ``status``, ``error``, ``rounds``, ``wall_s``,
+    ``cpu_s`` (its process's CPU seconds: below ``wall_s`` when other processes had the cores),
     ``worker`` and one column per measure."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row: dict[str, Any] = {"index": task.index, "key": task.key, "status": "done", "error": ""}
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     if isinstance(task, Call):
@@ -116,4 +117,5 @@ def run_one(task: Task | Call) -> dict[str, Any]:
         row["traceback"] = "".join(traceback.format_exception(e))[-4000:]
         row.setdefault("rounds", sim.world.round if sim is not None else 0)
     row["wall_s"] = time.perf_counter() - t0
+    row["cpu_s"] = time.process_time() - c0
     return row
