@@ -18,7 +18,7 @@ from . import trust as _trust
 from .errors import PrevisError
 
 # Modules that add subcommands, in the order they appear in --help.
-COMMAND_MODULES: list[str] = ["previs.cli_run", "previs.cli_view", "previs.cli_geometry"]
+COMMAND_MODULES: list[str] = ["previs.cli_run", "previs.cli_view", "previs.cli_geometry", "previs.cli_sweep"]
 
 
 def parser() -> argparse.ArgumentParser:
