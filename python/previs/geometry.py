@@ -436,6 +436,20 @@ def _element_box(e: Element) -> tuple[np.ndarray, np.ndarray]:
     return v.min(0), v.max(0)
 
 
+def elements_mesh(elements: list[Element]) -> Any:
+    """The pieces of a part as one triangle mesh, placed (for drawing over its atoms)."""
+    trimesh = _trimesh()
+    meshes = []
+    for e in elements:
+        if e.kind == "mesh":
+            meshes.append(e.mesh)
+        else:
+            m = primitive_mesh(e.kind, e.size)
+            m.apply_transform(np.asarray(e.transform, float))
+            meshes.append(m)
+    return trimesh.util.concatenate(meshes)
+
+
 def fill_elements(elements: list[Element], spacing: float = 1.0, *, where: str = "part") -> Fill:
     """Atomize the union of several pieces on one lattice (a URDF link's collision geometry):
     a lattice point is an atom if it is inside any watertight piece, or in a cell that the surface

@@ -551,6 +551,34 @@ def geometry_fill(shape: str, p: Mapping[str, Any], where: str) -> G.Fill:
     return G.Fill(f.positions + c, f.fill, f.spacing, f.volume, f.atoms_volume)
 
 
+def source_mesh(c: Component) -> Any:
+    """A geometry component's source shape as a trimesh mesh where its atoms are (its file's mesh
+    scaled, centred, turned and moved as the atoms were; a primitive's mesh), or None."""
+    if c.shape not in GEOMETRY_SHAPES:
+        return None
+    p = c.params
+    if c.shape == "mesh":
+        m = G.load_mesh(str(p["file"]), c.where)
+        m.apply_scale(G._scale(p["scale"], c.where))
+    else:
+        size = G._primitive_size(c.shape, dict(p), c.where)
+        m = G.primitive_mesh(c.shape, size)
+    raw = geometry_fill(
+        c.shape, {**p, "center": None} if c.shape == "mesh" else {**p, "center": (0, 0, 0)}, c.where
+    )
+    placed = geometry_fill(c.shape, p, c.where)
+    m.apply_translation(placed.positions[0] - raw.positions[0])  # the fill's own shift (center)
+    if c.rotate is not None:
+        cen = placed.positions.mean(axis=0)
+        R = np.eye(4)
+        R[:3, :3] = _rotation(*c.rotate)
+        m.apply_translation(-cen)
+        m.apply_transform(R)
+        m.apply_translation(cen)
+    m.apply_translation(np.asarray(c.offset, float))
+    return m
+
+
 def fill_summary(c: Component) -> str:
     """One line on a geometry component's fill: fill, spacing, the atoms' volume against the
     shape's (``""`` for the other shapes)."""

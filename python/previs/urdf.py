@@ -85,6 +85,7 @@ class Robot:
     poses: dict[str, np.ndarray] = field(default_factory=dict)
     frames_only: list[str] = field(default_factory=list)
     table: dict[str, Any] = field(default_factory=dict)
+    meshes: dict[str, Any] = field(default_factory=dict)  # component -> its collision geometry (trimesh)
 
     def add_to(self, scene: S.Scene) -> S.Scene:
         """Add the robot's components and glue to ``scene``."""
@@ -312,6 +313,7 @@ def load_robot(
             out.frames_only.append(name)
             continue
         fill = G.fill_elements(elements, h, where=f"{where}: {at_line('link', name)}: link {name!r}")
+        out.meshes[prefix + name] = G.elements_mesh(elements)
         cname = prefix + name
         out.components.append(
             S.points(cname, fill.positions, bonds=S.within(1.75 * h), held=name in held_links)
