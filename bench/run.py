@@ -95,8 +95,9 @@ def load_workloads(pdir: str):
     return workloads
 
 
-def make_model(w, check_stability: bool = False):
-    """The previs Model of a peers' Workload: same arrays, same rules."""
+def make_model(w, check_stability: bool = False, friction: float = 0.0):
+    """The previs Model of a peers' Workload: same arrays, same rules (and, with ``friction``,
+    that coefficient on every pair of components that may collide)."""
     import previs
 
     g = len(w.allow)
@@ -125,6 +126,9 @@ def make_model(w, check_stability: bool = False):
         gravity=w.gravity,
         held=w.held,
         check_stability=check_stability,
+        friction=[(a, b, friction) for a, b in [*collide, *((h, h) for h in self_collide)]]
+        if friction
+        else [],
     )
 
 
@@ -139,7 +143,7 @@ def child(args) -> None:
     w = W.build(args.child)
     threads = None if args.threads_one in (None, 0) else args.threads_one
     t0 = time.perf_counter()
-    model = make_model(w)
+    model = make_model(w, friction=args.friction)
     world = previs.World(model, threads=threads)
     setup = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -168,6 +172,7 @@ def child(args) -> None:
     contacts = len(world.contacts())
     rec = {
         "workload": w.name,
+        "friction": args.friction,
         "atoms": w.n,
         "bonds": len(w.bonds),
         "rounds": w.rounds,
@@ -186,7 +191,7 @@ def child(args) -> None:
     print(json.dumps(rec))
 
 
-def run_child(pdir: str, name: str, threads: int | None, reps: int) -> dict:
+def run_child(pdir: str, name: str, threads: int | None, reps: int, friction: float = 0.0) -> dict:
     cmd = [
         sys.executable,
         os.path.abspath(__file__),
@@ -199,6 +204,8 @@ def run_child(pdir: str, name: str, threads: int | None, reps: int) -> dict:
     ]
     if threads:
         cmd += ["--threads-one", str(threads)]
+    if friction:
+        cmd += ["--friction", str(friction)]
     # numpy's OpenBLAS threads spin for a while after any BLAS call made while building the
     # model, on the cores the rounds need (perf showed up to a tenth of a run's samples there);
     # the engine itself uses no BLAS.
@@ -529,7 +536,7 @@ def run_all(args, names: list[str], threads: list, peer_names: list[str], rows: 
             for t in threads:
                 if parts[t] and "error" in parts[t][0]:
                     continue
-                r = run_child(args.pdir, name, t, args.reps)
+                r = run_child(args.pdir, name, t, args.reps, args.friction)
                 if "error" in r:
                     parts[t] = [r]
                     continue
@@ -604,6 +611,14 @@ def main() -> None:
     ap.add_argument("--json", default=None, help="write every record here")
     ap.add_argument("--md", default=None, help="write the table (markdown) here")
     ap.add_argument("--no-gate", action="store_true")
+    ap.add_argument(
+        "--friction",
+        type=float,
+        default=0.0,
+        metavar="MU",
+        help="time the workloads with Coulomb friction MU on every pair of components that may collide "
+        "(docs/grasping.md; the gate checks the paper's model, without it)",
+    )
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--threads-one", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()

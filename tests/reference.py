@@ -4,6 +4,10 @@ written from the paper's equations and nothing else of previs. Obviously right, 
     j(n)   = g + extra - m v + sum_bonds d (1 - r^2/|d|^2) + sum_allowed d min(0, 1 - 4/|d|^2)
     v(n+1) = v(n) + j(n)             (held atoms: v(n+1) = v(n))
     c(n+1) = c(n) + tau v(n+1)
+
+With friction (docs/grasping.md), ``extra`` gains, for every pair (i, k) in contact whose
+components have mu > 0: -min(mu N, h w) u_t / w, N = (4/s^2 - 1) s, u = v_i - v_k, u_t its part
+across n = d/s, w = |u_t|, h = 1/(z_i + z_k) (k held: 1/(z_i + 1)), z = contacts with mu > 0.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ class RefModel:
     gravity: np.ndarray | None = None  # (N, 3)
     held: np.ndarray | None = None  # (N,) bool
     n_groups: int = 0  # number of components (0: one more than the largest in groups)
+    friction: dict = field(default_factory=dict)  # {(g, h): mu}
 
     def __post_init__(self):
         n = len(self.pos)
@@ -63,11 +68,44 @@ class RefModel:
         return a
 
 
+def coefficients(m: RefModel, allowed: np.ndarray) -> np.ndarray:
+    """(N, N): mu of every pair of atoms that may collide (0 elsewhere)."""
+    table = np.zeros((m.n_groups, m.n_groups))
+    for (a, b), mu in m.friction.items():
+        table[a, b] = table[b, a] = mu
+    return np.where(allowed, table[m.groups[:, None], m.groups[None, :]], 0.0)
+
+
+def friction(m: RefModel, pos: np.ndarray, vel: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+    """(N, 3): the friction impulse on every atom at state (pos, vel), from the law alone."""
+    mu = coefficients(m, allowed)
+    d = pos[None, :, :] - pos[:, None, :]  # d[i, k] = c_k - c_i
+    s2 = (d * d).sum(-1)
+    contact = (mu > 0) & (s2 < 4.0)
+    z = contact.sum(axis=1)
+    out = np.zeros_like(pos)
+    for i, k in zip(*np.nonzero(contact)):
+        if m.held[i]:
+            continue
+        s = np.sqrt(s2[i, k])
+        n = d[i, k] / s
+        u = vel[i] - vel[k]
+        ut = u - (u @ n) * n
+        w = np.linalg.norm(ut)
+        if w == 0:
+            continue
+        h = 1.0 / (z[i] + (1 if m.held[k] else z[k]))
+        out[i] -= min(mu[i, k] * (4.0 / s2[i, k] - 1.0) * s, h * w) * ut / w
+    return out
+
+
 def impulses(m: RefModel, pos: np.ndarray, vel: np.ndarray, allowed: np.ndarray, extra=None) -> np.ndarray:
     """(N, 3): the impulse on every atom at state (pos, vel)."""
     j = m.gravity - m.damping[:, None] * vel
     if extra is not None:
         j = j + extra
+    if m.friction:
+        j = j + friction(m, pos, vel, allowed)
     i, k = m.bonds[:, 0], m.bonds[:, 1]
     d = pos[k] - pos[i]
     f = d * (1.0 - m.desired**2 / (d * d).sum(axis=1))[:, None]

@@ -126,6 +126,10 @@ class Model:
     held : (N,) bool mask or list of atom indices
         Held atoms keep their velocity: every impulse on them is cancelled (the paper's
         inelastic surface). Held from rest, they never move.
+    friction : iterable of (int, int, float)
+        Coulomb friction ``(a, b, mu)`` between components a and b (``(g, g)``: within g), each a
+        pair that may collide, ``mu`` finite and ``>= 0`` (default: none, the paper's model). The
+        law, its derivation and its limits: ``docs/grasping.md``.
     """
 
     def __init__(
@@ -144,6 +148,7 @@ class Model:
         gravity: Any = None,
         held: Any = None,
         check_stability: bool = True,
+        friction: Iterable[tuple[int, int, float]] = (),
     ) -> None:
         pos = _real("positions", positions, (None, 3))
         n = len(pos)
@@ -170,10 +175,19 @@ class Model:
                 gaps.append((int(comp), int(gap)))
             except (TypeError, ValueError):
                 raise ModelError(f"self_collide {comp!r}: {gap!r} must be component: integer gap") from None
+        mus = []
+        for row, p in enumerate(friction):
+            try:
+                a, c, mu = p
+                mus.append((int(a), int(c), float(mu)))
+            except (TypeError, ValueError):
+                raise ModelError(
+                    f"friction entry {row} must be (component, component, mu), got {p!r}"
+                ) from None
         self._m = _core.Model(
             pos, vel, tau, b, r, g, int(n_groups or 0), pairs, gaps,
             _per_atom("damping", damping, n, 0.0), _per_atom3("gravity", gravity, n),
-            _mask("held", held, n), bool(check_stability),
+            _mask("held", held, n), bool(check_stability), mus,
         )  # fmt: skip
 
     n_atoms = property(lambda self: self._m.n_atoms, doc="Number of atoms N.")
@@ -188,6 +202,10 @@ class Model:
     damping = property(lambda self: self._m.damping, doc="(N,) damping coefficients.")
     gravity = property(lambda self: self._m.gravity, doc="(N, 3) constant impulse per round.")
     held = property(lambda self: self._m.held, doc="(N,) bool held atoms.")
+
+    def friction(self, a: int, b: int) -> float:
+        """The friction coefficient between components ``a`` and ``b`` (0.0: none)."""
+        return self._m.friction(int(a), int(b))
 
     def may_collide(self, i: int, k: int) -> bool:
         """Whether atoms ``i`` and ``k`` may collide under the model's rules."""

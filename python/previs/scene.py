@@ -694,6 +694,7 @@ class Scene:
     record_every: int = 10
     components: dict[str, Component] = field(default_factory=dict)
     collisions: list[tuple[str, str]] = field(default_factory=list)
+    friction: dict[tuple[str, str], float] = field(default_factory=dict)
     glue_rules: list[Glue] = field(default_factory=list)
     check_stability: bool = True
     extras: dict[str, Any] = field(default_factory=dict)
@@ -727,6 +728,7 @@ class Scene:
         self._need(name, "remove")
         del self.components[name]
         self.collisions = [p for p in self.collisions if name not in p]
+        self.friction = {p: mu for p, mu in self.friction.items() if name not in p}
         self.glue_rules = [g for g in self.glue_rules if name not in (g.a, g.b)]
         return self
 
@@ -737,16 +739,30 @@ class Scene:
     def __contains__(self, name: object) -> bool:
         return name in self.components
 
-    def collide(self, a: str, b: str | None = None) -> Scene:
+    def collide(self, a: str, b: str | None = None, *, friction: float | None = None) -> Scene:
         """Atoms of ``a`` may collide with atoms of ``b``; ``collide(a)`` or ``collide(a, a)``: all
-        atoms of ``a`` with each other (a component's ``self_collide`` gap is the finer rule)."""
+        atoms of ``a`` with each other (a component's ``self_collide`` gap is the finer rule).
+        ``friction``: Coulomb's coefficient ``mu >= 0`` between them (docs/grasping.md; default
+        none, the paper's model)."""
         b = a if b is None else b
         for x in (a, b):
             if not isinstance(x, str):
                 raise SceneError(f"collide takes component names, got {x!r}")
         pair = (a, b)
-        if pair not in self.collisions and pair[::-1] not in self.collisions:
+        if pair[::-1] in self.collisions:
+            pair = pair[::-1]
+        elif pair not in self.collisions:
             self.collisions.append(pair)
+        if friction is not None:
+            try:
+                mu = float(friction)
+            except (TypeError, ValueError):
+                mu = math.nan
+            if not (math.isfinite(mu) and mu >= 0):
+                raise SceneError(
+                    f"collide {a!r}-{b!r}: friction must be a finite number >= 0, got {friction!r}"
+                )
+            self.friction[pair] = mu
         return self
 
     def collide_all(self) -> Scene:
@@ -850,6 +866,7 @@ class Scene:
             bonds.append(b)
             desired.append(r)
         collide = []
+        friction = [(index[a], index[b], mu) for (a, b), mu in self.friction.items()]
         for a, b in self.collisions:
             ga, gb = index[a], index[b]
             if ga == gb:
@@ -886,6 +903,7 @@ class Scene:
                 gravity=np.vstack(gravity),
                 held=np.concatenate(held),
                 check_stability=bool(stab),
+                friction=friction,
             )
         except ModelError as e:
             raise _name_atoms(e, built_names, list(self.components)) from None

@@ -192,6 +192,19 @@ def t_names(x: Any) -> list[str]:
     return x
 
 
+def _collide_options(opts: dict) -> float | None:
+    """The friction of a collide entry's options table (``{friction = 0.6}``), or None."""
+    for k in opts:
+        if k != "friction":
+            raise _Bad(f"has an unknown option {k!r} (known: friction)")
+    if "friction" not in opts:
+        return None
+    mu = opts["friction"]
+    if isinstance(mu, bool) or not isinstance(mu, (int, float)) or not math.isfinite(mu) or mu < 0:
+        raise _Bad(f"key friction must be a finite number >= 0, got {_show(mu)}")
+    return float(mu)
+
+
 def _show(x: Any) -> str:
     kind = {
         bool: "a boolean",
@@ -222,7 +235,9 @@ TOP_KEYS: dict[str, Key] = {
     "check_stability": Key(t_bool, doc="refuse a tau too large for the bonds (default true)"),
     "record": Key(lambda x: x, doc="table: trajectory settings"),
     "component": Key(lambda x: x, True, doc="array of tables: the components"),
-    "collide": Key(lambda x: x, doc="list of component-name pairs that may collide"),
+    "collide": Key(
+        lambda x: x, doc="list of component-name pairs that may collide, each optionally with {friction = mu}"
+    ),
     "glue": Key(lambda x: x, doc="array of tables: bonds between components"),
 }
 RECORD_KEYS: dict[str, Key] = {"every": Key(t_int(1), doc="rounds between frames (default 10)")}
@@ -503,8 +518,12 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
         r.problem(("collide",), f'collide must be a list of pairs like [["a", "b"]], got {_show(col)}')
         col = []
     for j, pair in enumerate(col):
+        opts: dict = {}
+        if isinstance(pair, list) and len(pair) == 3 and isinstance(pair[2], dict):
+            pair, opts = pair[:2], pair[2]
         try:
             a, b = t_names(pair)
+            mu = _collide_options(opts)
         except _Bad as e:
             r.problem(("collide",), f"collide entry {j} {e}")
             continue
@@ -514,7 +533,7 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
                     ("collide",),
                     f"collide entry {j} names component {x!r}, which does not exist (components: {known})",
                 )
-        scene.collide(a, b)
+        scene.collide(a, b, friction=mu)
     glue = data.get("glue", [])
     if not isinstance(glue, list) or not all(isinstance(g, dict) for g in glue):
         r.problem(("glue",), "glue must be an array of tables ([[glue]])")
@@ -794,7 +813,11 @@ def dumps(scene: S.Scene) -> str:
     if not scene.check_stability:
         out.append("check_stability = false")
     if scene.collisions:
-        out.append(f"collide = {_val([list(p) for p in scene.collisions])}")
+        col = [
+            [*p, {"friction": scene.friction[p]}] if p in scene.friction else list(p)
+            for p in scene.collisions
+        ]
+        out.append(f"collide = {_val(col)}")
     out.append(f"\n[record]\nevery = {int(scene.record_every)}")
     out.extend(_tables("component", [_component_table(c) for c in scene.components.values()]))
     glue = []

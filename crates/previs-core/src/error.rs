@@ -106,6 +106,25 @@ pub enum ModelError {
         at: [f64; 3],
     },
 
+    /// A friction coefficient that is negative, NaN or infinite.
+    #[error(
+        "friction rule {row} (components {a} and {b}) has mu = {value}; it must be a finite number >= 0"
+    )]
+    Friction {
+        row: usize,
+        a: usize,
+        b: usize,
+        value: f64,
+    },
+
+    /// Friction between components whose atoms may not collide (it acts only through contacts).
+    #[error("friction rule {row} names components {a} and {b}, whose atoms may not collide; add a collide rule for them")]
+    FrictionWithoutCollision { row: usize, a: usize, b: usize },
+
+    /// The friction of one pair of components given twice.
+    #[error("friction rule {row} gives components {a} and {b} a coefficient a second time")]
+    FrictionTwice { row: usize, a: usize, b: usize },
+
     /// `tau` is too large for the stiffness of the bond graph.
     #[error(
         "tau = {tau} is too large for the bonds: the largest stable tau is about {max_tau:.6} \

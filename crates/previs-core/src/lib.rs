@@ -59,6 +59,7 @@ pub mod cells;
 pub mod diagnostics;
 pub mod error;
 pub mod forces;
+pub mod friction;
 pub mod model;
 pub mod neighbours;
 mod spans;

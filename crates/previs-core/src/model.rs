@@ -35,6 +35,10 @@ pub struct ModelSpec {
     pub gravity: Vec<Vec3>,
     /// `(n_atoms,)`: held atoms keep their velocity (the paper's inelastic surface); empty = none.
     pub held: Vec<bool>,
+    /// `(a, b, mu)`: Coulomb friction coefficient `mu >= 0` between components `a` and `b` (either
+    /// order; `(g, g)` within `g`), only on pairs that may collide; unnamed pairs have none
+    /// (see [`crate::friction`]).
+    pub friction: Vec<(i64, i64, f64)>,
 }
 
 /// A validated model. Immutable once built; [`crate::World`] holds the changing state.
@@ -71,6 +75,10 @@ pub struct Model {
     /// (bit for bit): a row of four free atoms then needs no read of them.
     pub(crate) free_damping: Option<f64>,
     pub(crate) free_gravity: Option<Vec3>,
+    /// `(n_groups, n_groups)` row-major, symmetric: friction coefficients (all `0.0`: none).
+    pub(crate) mu: Vec<f64>,
+    /// Does any pair of components have friction (`mu > 0`)?
+    pub(crate) any_friction: bool,
 }
 
 /// The value `v(i)` of every atom `i` that is not held, if they all have the same bits (`None` if
@@ -213,6 +221,7 @@ impl Model {
             .map(|g| self_gap[g] > 0 || (0..n_groups).any(|h| allow[g * n_groups + h] && count[h] > 0))
             .collect();
         let collides = group.iter().map(|&g| group_collides[g as usize]).collect();
+        let mu = check_friction(&spec.friction, n_groups, &allow, &self_gap, check_group)?;
 
         let model = Model {
             tau: spec.tau,
@@ -234,6 +243,8 @@ impl Model {
             damping,
             gravity,
             held,
+            any_friction: mu.iter().any(|&x| x > 0.0),
+            mu,
         };
         model.check_coincident()?;
         Ok(model)
@@ -384,6 +395,14 @@ impl Model {
     pub fn held(&self) -> &[bool] {
         &self.held
     }
+    /// The friction coefficient between components `a` and `b` (0: none).
+    pub fn friction(&self, a: usize, b: usize) -> f64 {
+        self.mu[a * self.n_groups + b]
+    }
+    /// Does any pair of components have friction?
+    pub fn has_friction(&self) -> bool {
+        self.any_friction
+    }
 
     /// A grid of the atoms that take part in collisions, for one-off queries within the contact
     /// distance (the rounds use the neighbour list instead).
@@ -415,6 +434,44 @@ impl Model {
         out.sort_unstable();
         out
     }
+}
+
+/// The symmetric `(n_groups, n_groups)` friction table from `(a, b, mu)` rows: components in
+/// range, `mu` finite and `>= 0`, each pair one that may collide (and named once).
+fn check_friction(
+    rows: &[(i64, i64, f64)],
+    n_groups: usize,
+    allow: &[bool],
+    self_gap: &[u32],
+    check_group: impl Fn(&'static str, i64) -> Result<usize, ModelError>,
+) -> Result<Vec<f64>, ModelError> {
+    let mut mu = vec![0.0; n_groups * n_groups];
+    let mut given = vec![false; n_groups * n_groups];
+    for (row, &(a, b, x)) in rows.iter().enumerate() {
+        let (a, b) = (
+            check_group("a friction rule", a)?,
+            check_group("a friction rule", b)?,
+        );
+        if !(x.is_finite() && x >= 0.0) {
+            return Err(ModelError::Friction { row, a, b, value: x });
+        }
+        let collide = if a == b {
+            self_gap[a] > 0
+        } else {
+            allow[a * n_groups + b]
+        };
+        if !collide {
+            return Err(ModelError::FrictionWithoutCollision { row, a, b });
+        }
+        if given[a * n_groups + b] {
+            return Err(ModelError::FrictionTwice { row, a, b });
+        }
+        for (p, q) in [(a, b), (b, a)] {
+            mu[p * n_groups + q] = x;
+            given[p * n_groups + q] = true;
+        }
+    }
+    Ok(mu)
 }
 
 /// Validate bonds: indices in range, no self-bonds or duplicates, desired distances `>= 0`

@@ -31,6 +31,7 @@ use rayon::prelude::*;
 
 use crate::error::RunError;
 use crate::forces::{add_term, length2, sub, Vec3, CONTACT2};
+use crate::friction::Friction;
 use crate::model::Model;
 use crate::neighbours::{wide_available, BlockList, FarSince, Neighbours, CHUNK, DEFAULT_SKIN};
 use crate::spans::{by_spans, Disjoint};
@@ -116,6 +117,8 @@ pub struct World {
     /// atoms at rest, whose state both buffers already hold. `None` after the state was set from
     /// outside, until one round has written every atom.
     moving: Option<Vec<Vec<(u32, u32)>>>,
+    /// The friction passes' buffers (grown in the first round with friction).
+    friction: Friction,
 }
 
 /// The thread count chosen when none is given: models of under two blocks run on one thread (the
@@ -194,6 +197,7 @@ impl World {
             profile: Profile::default(),
             jbuf: vec![],
             moving: None,
+            friction: Friction::default(),
             model,
         }
     }
@@ -475,11 +479,20 @@ impl World {
         if let Some(t0) = t0 {
             self.profile.search_s += t0.elapsed().as_secs_f64();
         }
+        // With friction, the caller's impulse plus friction (crate::friction) takes its place.
+        let mut extra = self.has_extra.then_some(&self.extra[..]);
+        if self.model.any_friction && self.neigh.any() {
+            let (m, blocks) = (&self.model, &self.neigh.blocks);
+            extra = Some(
+                self.friction
+                    .impulses(m, &self.pos, &self.vel, extra, blocks, pool.as_deref()),
+            );
+        }
         let inp = RoundIn {
             m: &self.model,
             pos: &self.pos,
             vel: &self.vel,
-            extra: self.has_extra.then_some(&self.extra[..]),
+            extra,
             blocks: if self.neigh.any() { &self.neigh.blocks } else { &[] },
             tracked: &self.neigh.tracked,
             disp_from: match (self.neigh.any(), exact) {

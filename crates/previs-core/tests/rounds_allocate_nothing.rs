@@ -1,7 +1,8 @@
 //! The rounds allocate no memory once their buffers have grown to what the model needs (the
 //! issue's "no allocation inside a round"): counted by a global allocator that counts, on one
 //! thread and on pools of two and three, with the SIMD builds and the portable one, for a block on
-//! a floor (its list built once) and for a released fluid (its list rebuilt every few rounds).
+//! a floor (its list built once) and for a released fluid (its list rebuilt every few rounds), each
+//! without friction and with it.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
@@ -32,7 +33,7 @@ static GLOBAL: Counting = Counting;
 
 /// A cube of `n^3` bonded atoms (every pair closer than 2) resting on a held floor, with damping
 /// and gravity: the benchmark's block-N, small.
-fn block(n: usize) -> Model {
+fn block(n: usize, mu: f64) -> Model {
     let mut positions: Vec<Vec3> = vec![];
     for c in 0..n {
         for b in 0..n {
@@ -68,6 +69,7 @@ fn block(n: usize) -> Model {
             .map(|i| if i < free { [0.0, 0.0, -0.001] } else { [0.0; 3] })
             .collect(),
         held: (0..all).map(|i| i >= free).collect(),
+        friction: if mu > 0.0 { vec![(0, 1, mu)] } else { vec![] },
         ..Default::default()
     })
     .expect("a valid block")
@@ -75,7 +77,7 @@ fn block(n: usize) -> Model {
 
 /// `n^3` unbonded atoms at spacing 1.9 with scattered offsets and velocities, all colliding: the
 /// benchmark's fluid-N, small; it expands into a gas whose list is rebuilt every few rounds.
-fn fluid(n: usize) -> Model {
+fn fluid(n: usize, mu: f64) -> Model {
     let jitter = |i: usize, axis: usize| {
         (i as f64 * 0.618_033_988_749_895 + axis as f64 * 0.414_213_562_373_095).fract() - 0.5
     };
@@ -95,6 +97,7 @@ fn fluid(n: usize) -> Model {
         velocities,
         tau: 0.05,
         collide: vec![[0, 0]],
+        friction: if mu > 0.0 { vec![(0, 0, mu)] } else { vec![] },
         ..Default::default()
     })
     .expect("a valid fluid")
@@ -121,17 +124,18 @@ fn replayed(world: &mut World, rounds: u64) -> usize {
 #[test]
 fn replayed_rounds_allocate_nothing() {
     let mut worlds = vec![];
-    for (threads, simd) in [(1, true), (2, true), (3, true), (2, false)] {
-        let mut w = World::new(block(10), Some(threads));
+    let cases = [(1, true), (2, true), (3, true), (2, false)];
+    for (threads, simd, mu) in cases.into_iter().flat_map(|(t, s)| [(t, s, 0.0), (t, s, 0.5)]) {
+        let mut w = World::new(block(10, mu), Some(threads));
         w.set_simd(simd);
         std::thread::sleep(std::time::Duration::from_millis(50));
         let n = replayed(&mut w, 100);
         assert_eq!(
             n, 0,
-            "a block on a floor, {threads} thread(s), SIMD {simd}: {n} allocations in 99 rounds"
+            "a block on a floor, {threads} thread(s), SIMD {simd}, friction {mu}: {n} allocations in 99 rounds"
         );
         worlds.push(w);
-        let mut w = World::new(fluid(14), Some(threads));
+        let mut w = World::new(fluid(14, mu), Some(threads));
         w.set_simd(simd);
         std::thread::sleep(std::time::Duration::from_millis(50));
         let n = replayed(&mut w, 100);
@@ -142,7 +146,7 @@ fn replayed_rounds_allocate_nothing() {
         );
         assert_eq!(
             n, 0,
-            "a fluid, {threads} thread(s), SIMD {simd}: {n} allocations in 99 rounds (its list built {built} times in both runs)"
+            "a fluid, {threads} thread(s), SIMD {simd}, friction {mu}: {n} allocations in 99 rounds (its list built {built} times in both runs)"
         );
         worlds.push(w);
     }

@@ -85,7 +85,7 @@ struct PyModel {
 impl PyModel {
     #[new]
     #[pyo3(signature = (positions, velocities, tau, bonds, desired, groups, n_groups, collide,
-                        self_collide, damping, gravity, held, check_stability))]
+                        self_collide, damping, gravity, held, check_stability, friction=vec![]))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -102,6 +102,7 @@ impl PyModel {
         gravity: PyReadonlyArray2<'_, f64>,
         held: PyReadonlyArray1<'_, bool>,
         check_stability: bool,
+        friction: Vec<(i64, i64, f64)>,
     ) -> PyResult<Self> {
         let b = bonds.as_array();
         let spec = ModelSpec {
@@ -117,6 +118,7 @@ impl PyModel {
             damping: damping.as_array().to_vec(),
             gravity: rows3(&gravity, "gravity")?,
             held: held.as_array().to_vec(),
+            friction,
         };
         let inner = py.detach(|| Model::new(&spec)).map_err(|e| model_err(py, e))?;
         if check_stability {
@@ -180,6 +182,17 @@ impl PyModel {
     #[getter]
     fn held<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
         self.inner.held().to_vec().into_pyarray(py)
+    }
+
+    /// The friction coefficient between components a and b (0: none).
+    fn friction(&self, a: usize, b: usize) -> PyResult<f64> {
+        let g = self.inner.n_groups();
+        if a >= g || b >= g {
+            return Err(PyValueError::new_err(format!(
+                "component index out of range 0..{g}"
+            )));
+        }
+        Ok(self.inner.friction(a, b))
     }
 
     /// May atoms i and k collide under the rules?
