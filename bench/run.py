@@ -126,9 +126,11 @@ def make_model(w, check_stability: bool = False, friction: float = 0.0):
         gravity=w.gravity,
         held=w.held,
         check_stability=check_stability,
-        friction=[(a, b, friction) for a, b in [*collide, *((h, h) for h in self_collide)]]
-        if friction
-        else [],
+        **(
+            {"friction": [(a, b, friction) for a, b in [*collide, *((h, h) for h in self_collide)]]}
+            if friction
+            else {}
+        ),
     )
 
 

@@ -65,13 +65,13 @@ class Bench:
 
 
 def bench(
-    mu: float, x_range: tuple[float, float] = (-5.0, 5.0), settle: int = 1500
+    mu: float, x_range: tuple[float, float] = (-5.0, 5.0), settle: int = 1500, shape: tuple = BLOCK
 ) -> tuple[Bench, np.ndarray]:
-    """A block settled (damped, gravity straight down) on a floor spanning ``x_range`` (and the
-    block's width along y), and its settled positions."""
-    block = _lattice(BLOCK, BLOCK_SPACING)
+    """A block of ``shape`` atoms settled (damped, gravity straight down) on a floor spanning
+    ``x_range`` (and the block's width along y), and its settled positions."""
+    block = _lattice(shape, BLOCK_SPACING)
     block[:, 2] += 2.0 - block[:, 2].min()
-    half_y = (BLOCK[1] - 1) * BLOCK_SPACING / 2 + 1.5
+    half_y = (shape[1] - 1) * BLOCK_SPACING / 2 + 1.5
     xs = np.arange(x_range[0], x_range[1] + 1e-9, FLOOR_SPACING)
     ys = np.arange(-half_y, half_y + 1e-9, FLOOR_SPACING)
     floor = np.stack(np.meshgrid(xs, ys, [0.0], indexing="ij"), axis=-1).reshape(-1, 3)
@@ -100,10 +100,10 @@ def ramp(mu: float, theta: float, rounds: int = 3000, settled=None) -> dict:
     return {"v_half": v_half, "v_end": v_end, "slid": v_end > 1.5 * v_half and v_end > 0}
 
 
-def critical_angle(mu: float, steps: int = 8, rounds: int = 3000) -> float:
-    """The angle (degrees) above which the block slides, by bisection between atan(mu) -/+ 15
-    degrees (to ``30 / 2^steps`` degrees)."""
-    settled = bench(mu)
+def critical_angle(mu: float, steps: int = 8, rounds: int = 3000, shape: tuple = BLOCK) -> float:
+    """The angle (degrees) above which a block of ``shape`` atoms slides, by bisection between
+    atan(mu) -/+ 15 degrees (to ``30 / 2^steps`` degrees)."""
+    settled = bench(mu, shape=shape)
     lo, hi = max(0.0, np.degrees(np.arctan(mu)) - 15), np.degrees(np.arctan(mu)) + 15
     assert ramp(mu, np.radians(hi), rounds, settled)["slid"], f"mu {mu}: no slide at {hi:.1f} degrees"
     for _ in range(steps):
@@ -142,6 +142,7 @@ CUBE = 4  # atoms along each axis
 CUBE_SPACING = 1.0
 FINGER_SPACING = 0.7  # incommensurate with the cube's face
 SERVO = 0.5 / TAU  # the fingers' atoms are servoed home across the squeeze (y, z) at this gain
+PRELOAD = 300  # rounds of squeeze before the weight comes, and rounds over which it rises
 
 
 @dataclass
@@ -158,7 +159,8 @@ class Grip:
 
 
 def grip(mu: float) -> Grip:
-    """The cube (gravity down) with a finger of free atoms touching each of its x faces."""
+    """The cube with a finger of free atoms touching each of its x faces (its weight comes as
+    an impulse a round: :func:`squeeze`)."""
     cube = _lattice((CUBE,) * 3, CUBE_SPACING)
     half = (CUBE - 1) * CUBE_SPACING / 2
     span = half + 0.5
@@ -168,38 +170,41 @@ def grip(mu: float) -> Grip:
     pos = np.vstack([cube, left, right])
     nc, nf = len(cube), len(face)
     groups = np.r_[np.zeros(nc, int), np.ones(nf, int), np.full(nf, 2)]
-    grav = np.zeros((len(pos), 3))
-    grav[:nc, 2] = -G
     friction = [(0, 1, mu), (0, 2, mu)] if mu > 0 else []
     model = previs.Model(
         pos, tau=TAU, bonds=_bonds_within(cube, 1.8 * CUBE_SPACING), groups=groups,
-        collide=[(0, 1), (0, 2)], gravity=grav, friction=friction,
+        collide=[(0, 1), (0, 2)], friction=friction,
     )  # fmt: skip
     return Grip(model, np.arange(nc), np.arange(nc, nc + nf), np.arange(nc + nf, nc + 2 * nf), pos.copy())
 
 
 def squeeze(mu: float, force: float, rounds: int = 3000, g: Grip | None = None) -> dict:
-    """The fingers each pushed toward the cube with total ``force`` a round for ``rounds``
-    rounds: the cube's drop (radii) and its downward speed at the half and at the end, and
-    whether it slipped (accelerating, as :func:`ramp` judges sliding)."""
+    """The fingers each pushed toward the cube with total ``force`` a round: for ``PRELOAD``
+    rounds without weight, then the cube's weight rising to ``m g`` over ``PRELOAD`` rounds (a
+    quasi-static lift), then held to ``rounds``. The cube's drop (radii), its downward speed
+    half-way through the hold and at the end, and whether it slipped (accelerating, as
+    :func:`ramp` judges sliding)."""
     g = g or grip(mu)
     w = previs.World(g.model, threads=1)
     fingers = np.r_[g.left, g.right]
-    push = np.zeros((len(fingers), 3))
+    atoms = np.r_[fingers, g.cube]
+    push = np.zeros((len(atoms), 3))
     push[: len(g.left), 0] = force / len(g.left)
-    push[len(g.left) :, 0] = -force / len(g.right)
+    push[len(g.left) : len(fingers), 0] = -force / len(g.right)
     z0 = float(g.home[g.cube, 2].mean())
+    half = (2 * PRELOAD + rounds) // 2
     out = {}
     for n in range(rounds):
         p, v = w.positions[fingers], w.velocities[fingers]
         j = push.copy()
         # Home across the squeeze (y, z): cancel the speed, pull back by the servo gain; damp
         # the squeeze axis a little so the fingers settle on the cube.
-        j[:, 1:] -= v[:, 1:] + SERVO * TAU * (p[:, 1:] - g.home[fingers, 1:])
-        j[:, 0] -= 0.2 * v[:, 0]
-        w.add_impulse(fingers, j)
+        j[: len(fingers), 1:] -= v[:, 1:] + SERVO * TAU * (p[:, 1:] - g.home[fingers, 1:])
+        j[: len(fingers), 0] -= 0.2 * v[:, 0]
+        j[len(fingers) :, 2] = -G * min(1.0, max(0.0, n / PRELOAD - 1.0))
+        w.add_impulse(atoms, j)
         w.step(1)
-        if n + 1 == rounds // 2:
+        if n + 1 == half:
             out["v_half"] = -float(w.velocities[g.cube, 2].mean())
     out["v_end"] = -float(w.velocities[g.cube, 2].mean())
     out["drop"] = z0 - float(w.positions[g.cube, 2].mean())

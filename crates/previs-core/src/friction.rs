@@ -17,16 +17,19 @@
 //! impulse) and `w / 2` against a held one (half of it: the slip halves each round). With many
 //! simultaneous contacts, impulses computed independently from the same state (Jacobi style)
 //! would overshoot; with these gains the friction update is `v' = v - A v` (on the sticking
-//! contacts, `A` the tangential Laplacian weighted by `h`) whose rows have diagonal
-//! `sum_k h_ik <= 1` and off-diagonal sum of the same size, so by Gershgorin the eigenvalues of
-//! the symmetric `A` lie in `[0, 2]` and `|v'|^2 <= |v|^2`: friction alone never adds kinetic
-//! energy; a sliding contact (the `mu N` cap) only scales a sticking one's impulse down. The
+//! contacts, `A` the tangential Laplacian weighted by `h`, plus `h P` on the diagonal for held
+//! partners) whose block rows have diagonal `sum_k h_ik <= z_i / (z_i + 1) < 1` and off-diagonal
+//! sum no larger, so by Gershgorin the eigenvalues of the symmetric, positive semi-definite `A`
+//! lie in `[0, 2)` and `|v'|^2 - |v|^2 = -v^T A (2 - A) v <= 0`: friction alone never adds
+//! kinetic energy (held atoms at rest); a sliding contact (the `mu N` cap) only scales a sticking
+//! one's term down. The
 //! impulse on `k` is computed from the same operands with `d`, `u` negated, which negates every
 //! rounding exactly, so the two impulses are exact negations and momentum is conserved.
 //!
 //! Static friction is approached geometrically, not reached: an atom held by friction against a
-//! steady tangential push `g_t` a round keeps a slip of `g_t / h` (radii a round) per round, so it
-//! creeps at `tau g_t / h` radii a round (`h = 1/2` for one contact with a held surface).
+//! steady tangential push `g_t` a round keeps the slip `w = g_t / H`, `H = sum_k h_ik`, so it
+//! creeps `tau g_t / H` radii a round (`H = 1/2` for one contact with a held surface). Friction
+//! adds no stiffness: tau is chosen for the bonds and collisions as before.
 //!
 //! Each free atom sums its friction impulses in the order of its collision list (ascending
 //! partner index), one running sum, and adds it to the caller's impulse of the round:
@@ -41,12 +44,22 @@ use crate::model::Model;
 use crate::neighbours::{BlockList, CHUNK};
 use crate::spans::{by_spans, Disjoint};
 
-/// The buffers of the two passes: contacts with friction per atom, and the caller's impulse plus
-/// friction per atom (what the round then reads as the caller's impulse).
+/// The buffers of the two passes: contacts with friction per atom and, per block, who they are;
+/// the caller's impulse plus friction per atom (what the round then reads as the caller's
+/// impulse).
 #[derive(Debug, Default)]
 pub(crate) struct Friction {
     z: Vec<u32>,
+    touch: Vec<Touching>,
     slot: Vec<Vec3>,
+}
+
+/// One block's atoms' partners in contact with friction this round, in list order: atom `o`'s
+/// are `partner[start[o]..start[o + 1]]` (so the second pass reads only those).
+#[derive(Debug, Default)]
+struct Touching {
+    start: Vec<u32>,
+    partner: Vec<u32>,
 }
 
 /// Atom `o` of block `c`'s collision partners (ascending); empty without a list.
@@ -58,62 +71,160 @@ fn list_of(blocks: &[BlockList], c: usize, o: usize) -> &[u32] {
     }
 }
 
-/// How many partners of `i` (from `list`) touch it through pairs with friction.
+/// The partners of `i` (from `list`) that touch it through pairs with friction, into `out`;
+/// their number.
 #[inline(always)]
-fn contacts(m: &Model, pos: &[Vec3], i: usize, list: &[u32]) -> u32 {
-    let (ci, row) = (pos[i], &m.mu[m.group[i] as usize * m.n_groups..]);
-    let mut z = 0;
-    for &k in list {
-        let k = k as usize;
-        let s2 = length2(sub(pos[k], ci));
-        z += (s2 < CONTACT2 && row[m.group[k] as usize] > 0.0) as u32;
+fn contacts(m: &Model, pos: &[Vec3], i: usize, list: &[u32], out: &mut Vec<u32>) -> u32 {
+    let ci = pos[i];
+    let before = out.len();
+    // Every partner is written and the length grows only past those in contact: no branch on
+    // the contact test, which the CPU's predictor cannot learn.
+    out.reserve(list.len());
+    let room = &mut out.spare_capacity_mut()[..list.len()];
+    let mut n = 0;
+    if m.n_groups == 1 {
+        // One component: `mu > 0` for every listed pair.
+        for &k in list {
+            room[n].write(k);
+            n += (length2(sub(pos[k as usize], ci)) < CONTACT2) as usize;
+        }
+    } else {
+        let row = &m.mu[m.group[i] as usize * m.n_groups..];
+        for &k in list {
+            let s2 = length2(sub(pos[k as usize], ci));
+            room[n].write(k);
+            n += ((s2 < CONTACT2) & (row[m.group[k as usize] as usize] > 0.0)) as usize;
+        }
     }
-    z
+    // SAFETY: the first `n` entries of the spare capacity were written above.
+    unsafe { out.set_len(before + n) };
+    n as u32
 }
 
-/// The friction impulse on free atom `i` from the partners in `list`, summed in list order.
+/// The friction impulse on free atom `i` from its partners in contact with friction, `touching`
+/// (in list order), summed in that order.
 #[inline(always)]
-fn friction_sum(m: &Model, pos: &[Vec3], vel: &[Vec3], z: &[u32], i: usize, list: &[u32]) -> Vec3 {
+fn friction_sum(m: &Model, pos: &[Vec3], vel: &[Vec3], z: &[u32], i: usize, touching: &[u32]) -> Vec3 {
     let (ci, vi, zi) = (pos[i], vel[i], z[i]);
     let row = &m.mu[m.group[i] as usize * m.n_groups..];
     let mut j = [0.0; 3];
-    for &k in list {
+    for &k in touching {
         let k = k as usize;
         let d = sub(pos[k], ci);
-        let s2 = length2(d);
         let mu = row[m.group[k] as usize];
-        if !(s2 < CONTACT2 && mu > 0.0) {
-            continue;
-        }
-        let jt = pair_impulse(d, s2, sub(vi, vel[k]), mu, zi + if m.held[k] { 1 } else { z[k] });
+        let jt = pair_impulse(
+            d,
+            length2(d),
+            sub(vi, vel[k]),
+            mu,
+            zi + if m.held[k] { 1 } else { z[k] },
+        );
         j = [j[0] + jt[0], j[1] + jt[1], j[2] + jt[2]];
     }
     j
 }
 
 /// The friction impulse on `i` of a pair in contact: `d = c_k - c_i`, `s2 = |d|^2 < 4`,
-/// `u = v_i - v_k`, `zz` = `z_i + z_k` (or `z_i + 1` against a held `k`). Every operation is
-/// odd in `(d, u)`, so the pair's other end gets the exact negation.
+/// `u = v_i - v_k`, `zz` = `z_i + z_k` (or `z_i + 1` against a held `k`). The law's terms with
+/// fewer divisions: `u_t = u - ((u . d) / s2) d`, and `min(mu N, w / zz) / w` as
+/// `min(mu N / w, 1 / zz)` (sliding, sticking). Every operation is odd in `(d, u)` or even, so the
+/// pair's other end gets the exact negation.
 #[inline(always)]
 pub fn pair_impulse(d: Vec3, s2: f64, u: Vec3, mu: f64, zz: u32) -> Vec3 {
-    let s = s2.sqrt();
-    let n = [d[0] / s, d[1] / s, d[2] / s];
-    let un = u[0] * n[0] + u[1] * n[1] + u[2] * n[2];
-    let ut = [u[0] - un * n[0], u[1] - un * n[1], u[2] - un * n[2]];
+    let inv = 1.0 / s2;
+    let q = (u[0] * d[0] + u[1] * d[1] + u[2] * d[2]) * inv;
+    let ut = [u[0] - q * d[0], u[1] - q * d[1], u[2] - q * d[2]];
     let w2 = ut[0] * ut[0] + ut[1] * ut[1] + ut[2] * ut[2];
     if w2 == 0.0 {
         return [0.0; 3];
     }
-    let w = w2.sqrt();
-    let normal = (CONTACT2 / s2 - 1.0) * s;
-    let f = (mu * normal).min(w / zz as f64) / w;
+    let cap = mu * ((CONTACT2 * inv - 1.0) * s2.sqrt());
+    // No branch: whether a contact sticks is as good as random to the CPU's predictor.
+    let f = (cap / w2.sqrt()).min(1.0 / zz as f64);
     [-f * ut[0], -f * ut[1], -f * ut[2]]
 }
+
+/// Pass 1 over block `c`: `z` of each of its atoms (0 for held atoms) and who they touch.
+#[inline(always)]
+fn count_block<const BUILD: u8>(
+    m: &Model,
+    pos: &[Vec3],
+    blocks: &[BlockList],
+    c: usize,
+    z: &mut [u32],
+    t: &mut Touching,
+) {
+    t.start.clear();
+    t.partner.clear();
+    t.start.push(0);
+    for (o, zo) in z.iter_mut().enumerate() {
+        let i = c * CHUNK + o;
+        *zo = if m.held[i] {
+            0
+        } else {
+            contacts(m, pos, i, list_of(blocks, c, o), &mut t.partner)
+        };
+        t.start.push(t.partner.len() as u32);
+    }
+}
+
+/// Pass 2 over block `c`: the caller's impulse plus friction of each of its atoms.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn sum_block<const BUILD: u8>(
+    m: &Model,
+    pos: &[Vec3],
+    vel: &[Vec3],
+    extra: Option<&[Vec3]>,
+    z: &[u32],
+    t: &Touching,
+    c: usize,
+    slot: &mut [Vec3],
+) {
+    for (o, so) in slot.iter_mut().enumerate() {
+        let i = c * CHUNK + o;
+        let e = extra.map_or([0.0; 3], |e| e[i]);
+        let touching = &t.partner[t.start[o] as usize..t.start[o + 1] as usize];
+        *so = if touching.is_empty() {
+            e
+        } else {
+            let f = friction_sum(m, pos, vel, z, i, touching);
+            [e[0] + f[0], e[1] + f[1], e[2] + f[2]]
+        };
+    }
+}
+
+// Both passes in the round's three builds: the same operations (the fused multiply-adds of
+// `length2` among them, a single instruction with FMA, not a library call), so the same bits.
+cpu_builds!(
+    fn count_in(
+        m: &Model,
+        pos: &[Vec3],
+        blocks: &[BlockList],
+        c: usize,
+        z: &mut [u32],
+        t: &mut Touching,
+    ) -> () = count_block::<0, 1, 2>
+);
+cpu_builds!(
+    fn sum_in(
+        m: &Model,
+        pos: &[Vec3],
+        vel: &[Vec3],
+        extra: Option<&[Vec3]>,
+        z: &[u32],
+        t: &Touching,
+        c: usize,
+        slot: &mut [Vec3],
+    ) -> () = sum_block::<0, 1, 2>
+);
 
 impl Friction {
     /// Round `n`'s caller's impulse plus friction for every atom (held atoms: the caller's
     /// impulse alone), from the state `pos`, `vel` and the collision lists `blocks`, on `pool` if
-    /// given. The buffers grow on the first call only.
+    /// given, in the build `simd`, `wide` picks (as the round's). The buffers grow on the first
+    /// call only.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn impulses(
         &mut self,
         m: &Model,
@@ -122,37 +233,24 @@ impl Friction {
         extra: Option<&[Vec3]>,
         blocks: &[BlockList],
         pool: Option<&rayon::ThreadPool>,
+        (simd, wide): (bool, bool),
     ) -> &[Vec3] {
         let n = pos.len();
         if self.z.len() != n {
             self.z = vec![0; n];
             self.slot = vec![[0.0; 3]; n];
+            self.touch = (0..n.div_ceil(CHUNK)).map(|_| Touching::default()).collect();
         }
-        let count = |c: usize, z: &mut [u32]| {
-            for (o, zo) in z.iter_mut().enumerate() {
-                let i = c * CHUNK + o;
-                *zo = if m.held[i] {
-                    0
-                } else {
-                    contacts(m, pos, i, list_of(blocks, c, o))
-                };
-            }
-        };
-        over_blocks(pool, &mut self.z, count);
-        let z: &[u32] = &self.z;
-        let sums = |c: usize, slot: &mut [Vec3]| {
-            for (o, so) in slot.iter_mut().enumerate() {
-                let i = c * CHUNK + o;
-                let e = extra.map_or([0.0; 3], |e| e[i]);
-                *so = if m.held[i] || z[i] == 0 {
-                    e
-                } else {
-                    let f = friction_sum(m, pos, vel, z, i, list_of(blocks, c, o));
-                    [e[0] + f[0], e[1] + f[1], e[2] + f[2]]
-                };
-            }
-        };
-        over_blocks(pool, &mut self.slot, sums);
+        let touch = Disjoint::new(&mut self.touch);
+        over_blocks(pool, &mut self.z, |c, z| {
+            // SAFETY: each block's entry is handed to the one task that has the block.
+            let t = unsafe { &mut touch.range(c, c + 1)[0] };
+            count_in(simd, wide, m, pos, blocks, c, z, t)
+        });
+        let (z, touch): (&[u32], &[Touching]) = (&self.z, &self.touch);
+        over_blocks(pool, &mut self.slot, |c, slot| {
+            sum_in(simd, wide, m, pos, vel, extra, z, &touch[c], c, slot)
+        });
         &self.slot
     }
 }
@@ -198,11 +296,15 @@ mod tests {
         let d = [1.5, 0.0, 0.0];
         let s2 = 2.25;
         let normal = (4.0 / s2 - 1.0) * 1.5;
+        let near = |a: Vec3, b: Vec3| (0..3).all(|x| (a[x] - b[x]).abs() < 1e-15);
+        // Sticking: half the slip (two free atoms, one contact each).
         let j = pair_impulse(d, s2, [0.3, 0.2, 0.0], 10.0, 2);
-        assert_eq!(j, [0.0, -0.1, 0.0]);
+        assert!(near(j, [0.0, -0.1, 0.0]), "{j:?}");
         // mu N = 0.058 < w / 2 = 0.1: sliding, the impulse is mu N.
         let j = pair_impulse(d, s2, [0.3, 0.2, 0.0], 0.05, 2);
-        assert!((j[1] + 0.05 * normal).abs() < 1e-15 && j[0] == 0.0);
-        assert_eq!(pair_impulse(d, s2, [0.3, 0.0, 0.0], 1.0, 2), [0.0; 3]);
+        assert!(near(j, [0.0, -0.05 * normal, 0.0]), "{j:?}");
+        // No tangential slip, no friction.
+        assert!(near(pair_impulse(d, s2, [0.3, 0.0, 0.0], 1.0, 2), [0.0; 3]));
+        assert_eq!(pair_impulse(d, s2, [0.0; 3], 1.0, 2), [0.0; 3]);
     }
 }

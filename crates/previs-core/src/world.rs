@@ -482,11 +482,9 @@ impl World {
         // With friction, the caller's impulse plus friction (crate::friction) takes its place.
         let mut extra = self.has_extra.then_some(&self.extra[..]);
         if self.model.any_friction && self.neigh.any() {
-            let (m, blocks) = (&self.model, &self.neigh.blocks);
-            extra = Some(
-                self.friction
-                    .impulses(m, &self.pos, &self.vel, extra, blocks, pool.as_deref()),
-            );
+            let (m, blocks, build) = (&self.model, &self.neigh.blocks, (self.simd, self.wide));
+            let f = &mut self.friction;
+            extra = Some(f.impulses(m, &self.pos, &self.vel, extra, blocks, pool.as_deref(), build));
         }
         let inp = RoundIn {
             m: &self.model,
