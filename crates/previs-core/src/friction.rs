@@ -60,6 +60,9 @@ pub(crate) struct Friction {
 struct Touching {
     start: Vec<u32>,
     partner: Vec<u32>,
+    /// The friction impulse on the atom from each partner `k > i` or held (the others' are the
+    /// exact negations of those their partner holds).
+    impulse: Vec<Vec3>,
 }
 
 /// Atom `o` of block `c`'s collision partners (ascending); empty without a list.
@@ -101,24 +104,58 @@ fn contacts(m: &Model, pos: &[Vec3], i: usize, list: &[u32], out: &mut Vec<u32>)
     n as u32
 }
 
-/// The friction impulse on free atom `i` from its partners in contact with friction, `touching`
-/// (in list order), summed in that order.
+/// Does atom `i` compute its pair with `k` itself (the pair's lower index, or `k` held)? Otherwise
+/// it takes the negation of `k`'s.
 #[inline(always)]
-fn friction_sum(m: &Model, pos: &[Vec3], vel: &[Vec3], z: &[u32], i: usize, touching: &[u32]) -> Vec3 {
+fn computes(m: &Model, i: usize, k: usize) -> bool {
+    k > i || m.held[k]
+}
+
+/// The friction impulse on free atom `i` from each of its partners `touching` (in contact with
+/// friction) that it computes itself, into `out` (one entry a partner).
+#[inline(always)]
+fn pair_impulses(
+    m: &Model,
+    pos: &[Vec3],
+    vel: &[Vec3],
+    z: &[u32],
+    i: usize,
+    touching: &[u32],
+    out: &mut [Vec3],
+) {
     let (ci, vi, zi) = (pos[i], vel[i], z[i]);
     let row = &m.mu[m.group[i] as usize * m.n_groups..];
-    let mut j = [0.0; 3];
-    for &k in touching {
+    for (&k, o) in touching.iter().zip(out) {
         let k = k as usize;
-        let d = sub(pos[k], ci);
-        let mu = row[m.group[k] as usize];
-        let jt = pair_impulse(
-            d,
-            length2(d),
-            sub(vi, vel[k]),
-            mu,
-            zi + if m.held[k] { 1 } else { z[k] },
-        );
+        if computes(m, i, k) {
+            let d = sub(pos[k], ci);
+            let zz = zi + if m.held[k] { 1 } else { z[k] };
+            *o = pair_impulse(d, length2(d), sub(vi, vel[k]), row[m.group[k] as usize], zz);
+        }
+    }
+}
+
+/// The friction impulse on free atom `i` (offset `o` of block `c`) from its partners in contact,
+/// summed in list order: its own entries, and for a lower free partner `k` the negation of `k`'s
+/// entry for `i` (the same bits the law gives at `i`'s end).
+#[inline(always)]
+fn friction_sum(m: &Model, touch: &[Touching], i: usize, c: usize, o: usize) -> Vec3 {
+    let t = &touch[c];
+    let (a, b) = (t.start[o] as usize, t.start[o + 1] as usize);
+    let mut j = [0.0; 3];
+    for (&k, &own) in t.partner[a..b].iter().zip(&t.impulse[a..b]) {
+        let k = k as usize;
+        let jt = if computes(m, i, k) {
+            own
+        } else {
+            let (tk, ok) = (&touch[k / CHUNK], k % CHUNK);
+            let (ka, kb) = (tk.start[ok] as usize, tk.start[ok + 1] as usize);
+            // `k` touches `i` exactly when `i` touches `k` (the same `s2`, the same `mu`).
+            let p = tk.partner[ka..kb]
+                .binary_search(&(i as u32))
+                .expect("a pair in contact both ways");
+            tk.impulse[ka + p].map(|x| -x)
+        };
         j = [j[0] + jt[0], j[1] + jt[1], j[2] + jt[2]];
     }
     j
@@ -168,33 +205,48 @@ fn count_block<const BUILD: u8>(
     }
 }
 
-/// Pass 2 over block `c`: the caller's impulse plus friction of each of its atoms.
+/// Pass 2 over block `c`: the pair impulses its atoms compute.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn sum_block<const BUILD: u8>(
+fn pairs_block<const BUILD: u8>(
     m: &Model,
     pos: &[Vec3],
     vel: &[Vec3],
-    extra: Option<&[Vec3]>,
     z: &[u32],
-    t: &Touching,
     c: usize,
-    slot: &mut [Vec3],
+    t: &mut Touching,
 ) {
+    t.impulse.resize(t.partner.len(), [0.0; 3]);
+    for o in 0..t.start.len() - 1 {
+        let (a, b) = (t.start[o] as usize, t.start[o + 1] as usize);
+        pair_impulses(
+            m,
+            pos,
+            vel,
+            z,
+            c * CHUNK + o,
+            &t.partner[a..b],
+            &mut t.impulse[a..b],
+        );
+    }
+}
+
+/// Pass 3 over block `c`: the caller's impulse plus friction of each of its atoms.
+#[inline(always)]
+fn sum_block(m: &Model, extra: Option<&[Vec3]>, touch: &[Touching], c: usize, slot: &mut [Vec3]) {
+    let t = &touch[c];
     for (o, so) in slot.iter_mut().enumerate() {
         let i = c * CHUNK + o;
         let e = extra.map_or([0.0; 3], |e| e[i]);
-        let touching = &t.partner[t.start[o] as usize..t.start[o + 1] as usize];
-        *so = if touching.is_empty() {
+        *so = if t.start[o] == t.start[o + 1] {
             e
         } else {
-            let f = friction_sum(m, pos, vel, z, i, touching);
+            let f = friction_sum(m, touch, i, c, o);
             [e[0] + f[0], e[1] + f[1], e[2] + f[2]]
         };
     }
 }
 
-// Both passes in the round's three builds: the same operations (the fused multiply-adds of
+// The passes with pair terms in the round's three builds: the same operations (the fused multiply-adds of
 // `length2` among them, a single instruction with FMA, not a library call), so the same bits.
 cpu_builds!(
     fn count_in(
@@ -207,16 +259,8 @@ cpu_builds!(
     ) -> () = count_block::<0, 1, 2>
 );
 cpu_builds!(
-    fn sum_in(
-        m: &Model,
-        pos: &[Vec3],
-        vel: &[Vec3],
-        extra: Option<&[Vec3]>,
-        z: &[u32],
-        t: &Touching,
-        c: usize,
-        slot: &mut [Vec3],
-    ) -> () = sum_block::<0, 1, 2>
+    fn pairs_in(m: &Model, pos: &[Vec3], vel: &[Vec3], z: &[u32], c: usize, t: &mut Touching) -> () =
+        pairs_block::<0, 1, 2>
 );
 
 impl Friction {
@@ -247,11 +291,31 @@ impl Friction {
             let t = unsafe { &mut touch.range(c, c + 1)[0] };
             count_in(simd, wide, m, pos, blocks, c, z, t)
         });
-        let (z, touch): (&[u32], &[Touching]) = (&self.z, &self.touch);
+        let z: &[u32] = &self.z;
+        over_each(pool, &mut self.touch, |c, t| {
+            pairs_in(simd, wide, m, pos, vel, z, c, t)
+        });
+        let touch: &[Touching] = &self.touch;
         over_blocks(pool, &mut self.slot, |c, slot| {
-            sum_in(simd, wide, m, pos, vel, extra, z, &touch[c], c, slot)
+            sum_block(m, extra, touch, c, slot)
         });
         &self.slot
+    }
+}
+
+/// `f(index, entry)` over the entries of `a`, on `pool` if given (by spans).
+fn over_each<T: Send, F>(pool: Option<&rayon::ThreadPool>, a: &mut [T], f: F)
+where
+    F: Fn(usize, &mut T) + Sync,
+{
+    match pool {
+        None => a.iter_mut().enumerate().for_each(|(c, x)| f(c, x)),
+        Some(p) => {
+            let (n, a) = (a.len(), Disjoint::new(a));
+            // SAFETY: `by_spans` hands out each index once.
+            let one = |c: usize| unsafe { f(c, &mut a.range(c, c + 1)[0]) };
+            by_spans(p, n, 1, |c, _| one(c), |_, _| ());
+        }
     }
 }
 
