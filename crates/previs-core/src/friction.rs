@@ -34,10 +34,13 @@
 //! Each free atom sums its friction impulses in the order of its collision list (ascending
 //! partner index), one running sum, and adds it to the caller's impulse of the round:
 //! `j = gravity + (caller's + friction) - m v + bonds + collisions`. A round with friction is
-//! then: count `z` (one pass over the lists), the friction sums (a second pass), the unchanged
-//! round. Held atoms get no friction but impart it. Both passes run over the blocks of
-//! [`CHUNK`] atoms like the round, each atom writing only its own entries, so the results do not
-//! depend on the threads; the buffers grow once.
+//! then: count `z` (one pass over the lists, keeping each atom's partners in contact), the
+//! friction sums (each pair's impulse computed once, at its lower index or by the free end of a
+//! pair with a held atom, then each atom's sum in list order, taking the exact negation of its
+//! lower partners' entries: the same bits as computing them itself), the unchanged round. Held
+//! atoms get no friction but impart it. The passes run over the blocks of [`CHUNK`] atoms like
+//! the round, each writing only its own block's entries, so the results do not depend on the
+//! threads; the buffers grow to the contacts once.
 
 use crate::forces::{length2, sub, Vec3, CONTACT2};
 use crate::model::Model;
