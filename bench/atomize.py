@@ -47,7 +47,9 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as d:
         stl = str(Path(d) / "torus.stl")
-        m = trimesh.creation.torus(major_radius=20.0, minor_radius=8.0, major_sections=400, minor_sections=128)
+        m = trimesh.creation.torus(
+            major_radius=20.0, minor_radius=8.0, major_sections=400, minor_sections=128
+        )
         m.apply_transform(trimesh.transformations.rotation_matrix(0.3, [1, 1, 0]))
         m.export(stl)
         print(f"{'case':<10} {'triangles':>9} {'atoms':>9} {'bonds':>10} {'read s':>7} {'fill s':>7} "

@@ -200,6 +200,19 @@ def t_names(x: Any) -> list[str]:
     return x
 
 
+def _collide_options(opts: dict) -> float | None:
+    """The friction of a collide entry's options table (``{friction = 0.6}``), or None."""
+    for k in opts:
+        if k != "friction":
+            raise _Bad(f"has an unknown option {k!r} (known: friction)")
+    if "friction" not in opts:
+        return None
+    mu = opts["friction"]
+    if isinstance(mu, bool) or not isinstance(mu, (int, float)) or not math.isfinite(mu) or mu < 0:
+        raise _Bad(f"key friction must be a finite number >= 0, got {_show(mu)}")
+    return float(mu)
+
+
 def _show(x: Any) -> str:
     kind = {
         bool: "a boolean",
@@ -232,7 +245,9 @@ TOP_KEYS: dict[str, Key] = {
     "component": Key(
         lambda x: x, doc="array of tables: the components (needed unless a [[robot]] makes them)"
     ),
-    "collide": Key(lambda x: x, doc="list of component-name pairs that may collide"),
+    "collide": Key(
+        lambda x: x, doc="list of component-name pairs that may collide, each optionally with {friction = mu}"
+    ),
     "glue": Key(lambda x: x, doc="array of tables: bonds between components"),
     "robot": Key(lambda x: x, doc="array of tables: robots from URDF files (docs/geometry.md)"),
     "nozzle": Key(lambda x: x, doc="array of tables: atoms released over time (docs/fluids.md)"),
@@ -650,8 +665,12 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
         r.problem(("collide",), f'collide must be a list of pairs like [["a", "b"]], got {_show(col)}')
         col = []
     for j, pair in enumerate(col):
+        opts: dict = {}
+        if isinstance(pair, list) and len(pair) == 3 and isinstance(pair[2], dict):
+            pair, opts = pair[:2], pair[2]
         try:
             a, b = t_names(pair)
+            mu = _collide_options(opts)
         except _Bad as e:
             r.problem(("collide",), f"collide entry {j} {e}")
             continue
@@ -661,7 +680,7 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
                     ("collide",),
                     f"collide entry {j} names component {x!r}, which does not exist (components: {known})",
                 )
-        scene.collide(a, b)
+        scene.collide(a, b, friction=mu)
     glue = data.get("glue", [])
     if not isinstance(glue, list) or not all(isinstance(g, dict) for g in glue):
         r.problem(("glue",), "glue must be an array of tables ([[glue]])")
@@ -1047,9 +1066,13 @@ def dumps(scene: S.Scene) -> str:
     if not scene.check_stability:
         out.append("check_stability = false")
     pegs = {(nz.fluid, f"{nz.fluid}-pegs") for nz in scene.nozzles}  # a [[nozzle]] makes these
-    collisions = [list(p) for p in scene.collisions if tuple(p) not in pegs]
-    if collisions:
-        out.append(f"collide = {_val(collisions)}")
+    col = [
+        [*p, {"friction": scene.friction[p]}] if p in scene.friction else list(p)
+        for p in scene.collisions
+        if tuple(p) not in pegs
+    ]
+    if col:
+        out.append(f"collide = {_val(col)}")
     out.append(f"\n[record]\nevery = {int(scene.record_every)}")
     made = {c.name for rb in scene.robots for c in rb.components}  # written as their [[robot]] table
     made |= {x for nz in scene.nozzles for x in (nz.fluid, f"{nz.fluid}-pegs")}  # and [[nozzle]]

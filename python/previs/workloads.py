@@ -75,9 +75,10 @@ class Workload:
         np.fill_diagonal(m, False)
         return m
 
-    def model(self, check_stability: bool = False) -> Model:
+    def model(self, check_stability: bool = False, friction: float = 0.0) -> Model:
         """The previs :class:`~previs.Model` of this workload: the same arrays and rules (groups
-        become components; a group's ``min_gap`` above 1 its self-collision gap)."""
+        become components; a group's ``min_gap`` above 1 its self-collision gap), and with
+        ``friction`` that coefficient on every pair of components that may collide."""
         g = len(self.allow)
         collide, self_collide = [], {}
         for a in range(g):
@@ -104,6 +105,9 @@ class Workload:
             gravity=self.gravity,
             held=self.held,
             check_stability=check_stability,
+            friction=[(a, b, friction) for a, b in [*collide, *((h, h) for h in self_collide)]]
+            if friction
+            else (),
         )
 
 

@@ -1,7 +1,8 @@
 //! The rounds allocate no memory once their buffers have grown to what the model needs: counted
 //! by a global allocator that counts, on one thread and on pools of two and three, with the SIMD
 //! builds and the portable one, for the benchmark's block on a floor (its list built once) and
-//! its fluid (its list rebuilt as it spreads), both from `previs_core::workloads`.
+//! its fluid (its list rebuilt as it spreads), both from `previs_core::workloads`, each without
+//! friction and with it.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
@@ -31,8 +32,12 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// A workload's model (`previs_core::workloads`, as the benchmark builds it).
-fn model(w: workloads::Workload) -> Model {
+/// A workload's model (`previs_core::workloads`, as the benchmark builds it), with friction `mu`
+/// on every pair of components that may collide when `mu > 0`.
+fn model(mut w: workloads::Workload, mu: f64) -> Model {
+    if mu > 0.0 {
+        w.spec.friction = w.spec.collide.iter().map(|&[a, b]| (a, b, mu)).collect();
+    }
     Model::new(&w.spec).expect("a valid workload")
 }
 
@@ -60,17 +65,18 @@ fn replayed(world: &mut World, rounds: u64) -> (usize, u64) {
 #[test]
 fn replayed_rounds_allocate_nothing() {
     let mut worlds = vec![];
-    for (threads, simd) in [(1, true), (2, true), (3, true), (2, false)] {
-        let mut w = World::new(model(workloads::block(10)), Some(threads));
+    let cases = [(1, true), (2, true), (3, true), (2, false)];
+    for (threads, simd, mu) in cases.into_iter().flat_map(|(t, s)| [(t, s, 0.0), (t, s, 0.5)]) {
+        let mut w = World::new(model(workloads::block(10), mu), Some(threads));
         w.set_simd(simd);
         std::thread::sleep(std::time::Duration::from_millis(50));
         let (n, _) = replayed(&mut w, 100);
         assert_eq!(
             n, 0,
-            "a block on a floor, {threads} thread(s), SIMD {simd}: {n} allocations in 99 rounds"
+            "a block on a floor, {threads} thread(s), SIMD {simd}, friction {mu}: {n} allocations in 99 rounds"
         );
         worlds.push(w);
-        let mut w = World::new(model(workloads::fluid(14)), Some(threads));
+        let mut w = World::new(model(workloads::fluid(14), mu), Some(threads));
         w.set_simd(simd);
         std::thread::sleep(std::time::Duration::from_millis(50));
         let (n, built) = replayed(&mut w, 300);
@@ -80,7 +86,7 @@ fn replayed_rounds_allocate_nothing() {
         );
         assert_eq!(
             n, 0,
-            "a fluid, {threads} thread(s), SIMD {simd}: {n} allocations in 299 rounds (its list built {built} times in them)"
+            "a fluid, {threads} thread(s), SIMD {simd}, friction {mu}: {n} allocations in 299 rounds (its list built {built} times in them)"
         );
         worlds.push(w);
     }

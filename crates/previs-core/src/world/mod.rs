@@ -30,6 +30,7 @@ use std::time::Instant;
 use crate::cpu::Build;
 use crate::error::RunError;
 use crate::forces::Vec3;
+use crate::friction::Friction;
 use crate::model::Model;
 use crate::neighbours::{FarSince, Neighbours, CHUNK, DEFAULT_SKIN};
 use crate::threads::PoolChoice;
@@ -105,6 +106,8 @@ pub struct World {
     /// atoms at rest, whose state both buffers already hold. `None` after the state was set from
     /// outside, until one round has written every atom.
     moving: Option<Vec<Vec<(u32, u32)>>>,
+    /// The friction passes' buffers (grown in the first round with friction).
+    friction: Friction,
 }
 
 /// The thread count chosen when none is given: models of under two blocks run on one thread (the
@@ -162,6 +165,7 @@ impl World {
             profile: Profile::default(),
             jbuf: vec![],
             moving: None,
+            friction: Friction::default(),
             model,
         }
     }
@@ -448,11 +452,18 @@ impl World {
         if let Some(t0) = t0 {
             self.profile.search_s += t0.elapsed().as_secs_f64();
         }
+        // With friction, the caller's impulse plus friction (crate::friction) takes its place.
+        let mut extra = self.has_extra.then_some(&self.extra[..]);
+        if self.model.any_friction && self.neigh.any() {
+            let (m, blocks, build) = (&self.model, &self.neigh.blocks, self.build);
+            let f = &mut self.friction;
+            extra = Some(f.impulses(m, &self.pos, &self.vel, extra, blocks, pool.as_deref(), build));
+        }
         let inp = RoundIn {
             m: &self.model,
             pos: &self.pos,
             vel: &self.vel,
-            extra: self.has_extra.then_some(&self.extra[..]),
+            extra,
             blocks: if self.neigh.any() { &self.neigh.blocks } else { &[] },
             tracked: &self.neigh.tracked,
             disp_from: match (self.neigh.any(), exact) {
