@@ -307,6 +307,7 @@ fn workload_of_two(
             damping: vec![0.0; n],
             gravity: vec![[0.0; 3]; n],
             held: vec![false; n],
+            friction: vec![],
         },
         rounds: 4000,
     }
