@@ -194,3 +194,37 @@ def test_runaway_stops_with_round_and_atoms_and_keeps_the_last_good_state():
     with pytest.raises(previs.RunawayError):  # it stays stopped at the same round
         w.step(1)
     assert w.round == err.round - 1
+
+
+def test_engine_errors_carry_their_fields_as_attributes():
+    with pytest.raises(previs.ModelError) as e:
+        model(bonds=[[0, 1], [1, 2], [1, 0]])
+    assert (e.value.kind, e.value.bond, e.value.first, e.value.atoms) == ("duplicate_bond", 2, 0, [1, 0])
+    assert e.value.atom is None and e.value.component is None
+    with pytest.raises(previs.ModelError) as e:
+        model(bonds=[[0, 1], [1, 7]])
+    assert (e.value.kind, e.value.bond, e.value.atom, e.value.n_atoms) == ("atom_index", 1, 7, 3)
+    with pytest.raises(previs.ModelError) as e:
+        model(damping=[0.0, 2.0, 0.0])
+    assert (e.value.kind, e.value.atom, e.value.value) == ("damping", 1, 2.0)
+    with pytest.raises(previs.StabilityError) as e:
+        model(tau=10.0, bonds=[[0, 1], [1, 2]])
+    assert e.value.kind == "unstable" and e.value.atom in (0, 1, 2) and e.value.max_tau < 10.0
+    with pytest.raises(previs.ModelError) as e:
+        model(positions=[[0, 0, 0], [0, 0, 0], [3, 0, 0]], bonds=[[0, 1]])
+    assert (e.value.kind, e.value.atoms, e.value.at) == ("coincident", [0, 1], [0.0, 0.0, 0.0])
+    with pytest.raises(previs.ModelError) as e:  # found in Python, before the engine
+        model(positions=np.zeros((3, 2)))
+    assert (e.value.kind, e.value.atoms) == ("", [])
+
+
+def test_a_scene_names_the_atoms_of_an_engine_error_from_its_fields():
+    from previs import scene as S
+
+    sc = previs.Scene(tau=0.01).add(
+        S.ball("x", (9, 9, 9)), S.points("p", [[0, 0, 0], [0, 0, 0]], bonds="all")
+    )
+    with pytest.raises(previs.ModelError) as e:
+        sc.build()
+    assert str(e.value).endswith("(that is 'p' atom 0, 'p' atom 1)")
+    assert (e.value.kind, e.value.atoms, e.value.components) == ("coincident", [1, 2], ["p"])

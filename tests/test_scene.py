@@ -158,7 +158,7 @@ def test_errors_name_the_component_or_rule():
     with pytest.raises(previs.SceneError, match="collide 'a'-'ghost': no component named 'ghost'"):
         sc.build()
     sc = previs.Scene(tau=0.01).add(S.points("p", [[0, 0, 0], [0, 0, 0]], bonds="all"))
-    with pytest.raises(previs.ModelError, match=r"'p' atom 0\) and 1 \('p' atom 1\)"):
+    with pytest.raises(previs.ModelError, match=r"\(that is 'p' atom 0, 'p' atom 1\)"):
         sc.build()
     sc = previs.Scene(tau=1.0).add(S.ball("x", (9, 9, 9)), S.rod("stiff", 10))
     with pytest.raises(previs.StabilityError, match="'stiff' atom") as e:

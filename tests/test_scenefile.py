@@ -161,25 +161,16 @@ def test_line_locator_skips_multiline_values_and_strings():
     assert lines[("t", "d")] == 9 and lines[("arr", 0, "f")] == 11 and lines[("arr", 1, "f")] == 13
 
 
-def test_a_registered_table_is_loaded_and_saved():
-    def load(value, problem):
-        for i, row in enumerate(value):
-            if "module" not in row:
-                problem((i,), "a controller needs module")
-        return value
-
-    scenefile.register_table("controller", load, lambda v: v)
-    try:
-        text = 'tau = 0.1\n[[component]]\nname = "a"\nshape = "ball"\nat = [0, 0, 0]\n'
-        sc = scenefile.loads(text + '[[controller]]\nmodule = "m:obj"\nparams = { gain = 2.0 }\n')
-        assert sc.extras["controller"] == [{"module": "m:obj", "params": {"gain": 2.0}}]
-        assert scenefile.loads(scenefile.dumps(sc)).extras == sc.extras
-        with pytest.raises(previs.SceneFileError, match=r":6: controller\[0\]: a controller needs module"):
-            scenefile.loads(text + "[[controller]]\nparams = {}\n")
-    finally:
-        scenefile._TABLES.pop("controller")
-    with pytest.raises(previs.SceneFileError, match="unknown key 'controller'"):
-        scenefile.loads(text + '[[controller]]\nmodule = "m:obj"\n')
+def test_the_controller_table_is_read_and_written_with_its_lines():
+    text = 'tau = 0.1\n[[component]]\nname = "a"\nshape = "ball"\nat = [0, 0, 0]\n'
+    sc = scenefile.loads(text + '[[controller]]\nobject = "previs.control.grasp:GripEvents"\nevery = 5\n')
+    (spec,) = sc.extras["controller"]
+    assert (spec.object, spec.every) == ("previs.control.grasp:GripEvents", 5)
+    assert scenefile.loads(scenefile.dumps(sc)).extras == sc.extras
+    with pytest.raises(previs.SceneFileError, match=r":6: controller\[0\]\.object: \[\[controller\]\] needs"):
+        scenefile.loads(text + "[[controller]]\nevery = 2\n")
+    with pytest.raises(previs.SceneFileError, match="unknown key 'controllers'.*did you mean 'controller'"):
+        scenefile.loads(text + '[[controllers]]\nobject = "m:obj"\n')
 
 
 def test_every_example_in_the_format_docs_loads():
@@ -190,3 +181,11 @@ def test_every_example_in_the_format_docs_loads():
     assert full, "the docs hold at least one complete scene"
     for b in full:
         assert scenefile.loads(b, "docs").build().model.n_atoms > 0
+
+
+def test_a_components_own_check_is_reported_at_its_key():
+    text = 'tau = 0.1\n[[component]]\nname = "a"\nshape = "plane"\nn = 3\nu = [1, 0, 0]\nv = [1, 1, 0]\n'
+    with pytest.raises(previs.SceneFileError) as e:
+        scenefile.loads(text)
+    ((_, line, key, msg),) = e.value.problems
+    assert (line, key) == (6, "component 'a' u") and msg.startswith("u and v must be perpendicular")

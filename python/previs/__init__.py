@@ -19,7 +19,7 @@ from .scene import Component, Scene
 from .simulation import Simulation
 
 # isort: split
-from . import control  # noqa: F401  (registers the [[controller]] table of scene files)
+from . import control  # noqa: F401  (previs.control: controllers, sensors, drivers, grasping)
 
 __all__ = [
     "Model",

@@ -183,7 +183,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         atoms = getattr(e, "atoms", None) or []
         if atoms:
             named = ", ".join(f"{c!r} atom {i}" for c, i in (built.component_of(int(a)) for a in atoms))
-            raise RunawayError(f"{e} (that is {named})") from None
+            named_e = RunawayError(f"{e} (that is {named})")
+            named_e.__dict__.update(vars(e))  # round, atoms, n_bad, reason
+            raise named_e from None
         raise
     finally:
         progress.stop()

@@ -72,29 +72,44 @@ BOND_RULES = ("none", "all", "chain", "within", "pairs")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
 
+class _Key(str):
+    """A label such as "component 'a': n" that knows the key it names, for ``SceneError.key``."""
+
+    key: str
+
+    def __new__(cls, where: str, key: str, label: str = "") -> _Key:
+        out = super().__new__(cls, f"{where}: {label or key}")
+        out.key = key
+        return out
+
+
+def _key_of(what: str) -> str | None:
+    return what.key if isinstance(what, _Key) else None
+
+
 def _vec(what: str, value: Any, length: int = 3) -> tuple[float, ...]:
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise SceneError(f"{what} must be {length} numbers, got {value!r}") from None
+        raise SceneError(f"{what} must be {length} numbers, got {value!r}", key=_key_of(what)) from None
     if a.shape != (length,) or not np.isfinite(a).all():
-        raise SceneError(f"{what} must be {length} finite numbers, got {value!r}")
+        raise SceneError(f"{what} must be {length} finite numbers, got {value!r}", key=_key_of(what))
     return tuple(float(x) for x in a)
 
 
 def _num(what: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise SceneError(f"{what} must be a number, got {value!r}")
+        raise SceneError(f"{what} must be a number, got {value!r}", key=_key_of(what))
     if not math.isfinite(float(value)):
-        raise SceneError(f"{what} must be finite, got {value!r}")
+        raise SceneError(f"{what} must be finite, got {value!r}", key=_key_of(what))
     return float(value)
 
 
 def _int(what: str, value: Any, least: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise SceneError(f"{what} must be an integer, got {value!r}")
+        raise SceneError(f"{what} must be an integer, got {value!r}", key=_key_of(what))
     if int(value) < least:
-        raise SceneError(f"{what} must be >= {least}, got {value}")
+        raise SceneError(f"{what} must be >= {least}, got {value}", key=_key_of(what))
     return int(value)
 
 
@@ -134,11 +149,11 @@ class BondRule:
             p = np.stack([i, k], 1)
         elif self.rule == "chain":
             if self.k < 1:
-                raise SceneError(f"{where}: chain reach k must be >= 1, got {self.k}")
+                raise SceneError(f"{where}: chain reach k must be >= 1, got {self.k}", key="bonds")
             p = chain_pairs(n, self.k, self.cyclic)
         elif self.rule == "within":
             if not self.distance > 0:
-                raise SceneError(f"{where}: within distance must be > 0, got {self.distance}")
+                raise SceneError(f"{where}: within distance must be > 0, got {self.distance}", key="bonds")
             p = pairs_within(pos, self.distance)
         else:
             p = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
@@ -147,12 +162,14 @@ class BondRule:
                 row = int(np.argmax(bad.any(axis=1)))
                 raise SceneError(
                     f"{where}: pair {row} {p[row].tolist()} names atom {int(p[bad][0])}, "
-                    f"but the component has {n} atoms (0..{n - 1})"
+                    f"but the component has {n} atoms (0..{n - 1})",
+                    key="bonds",
                 )
             same = p[:, 0] == p[:, 1]
             if same.any():
                 raise SceneError(
-                    f"{where}: pair {int(np.argmax(same))} binds atom {int(p[same][0, 0])} to itself"
+                    f"{where}: pair {int(np.argmax(same))} binds atom {int(p[same][0, 0])} to itself",
+                    key="bonds",
                 )
         p = p.astype(np.int64).reshape(-1, 2)
         if self.desired is None:
@@ -163,7 +180,8 @@ class BondRule:
         if self.rule != "pairs" or r.shape != (len(p),):
             raise SceneError(
                 f"{where}: desired must be one number, or one per pair of a 'pairs' rule "
-                f"({len(p)}), got {len(r)} numbers"
+                f"({len(p)}), got {len(r)} numbers",
+                key="bonds",
             )
         return p, r
 
@@ -328,61 +346,69 @@ def _unit(what: str, v: Sequence[float]) -> np.ndarray:
     a = np.asarray(v, float)
     n = float(np.linalg.norm(a))
     if n == 0:
-        raise SceneError(f"{what} must not be the zero vector")
+        raise SceneError(f"{what} must not be the zero vector", key=_key_of(what))
     return a / n
 
 
 def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray:
     """``(n, 3)`` float64 positions of a shape from its parameters."""
     if shape == "string":
-        n = _int(f"{where}: n", p["n"], 1)
-        start = np.array(_vec(f"{where}: start", p["start"]))
-        step = np.array(_vec(f"{where}: step", p["step"]))
+        n = _int(_Key(where, "n"), p["n"], 1)
+        start = np.array(_vec(_Key(where, "start"), p["start"]))
+        step = np.array(_vec(_Key(where, "step"), p["step"]))
         return start + np.arange(n)[:, None] * step
     if shape == "plane":
         nn = p["n"]
         if isinstance(nn, (int, np.integer)) and not isinstance(nn, bool):
-            nu = nv = _int(f"{where}: n", nn, 1)
+            nu = nv = _int(_Key(where, "n"), nn, 1)
         else:
             nu, nv = _pair_int(where, nn)
-        su, sv = _pair_num(f"{where}: spacing", p["spacing"])
-        u = _unit(f"{where}: u", _vec(f"{where}: u", p["u"]))
-        v = _unit(f"{where}: v", _vec(f"{where}: v", p["v"]))
+        su, sv = _pair_num(_Key(where, "spacing"), p["spacing"])
+        u = _unit(_Key(where, "u"), _vec(_Key(where, "u"), p["u"]))
+        v = _unit(_Key(where, "v"), _vec(_Key(where, "v"), p["v"]))
         if abs(float(u @ v)) > 1e-12:
-            raise SceneError(f"{where}: u and v must be perpendicular, got u.v = {float(u @ v):.3g}")
-        up = np.cross(u, v) if p.get("up") is None else _unit(f"{where}: up", _vec(f"{where}: up", p["up"]))
-        tilt, rise = _num(f"{where}: tilt", p["tilt"]), _num(f"{where}: rise", p["rise"])
+            raise SceneError(f"{where}: u and v must be perpendicular, got u.v = {float(u @ v):.3g}", key="u")
+        up = (
+            np.cross(u, v)
+            if p.get("up") is None
+            else _unit(_Key(where, "up"), _vec(_Key(where, "up"), p["up"]))
+        )
+        tilt, rise = _num(_Key(where, "tilt"), p["tilt"]), _num(_Key(where, "rise"), p["rise"])
         if tilt and rise:
-            raise SceneError(f"{where}: give tilt (degrees) or rise (per step along u), not both")
+            raise SceneError(f"{where}: give tilt (degrees) or rise (per step along u), not both", key="tilt")
         if tilt:
             rise = su * math.tan(math.radians(tilt))
-        center = np.array(_vec(f"{where}: center", p["center"]))
+        center = np.array(_vec(_Key(where, "center"), p["center"]))
         iu = np.arange(nu) - (nu - 1) / 2
         iv = np.arange(nv) - (nv - 1) / 2
         a, b = np.meshgrid(iu, iv)  # index = nu * j + i: u fastest, the paper's 25 y + x
         step_u = su * u + rise * up
         return center + a.ravel()[:, None] * step_u + b.ravel()[:, None] * (sv * v)
     if shape == "ring":
-        n = _int(f"{where}: n", p["n"], 1)
-        r = _num(f"{where}: radius", p["radius"])
-        u = _unit(f"{where}: u", _vec(f"{where}: u", p["u"]))
-        v = _unit(f"{where}: v", _vec(f"{where}: v", p["v"]))
-        center = np.array(_vec(f"{where}: center", p["center"]))
-        th = math.radians(_num(f"{where}: phase", p["phase"])) + np.arange(n) * (2 * math.pi / n)
+        n = _int(_Key(where, "n"), p["n"], 1)
+        r = _num(_Key(where, "radius"), p["radius"])
+        u = _unit(_Key(where, "u"), _vec(_Key(where, "u"), p["u"]))
+        v = _unit(_Key(where, "v"), _vec(_Key(where, "v"), p["v"]))
+        center = np.array(_vec(_Key(where, "center"), p["center"]))
+        th = math.radians(_num(_Key(where, "phase"), p["phase"])) + np.arange(n) * (2 * math.pi / n)
         return center + r * (np.cos(th)[:, None] * u + np.sin(th)[:, None] * v)
     if shape == "ball":
-        return np.array([_vec(f"{where}: at", p["at"])])
+        return np.array([_vec(_Key(where, "at"), p["at"])])
     if shape == "block":
         nn = p["n"]
         if isinstance(nn, (int, np.integer)) and not isinstance(nn, bool):
             nn = (nn, nn, nn)
         try:
-            nx, ny, nz = (_int(f"{where}: n", x, 1) for x in nn)
+            nx, ny, nz = (_int(_Key(where, "n"), x, 1) for x in nn)
         except (TypeError, ValueError):
-            raise SceneError(f"{where}: n must be an integer or 3 integers, got {p['n']!r}") from None
+            raise SceneError(
+                f"{where}: n must be an integer or 3 integers, got {p['n']!r}", key="n"
+            ) from None
         sp = p["spacing"]
-        s = np.array(_vec(f"{where}: spacing", sp) if np.ndim(sp) else (_num(f"{where}: spacing", sp),) * 3)
-        center = np.array(_vec(f"{where}: center", p["center"]))
+        s = np.array(
+            _vec(_Key(where, "spacing"), sp) if np.ndim(sp) else (_num(_Key(where, "spacing"), sp),) * 3
+        )
+        center = np.array(_vec(_Key(where, "center"), p["center"]))
         z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
         grid = np.stack([x.ravel(), y.ravel(), z.ravel()], 1).astype(float)  # x fastest
         return center + (grid - (np.array([nx, ny, nz]) - 1) / 2) * s
@@ -390,11 +416,14 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
         try:
             a = np.asarray(p["positions"], dtype=float)
         except (TypeError, ValueError):
-            raise SceneError(f"{where}: positions must be a list of [x, y, z]") from None
+            raise SceneError(f"{where}: positions must be a list of [x, y, z]", key="positions") from None
         if a.ndim != 2 or a.shape[1] != 3 or len(a) == 0:
-            raise SceneError(f"{where}: positions must be a non-empty list of [x, y, z], got shape {a.shape}")
+            raise SceneError(
+                f"{where}: positions must be a non-empty list of [x, y, z], got shape {a.shape}",
+                key="positions",
+            )
         if not np.isfinite(a).all():
-            raise SceneError(f"{where}: positions must be finite")
+            raise SceneError(f"{where}: positions must be finite", key="positions")
         return np.ascontiguousarray(a)
     raise SceneError(f"{where}: unknown shape {shape!r} (shapes: {', '.join(SHAPES)})")
 
@@ -403,8 +432,8 @@ def _pair_int(where: str, v: Any) -> tuple[int, int]:
     try:
         a, b = v
     except (TypeError, ValueError):
-        raise SceneError(f"{where}: n must be an integer or 2 integers, got {v!r}") from None
-    return _int(f"{where}: n", a, 1), _int(f"{where}: n", b, 1)
+        raise SceneError(f"{where}: n must be an integer or 2 integers, got {v!r}", key="n") from None
+    return _int(_Key(where, "n"), a, 1), _int(_Key(where, "n"), b, 1)
 
 
 def _pair_num(what: str, v: Any) -> tuple[float, float]:
@@ -459,7 +488,8 @@ class Component:
             raise SceneError(f"{where}: unknown shape {self.shape!r} (shapes: {', '.join(SHAPES)})")
         unknown = set(self.params) - set(SHAPES[self.shape])
         if unknown:
-            raise SceneError(f"{where}: shape {self.shape!r} takes no parameter {sorted(unknown)[0]!r}")
+            bad = sorted(unknown)[0]
+            raise SceneError(f"{where}: shape {self.shape!r} takes no parameter {bad!r}", key=bad)
         full = dict(SHAPES[self.shape])
         full.update(self.params)
         missing = [k for k, v in full.items() if v is None and k != "up"]
@@ -467,19 +497,26 @@ class Component:
             raise SceneError(f"{where}: shape {self.shape!r} needs {missing[0]!r}")
         self.params = full
         self.bonds = _rules(self.bonds)
-        self.gravity = _vec(f"{where}: gravity", self.gravity)
-        self.offset = _vec(f"{where}: offset", self.offset)
+        self.gravity = _vec(_Key(where, "gravity"), self.gravity)
+        self.offset = _vec(_Key(where, "offset"), self.offset)
         if self.rotate is not None:
             try:
                 axis, deg = self.rotate
             except (TypeError, ValueError):
-                raise SceneError(f"{where}: rotate must be (axis, degrees), got {self.rotate!r}") from None
-            self.rotate = (_vec(f"{where}: rotate axis", axis), _num(f"{where}: rotate degrees", deg))
-            _unit(f"{where}: rotate axis", self.rotate[0])
+                raise SceneError(
+                    f"{where}: rotate must be (axis, degrees), got {self.rotate!r}", key="rotate"
+                ) from None
+            self.rotate = (
+                _vec(_Key(where, "rotate", "rotate axis"), axis),
+                _num(_Key(where, "rotate", "rotate degrees"), deg),
+            )
+            _unit(_Key(where, "rotate", "rotate axis"), self.rotate[0])
         if self.self_collide is not None:
-            self.self_collide = _int(f"{where}: self_collide", self.self_collide, 1)
+            self.self_collide = _int(_Key(where, "self_collide"), self.self_collide, 1)
         if not isinstance(self.held, bool):
-            self.held = tuple(_int(f"{where}: held atom", i) for i in np.asarray(self.held).ravel().tolist())
+            self.held = tuple(
+                _int(_Key(where, "held", "held atom"), i) for i in np.asarray(self.held).ravel().tolist()
+            )
         self._pos: np.ndarray | None = None
         self._pos_key = ""
         self.positions()  # a bad shape fails here, naming the component
@@ -684,7 +721,8 @@ class Scene:
     """Named components, the rules between them, ``tau`` and how long to run.
 
     ``record_every``: rounds between trajectory frames (``previs run``). ``extras``: tables of a
-    scene file that other parts of previs own (for example ``controller``), kept as given.
+    scene file that other parts of previs own: ``extras["controller"]`` is a list of
+    :class:`previs.control.scenetable.ControllerSpec`, each attached by :meth:`simulation`.
     """
 
     tau: float = 0.01
@@ -821,8 +859,8 @@ class Scene:
             n = len(p)
             names[c.name] = np.arange(start, start + n, dtype=np.int64)
             pos.append(p)
-            vel.append(_per_atom_vec(f"{c.where}: velocity", c.velocity, n))
-            damping.append(_per_atom_num(f"{c.where}: damping", c.damping, n))
+            vel.append(_per_atom_vec(_Key(c.where, "velocity"), c.velocity, n))
+            damping.append(_per_atom_num(_Key(c.where, "damping"), c.damping, n))
             gravity.append(np.tile(np.asarray(c.gravity, float), (n, 1)))
             h = np.zeros(n, bool)
             if c.held is True:
@@ -832,7 +870,9 @@ class Scene:
                 if (idx >= n).any():
                     raise SceneError(
                         f"{c.where}: held names atom {int(idx[idx >= n][0])}, "
-                        f"but it has {n} atoms (0..{n - 1})"
+                        f"but it has {n} atoms (0..{n - 1})",
+                        components=[c.name],
+                        key="held",
                     )
                 h[idx] = True
             held.append(h)
@@ -856,7 +896,9 @@ class Scene:
                 if ga in gaps:
                     raise SceneError(
                         f"component {a!r} has self_collide = {gaps[ga]} and a collide rule naming it twice; "
-                        "give one of them"
+                        "give one of them",
+                        components=[a],
+                        key="self_collide",
                     )
                 gaps[ga] = 1
             else:
@@ -910,7 +952,8 @@ class Scene:
                     row = int(np.argmax(bad))
                     raise SceneError(
                         f"{gl.where}: pair {row} names atom {int(p[row, col])} of {name!r}, "
-                        f"which has {len(idx)} atoms (0..{len(idx) - 1})"
+                        f"which has {len(idx)} atoms (0..{len(idx) - 1})",
+                        components=[gl.a, gl.b],
                     )
         g = np.stack([ia[p[:, 0]], ib[p[:, 1]]], 1) if len(p) else np.zeros((0, 2), np.int64)
         g = np.sort(g, axis=1)
@@ -921,16 +964,17 @@ class Scene:
         else:
             r = np.asarray(gl.desired, float)
             if r.shape != (len(g),):
-                raise SceneError(f"{gl.where}: desired has {len(r)} numbers for {len(g)} pairs")
+                raise SceneError(
+                    f"{gl.where}: desired has {len(r)} numbers for {len(g)} pairs", components=[gl.a, gl.b]
+                )
         return g, r
 
     def simulation(self, threads: int | None = None) -> Simulation:
         """A :class:`previs.Simulation` of this scene at round 0, its component names set."""
         built = self.build()
         sim = Simulation(World(built.model, threads=threads), built.names)
-        from .control.scenetable import attach  # the scene's [[controller]] tables, if any
-
-        attach(sim, self.extras.get("controller"))
+        for spec in self.extras.get("controller") or []:  # [[controller]]: previs.control.scenetable
+            spec.attach(sim)
         return sim
 
     def __repr__(self) -> str:
@@ -944,7 +988,9 @@ def _per_atom_vec(what: str, value: Any, n: int) -> np.ndarray:
         return np.tile(a, (n, 1))
     if a.shape == (n, 3):
         return a.copy()
-    raise SceneError(f"{what} must be [x, y, z] or one [x, y, z] per atom ({n}), got shape {a.shape}")
+    raise SceneError(
+        f"{what} must be [x, y, z] or one [x, y, z] per atom ({n}), got shape {a.shape}", key=_key_of(what)
+    )
 
 
 def _per_atom_num(what: str, value: Any, n: int) -> np.ndarray:
@@ -953,37 +999,24 @@ def _per_atom_num(what: str, value: Any, n: int) -> np.ndarray:
         return np.full(n, float(a))
     if a.shape == (n,):
         return a.copy()
-    raise SceneError(f"{what} must be a number or one per atom ({n}), got shape {a.shape}")
-
-
-_ATOM = re.compile(r"\batoms? (\d+)(?: and (\d+))?")
-_COMPONENT = re.compile(r"\bcomponent (\d+)\b")
+    raise SceneError(f"{what} must be a number or one per atom ({n}), got shape {a.shape}", key=_key_of(what))
 
 
 def _name_atoms(e: ModelError, names: Mapping[str, np.ndarray], order: list[str]) -> ModelError:
-    """The engine's error with each global atom index and component index given its name."""
-    starts = [(int(idx[0]), name) for name, idx in names.items() if len(idx)]
-
-    def atom(i: int) -> str:
-        for s, name in reversed(starts):
-            if i >= s:
-                return f"{i} ({name!r} atom {i - s})"
-        return str(i)
-
-    def sub_atoms(m: re.Match) -> str:
-        word = m.group(0).split()[0]
-        out = f"{word} {atom(int(m.group(1)))}"
-        if m.group(2):
-            out += f" and {atom(int(m.group(2)))}"
-        return out
-
-    def sub_comp(m: re.Match) -> str:
-        g = int(m.group(1))
-        return f"component {order[g]!r}" if g < len(order) else m.group(0)
-
-    msg = _ATOM.sub(sub_atoms, str(e))
-    msg = _COMPONENT.sub(sub_comp, msg)
-    new = type(e)(msg)
-    for k, v in vars(e).items():
-        setattr(new, k, v)
+    """The engine's error with its atoms and component named by the scene (from the error's
+    ``atoms`` and ``component``): "(that is 'rod' atom 3)" ends the message, and ``components``
+    lists the components concerned."""
+    said: list[str] = []
+    comps: list[str] = []
+    for i in e.atoms:
+        for name, idx in names.items():
+            if len(idx) and idx[0] <= i <= idx[-1]:
+                said.append(f"{name!r} atom {i - int(idx[0])}")
+                comps += [] if name in comps else [name]
+    if e.component is not None and 0 <= e.component < len(order):
+        said.append(f"component {order[e.component]!r}")
+        comps += [] if order[e.component] in comps else [order[e.component]]
+    new = type(e)(f"{e} (that is {', '.join(said)})" if said else str(e))
+    new.__dict__.update(vars(e))
+    new.components = comps
     return new

@@ -8,8 +8,8 @@ unknown keys (with the nearest valid key suggested), wrong types, missing values
 components that do not exist, and the engine's own model errors (with atoms named by component).
 They come together in one :class:`previs.SceneFileError` (``.problems``).
 
-Tables owned by other parts of previs (for example ``[[controller]]``) plug in with
-:func:`register_table`; until one is registered, such a table is an unknown key.
+Tables owned by other parts of previs are read and written by them: ``[[controller]]`` by
+:mod:`previs.control.scenetable` (into ``scene.extras["controller"]``).
 
 A scene saved with :func:`save` loads back to an identical model.
 """
@@ -34,9 +34,10 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 from . import scene as S
+from .control import scenetable
 from .errors import ModelError, SceneError, SceneFileError
 
-__all__ = ["load", "loads", "save", "dumps", "register_table", "TOP_KEYS", "COMPONENT_KEYS"]
+__all__ = ["load", "loads", "save", "dumps", "TOP_KEYS", "COMPONENT_KEYS"]
 
 # ------------------------------------------------------------------------------------------
 # The schema: every key, what it must be, whether it is required.
@@ -279,17 +280,12 @@ GLUE_KEYS = {
 }
 
 # Tables that other modules own: name -> (load(value, problem) -> object, dump(object) -> value).
-_TABLES: dict[str, tuple[Callable[..., Any], Callable[[Any], Any]]] = {}
-
-
-def register_table(name: str, load: Callable[..., Any], dump: Callable[[Any], Any]) -> None:
-    """Let a top-level table (``[[controller]]``, ...) be read by another module.
-
-    ``load(value, problem)`` gets the table's parsed value and ``problem(path, message)`` to report
-    a problem at a key path inside it (a tuple such as ``(0, "module")``); what it returns goes to
-    ``scene.extras[name]``. ``dump(obj)`` turns it back into TOML data when the scene is saved.
-    """
-    _TABLES[name] = (load, dump)
+# ``load`` gets the table's parsed value and ``problem(path, message)`` to report a problem at a
+# key path inside it (a tuple such as ``(0, "object")``); what it returns goes to
+# ``scene.extras[name]``. ``dump`` turns it back into TOML data when the scene is saved.
+_TABLES: dict[str, tuple[Callable[..., Any], Callable[[Any], Any]]] = {
+    "controller": (scenetable.load_table, scenetable.dump_table),
+}
 
 
 # ------------------------------------------------------------------------------------------
@@ -436,8 +432,11 @@ def loads(text: str, file: str = "<scene>", *, check_stability: bool = True) -> 
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        m = re.search(r"\(at line (\d+), column \d+\)", str(e))
-        raise SceneFileError([(file, int(m.group(1)) if m else None, "", f"not valid TOML: {e}")]) from None
+        line = getattr(e, "lineno", None)  # Python >= 3.14; before, tomllib's message alone has it
+        if line is None:
+            m = re.search(r"\(at line (\d+), column \d+\)", str(e))
+            line = int(m.group(1)) if m else None
+        raise SceneFileError([(file, line, "", f"not valid TOML: {e}")]) from None
     r = _Reader(text, file)
     scene = _read(data, r)
     if not r.problems and scene is not None:
@@ -564,19 +563,13 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
     else:
         keys = {**COMMON_KEYS, **SHAPE_KEYS.get(shape, {})} if isinstance(shape, str) else COMPONENT_KEYS
     before = len(r.problems)
-    v = r.table(c, path, keys, label)
     # a key that belongs to another shape gets a clearer word than "unknown"
-    for i in range(before, len(r.problems)):
-        f, ln, key, msg = r.problems[i]
-        m = re.match(r"unknown key '([^']*)'", msg)
-        k = m.group(1) if m else ""
-        if isinstance(shape, str) and k in COMPONENT_KEYS and k not in keys:
-            r.problems[i] = (
-                f,
-                ln,
-                key,
-                f"shape {shape!r} takes no key {k!r} (its keys: {', '.join(SHAPE_KEYS[shape])})",
-            )
+    other = [k for k in c if isinstance(shape, str) and k in COMPONENT_KEYS and k not in keys]
+    for k in other:
+        r.problem(
+            (*path, k), f"shape {shape!r} takes no key {k!r} (its keys: {', '.join(SHAPE_KEYS[shape])})"
+        )
+    v = r.table({k: x for k, x in c.items() if k not in other}, path, keys, label)
     bonds = None
     if "bonds" in c:
         bonds = _bonds(c["bonds"], (*path, "bonds"), r)
@@ -607,9 +600,8 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
                 r.problem((*path, k), f"{k} has {len(val)} entries for {n} atoms")
                 return None
     except SceneError as e:
-        msg = str(e).replace(f"component {v['name']!r}: ", "")
-        key = msg.split(":", 1)[0].split()[0] if ":" in msg else ""
-        r.problem((*path, key) if key in keys else path, msg)
+        msg = str(e).replace(f"component {v['name']!r}: ", "", 1)  # the problem's key names it
+        r.problem((*path, e.key) if e.key in keys else path, msg)
         return None
     return comp
 
@@ -683,17 +675,17 @@ def _model_errors(e: ModelError, scene: S.Scene, r: _Reader, stability: bool) ->
 
 
 def _place_model_error(e: ModelError, scene: S.Scene, r: _Reader) -> None:
-    """Put the engine's error on the line of the component it names (or of tau)."""
-    msg = str(e)
+    """Put the engine's error on the line of the first component it is about (or of tau)."""
     names = list(scene.components)
-    for i, name in enumerate(names):
-        if f"'{name}'" in msg:
-            r.problem(("component", i), msg)
-            return
-    if "tau" in msg:
-        r.problem(("tau",), msg)
-        return
-    r.problem((), msg)
+    about = [c for c in e.components if c in names]
+    if about:
+        i = names.index(about[0])
+        key = e.key if isinstance(e, SceneError) and e.key else None
+        r.problem(("component", i, key) if key else ("component", i), str(e))
+    elif e.kind == "tau":
+        r.problem(("tau",), str(e))
+    else:
+        r.problem((), str(e))
 
 
 # ------------------------------------------------------------------------------------------
@@ -810,7 +802,8 @@ def dumps(scene: S.Scene) -> str:
     out.extend(_tables("glue", glue))
     for name, obj in scene.extras.items():
         if name not in _TABLES:
-            raise SceneError(f"scene.extras[{name!r}] has no registered writer (scenefile.register_table)")
+            tables = ", ".join(_TABLES)
+            raise SceneError(f"scene.extras[{name!r}] is no table of a scene file (tables: {tables})")
         value = _TABLES[name][1](obj)
         if isinstance(value, list) and all(isinstance(v, dict) for v in value):
             out.extend(_tables(name, value))

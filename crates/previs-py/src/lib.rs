@@ -11,9 +11,10 @@ use previs_core::{Model, ModelError, ModelSpec, RunError, Vec3, World};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use pyo3::IntoPyObjectExt;
 
 /// Raise `previs.errors.<name>(message)` with extra attributes.
-fn raise(py: Python<'_>, name: &str, message: String, attrs: &[(&str, Py<PyAny>)]) -> PyErr {
+fn raise(py: Python<'_>, name: &str, message: String, attrs: &[Attr]) -> PyErr {
     let made = (|| -> PyResult<PyErr> {
         let cls = py.import("previs.errors")?.getattr(name)?;
         let exc = cls.call1((message.clone(),))?;
@@ -25,29 +26,181 @@ fn raise(py: Python<'_>, name: &str, message: String, attrs: &[(&str, Py<PyAny>)
     made.unwrap_or_else(|e| e)
 }
 
+/// One attribute of an exception: a name and any value Python can hold.
+type Attr = (&'static str, Py<PyAny>);
+
+fn attr<'py, T: IntoPyObject<'py>>(py: Python<'py>, name: &'static str, v: T) -> Attr {
+    (name, v.into_py_any(py).unwrap_or_else(|_| py.None()))
+}
+
+/// `previs.errors.ModelError` (or `StabilityError`) with the variant's fields as attributes:
+/// `kind` (the variant, snake case) and, where the variant has them, `atom`, `atoms`, `bond` and
+/// `component`, plus its own values (documented in `previs/errors.py`).
 fn model_err(py: Python<'_>, e: ModelError) -> PyErr {
-    let name = if matches!(e, ModelError::Unstable { .. }) {
+    use ModelError as E;
+    let mut a: Vec<Attr> = vec![];
+    let kind = match &e {
+        E::Length { what, expected, got } => {
+            a.extend([
+                attr(py, "what", *what),
+                attr(py, "expected", *expected),
+                attr(py, "got", *got),
+            ]);
+            "length"
+        }
+        E::NonFinite { what, atom, value } => {
+            a.extend([
+                attr(py, "what", *what),
+                attr(py, "atom", *atom),
+                attr(py, "atoms", vec![*atom]),
+            ]);
+            a.push(attr(py, "value", *value));
+            "non_finite"
+        }
+        E::NonFiniteBond { what, bond, value } => {
+            a.extend([
+                attr(py, "what", *what),
+                attr(py, "bond", *bond),
+                attr(py, "value", *value),
+            ]);
+            "non_finite_bond"
+        }
+        E::AtomIndex {
+            what,
+            row,
+            atom,
+            n_atoms,
+        } => {
+            a.extend([
+                attr(py, "what", *what),
+                attr(py, "row", *row),
+                attr(py, "atom", *atom),
+            ]);
+            a.extend([attr(py, "atoms", vec![*atom]), attr(py, "n_atoms", *n_atoms)]);
+            if *what == "bond" {
+                a.push(attr(py, "bond", *row));
+            }
+            "atom_index"
+        }
+        E::TooMany { what, got, most } => {
+            a.extend([
+                attr(py, "what", *what),
+                attr(py, "got", *got),
+                attr(py, "most", *most),
+            ]);
+            "too_many"
+        }
+        E::SelfBond { bond, atom } => {
+            a.extend([
+                attr(py, "bond", *bond),
+                attr(py, "atom", *atom),
+                attr(py, "atoms", vec![*atom]),
+            ]);
+            "self_bond"
+        }
+        E::DuplicateBond { bond, first, i, k } => {
+            a.extend([
+                attr(py, "bond", *bond),
+                attr(py, "first", *first),
+                attr(py, "atoms", vec![*i, *k]),
+            ]);
+            "duplicate_bond"
+        }
+        E::NegativeDesired { bond, value } => {
+            a.extend([attr(py, "bond", *bond), attr(py, "value", *value)]);
+            "negative_desired"
+        }
+        E::Damping { atom, value } => {
+            a.extend([
+                attr(py, "atom", *atom),
+                attr(py, "atoms", vec![*atom]),
+                attr(py, "value", *value),
+            ]);
+            "damping"
+        }
+        E::Tau { value } => {
+            a.push(attr(py, "value", *value));
+            "tau"
+        }
+        E::Group {
+            what,
+            group,
+            n_groups,
+        } => {
+            a.extend([attr(py, "what", *what), attr(py, "component", *group)]);
+            a.push(attr(py, "n_components", *n_groups));
+            "component_index"
+        }
+        E::GroupOfAtom {
+            atom,
+            group,
+            n_groups,
+        } => {
+            a.extend([
+                attr(py, "atom", *atom),
+                attr(py, "atoms", vec![*atom]),
+                attr(py, "component", *group),
+            ]);
+            a.push(attr(py, "n_components", *n_groups));
+            "component_of_atom"
+        }
+        E::Gap { group, gap } => {
+            a.extend([attr(py, "component", *group), attr(py, "gap", *gap)]);
+            "gap"
+        }
+        E::GapTwice { group } => {
+            a.push(attr(py, "component", *group));
+            "gap_twice"
+        }
+        E::Coincident { i, k, why, at } => {
+            a.extend([
+                attr(py, "atoms", vec![*i, *k]),
+                attr(py, "why", *why),
+                attr(py, "at", at.to_vec()),
+            ]);
+            "coincident"
+        }
+        E::Unstable {
+            tau,
+            max_tau,
+            lambda,
+            atom,
+        } => {
+            a.extend([
+                attr(py, "tau", *tau),
+                attr(py, "max_tau", *max_tau),
+                attr(py, "stiffest", *lambda),
+            ]);
+            a.extend([attr(py, "atom", *atom), attr(py, "atoms", vec![*atom])]);
+            "unstable"
+        }
+    };
+    a.push(attr(py, "kind", kind));
+    let name = if kind == "unstable" {
         "StabilityError"
     } else {
         "ModelError"
     };
-    let mut attrs: Vec<(&str, Py<PyAny>)> = vec![];
-    if let ModelError::Unstable { max_tau, .. } = &e {
-        attrs.push(("max_tau", max_tau.into_pyobject(py).unwrap().into_any().unbind()));
-    }
-    raise(py, name, e.to_string(), &attrs)
+    raise(py, name, e.to_string(), &a)
 }
 
+/// `previs.errors.RunawayError` with `kind` ("runaway"), `round`, `atoms` (the first few),
+/// `n_bad` (how many atoms in all) and `reason`.
 fn run_err(py: Python<'_>, e: RunError) -> PyErr {
-    let RunError::Runaway { round, atoms, .. } = &e;
-    let attrs: Vec<(&str, Py<PyAny>)> = vec![
-        ("round", round.into_pyobject(py).unwrap().into_any().unbind()),
-        (
-            "atoms",
-            atoms.clone().into_pyobject(py).unwrap().into_any().unbind(),
-        ),
+    let RunError::Runaway {
+        round,
+        atoms,
+        n_bad,
+        reason,
+    } = &e;
+    let a: Vec<Attr> = vec![
+        attr(py, "kind", "runaway"),
+        attr(py, "round", *round),
+        attr(py, "atoms", atoms.clone()),
+        attr(py, "n_bad", *n_bad),
+        attr(py, "reason", *reason),
     ];
-    raise(py, "RunawayError", e.to_string(), &attrs)
+    raise(py, "RunawayError", e.to_string(), &a)
 }
 
 fn rows3(a: &PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<Vec<Vec3>> {
@@ -395,9 +548,13 @@ impl PyWorld {
         self.inner.set_skin(skin);
         Ok(())
     }
-    /// Use the AVX2 build of the round where available (default) or the portable one.
+    /// Use the AVX2 build of the round and the list where available (default) or the portable one.
     fn set_simd(&mut self, on: bool) {
         self.inner.set_simd(on);
+    }
+    /// Use the AVX-512 builds of the list and the round where available (default) or stop at AVX2.
+    fn set_wide(&mut self, on: bool) {
+        self.inner.set_wide(on);
     }
     /// (P, 2) colliding pairs at the current round.
     fn contacts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<i64>> {

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from . import scenetable  # noqa: F401  (registers the [[controller]] table of scene files)
 from .controller import Controller, Senses
 from .drivers import Driver, Keyframes
 from .grasp import At, Grip, GripEvents, Tear, When, pairs_within, weld

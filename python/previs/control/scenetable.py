@@ -17,19 +17,22 @@ finger drivers); otherwise it is added by :meth:`previs.Simulation.add_controlle
 ``senses`` from the file or, if the file gives none, from its own ``senses()`` method. Sensor
 names are those of :mod:`previs.control.sensors`.
 
-:func:`attach` puts a scene's controllers on a simulation; ``Scene.simulation()`` and
-``previs run`` call it.
+:mod:`previs.scenefile` reads and writes the table with :func:`load_table` and :func:`dump_table`;
+a scene keeps the specs in ``extras["controller"]``. :meth:`ControllerSpec.attach` puts one on a
+simulation (``Scene.simulation()`` calls it for each), :func:`attach` all of a list.
 """
 
 from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from .. import scenefile
 from ..errors import ModelError
 from . import sensors as _sensors
+
+if TYPE_CHECKING:
+    from ..simulation import Simulation
 
 __all__ = ["ControllerSpec", "attach", "load_table", "dump_table"]
 
@@ -52,6 +55,28 @@ class ControllerSpec:
 
     def target(self) -> Any:
         return _import(self.object)
+
+    def attach(self, sim: Simulation) -> Any:
+        """Make the controller and attach it to ``sim``; returns the controller object."""
+        t = self.target()
+        if isinstance(t, type) or self.params:
+            try:
+                obj = t(**self.params)
+            except TypeError as e:
+                raise ModelError(
+                    f"controller {self.object!r}: cannot make it with params {self.params}: {e}"
+                ) from None
+        else:
+            obj = t
+        if hasattr(obj, "attach"):
+            obj.attach(sim, every=self.every)
+        else:
+            if self.senses is not None:
+                senses = {k: SENSORS[v[0]](*v[1:]) for k, v in self.senses.items()}
+            else:
+                senses = obj.senses() if callable(getattr(obj, "senses", None)) else None
+            sim.add_controller(obj, self.atoms, every=self.every, senses=senses, name=self.name)
+        return obj
 
 
 def _import(ref: str) -> Any:
@@ -145,31 +170,7 @@ def dump_table(specs: list[ControllerSpec]) -> list[dict]:
     return out
 
 
-def attach(sim, specs: list[ControllerSpec] | None) -> list:
+def attach(sim: Simulation, specs: list[ControllerSpec] | None) -> list[Any]:
     """Make and attach each controller of ``specs`` (a scene's ``extras["controller"]``) to
     ``sim``; returns the controller objects, in order."""
-    made = []
-    for s in specs or []:
-        t = s.target()
-        if isinstance(t, type) or s.params:
-            try:
-                obj = t(**s.params)
-            except TypeError as e:
-                raise ModelError(
-                    f"controller {s.object!r}: cannot make it with params {s.params}: {e}"
-                ) from None
-        else:
-            obj = t
-        if hasattr(obj, "attach"):
-            obj.attach(sim, every=s.every)
-        else:
-            if s.senses is not None:
-                senses = {k: SENSORS[v[0]](*v[1:]) for k, v in s.senses.items()}
-            else:
-                senses = obj.senses() if callable(getattr(obj, "senses", None)) else None
-            sim.add_controller(obj, s.atoms, every=s.every, senses=senses, name=s.name)
-        made.append(obj)
-    return made
-
-
-scenefile.register_table("controller", load_table, dump_table)
+    return [s.attach(sim) for s in specs or []]

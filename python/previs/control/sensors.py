@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ModelError
+from ..simulation import Frame, frozen, resolve_atoms
 
 if TYPE_CHECKING:
     from ..simulation import Simulation
@@ -39,75 +40,6 @@ __all__ = [
     "frozen",
     "resolve_atoms",
 ]
-
-
-def frozen(a: Any) -> np.ndarray:
-    """``a`` as an array that cannot be written (a view, not a copy, where it already is one)."""
-    a = np.asarray(a)
-    if a.flags.writeable:
-        a = a.view()
-        a.flags.writeable = False
-    return a
-
-
-def resolve_atoms(sim: Simulation, of: Any) -> np.ndarray:
-    """A component name, a list of names, ``(name, local indices)`` (atoms of one component, by
-    their index in it: ``("thread", [0, -1])`` for its ends), or atom indices -> (K,) int64."""
-    if isinstance(of, str):
-        return sim.atoms(of)
-    if isinstance(of, tuple) and len(of) == 2 and isinstance(of[0], str):
-        comp = sim.atoms(of[0])
-        local = np.atleast_1d(np.asarray(of[1], np.int64))
-        bad = (local < -len(comp)) | (local >= len(comp))
-        if bad.any():
-            raise ModelError(f"{of[0]!r} has {len(comp)} atoms; there is no atom {int(local[bad][0])} in it")
-        return comp[local]
-    if isinstance(of, (list, tuple)) and of and all(isinstance(x, str) for x in of):
-        return np.concatenate([sim.atoms(x) for x in of])
-    idx = np.atleast_1d(np.asarray(of))
-    if idx.dtype == bool:
-        idx = np.flatnonzero(idx)
-    if idx.size and not np.issubdtype(idx.dtype, np.integer):
-        raise ModelError(f"atoms must be a component name or integer indices, got dtype {idx.dtype}")
-    idx = idx.astype(np.int64)
-    n = sim.world.model.n_atoms
-    bad = (idx < 0) | (idx >= n)
-    if bad.any():
-        raise ModelError(f"atoms names atom {int(idx[bad][0])}, but the model has {n} atoms (0..{n})")
-    return idx
-
-
-class Frame:
-    """The world's state at one round, read lazily and at most once.
-
-    ``positions``, ``velocities``: (N, 3) float64, read-only; ``contacts``: (P, 2) int64 pairs
-    ``i < k`` colliding now, read-only. ``round``: the round they belong to.
-    """
-
-    def __init__(self, sim: Simulation) -> None:
-        self._sim = sim
-        self.round = sim.world.round
-        self._pos: np.ndarray | None = None
-        self._vel: np.ndarray | None = None
-        self._contacts: np.ndarray | None = None
-
-    @property
-    def positions(self) -> np.ndarray:
-        if self._pos is None:
-            self._pos = frozen(self._sim.world.positions)
-        return self._pos
-
-    @property
-    def velocities(self) -> np.ndarray:
-        if self._vel is None:
-            self._vel = frozen(self._sim.world.velocities)
-        return self._vel
-
-    @property
-    def contacts(self) -> np.ndarray:
-        if self._contacts is None:
-            self._contacts = frozen(self._sim.world.contacts())
-        return self._contacts
 
 
 class Sensor:
