@@ -97,6 +97,11 @@ def _vec(what: str, value: Any, length: int = 3) -> tuple[float, ...]:
     return tuple(float(x) for x in a)
 
 
+def _vec3(what: str, value: Any) -> tuple[float, float, float]:
+    x, y, z = _vec(what, value)
+    return x, y, z
+
+
 def _num(what: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise SceneError(f"{what} must be a number, got {value!r}", key=_key_of(what))
@@ -174,9 +179,9 @@ class BondRule:
         p = p.astype(np.int64).reshape(-1, 2)
         if self.desired is None:
             return p, None
-        if np.ndim(self.desired) == 0:
-            return p, np.full(len(p), float(self.desired))
         r = np.asarray(self.desired, dtype=float)
+        if r.ndim == 0:
+            return p, np.full(len(p), float(r))
         if self.rule != "pairs" or r.shape != (len(p),):
             raise SceneError(
                 f"{where}: desired must be one number, or one per pair of a 'pairs' rule "
@@ -497,8 +502,8 @@ class Component:
             raise SceneError(f"{where}: shape {self.shape!r} needs {missing[0]!r}")
         self.params = full
         self.bonds = _rules(self.bonds)
-        self.gravity = _vec(_Key(where, "gravity"), self.gravity)
-        self.offset = _vec(_Key(where, "offset"), self.offset)
+        self.gravity = _vec3(_Key(where, "gravity"), self.gravity)
+        self.offset = _vec3(_Key(where, "offset"), self.offset)
         if self.rotate is not None:
             try:
                 axis, deg = self.rotate
@@ -507,7 +512,7 @@ class Component:
                     f"{where}: rotate must be (axis, degrees), got {self.rotate!r}", key="rotate"
                 ) from None
             self.rotate = (
-                _vec(_Key(where, "rotate", "rotate axis"), axis),
+                _vec3(_Key(where, "rotate", "rotate axis"), axis),
                 _num(_Key(where, "rotate", "rotate degrees"), deg),
             )
             _unit(_Key(where, "rotate", "rotate axis"), self.rotate[0])
@@ -890,14 +895,14 @@ class Scene:
             bonds.append(b)
             desired.append(r)
         collide = []
-        for a, b in self.collisions:
-            ga, gb = index[a], index[b]
+        for ca, cb in self.collisions:
+            ga, gb = index[ca], index[cb]
             if ga == gb:
                 if ga in gaps:
                     raise SceneError(
-                        f"component {a!r} has self_collide = {gaps[ga]} and a collide rule naming it twice; "
+                        f"component {ca!r} has self_collide = {gaps[ga]} and a collide rule naming it twice; "
                         "give one of them",
-                        components=[a],
+                        components=[ca],
                         key="self_collide",
                     )
                 gaps[ga] = 1
@@ -959,10 +964,10 @@ class Scene:
         g = np.sort(g, axis=1)
         if gl.desired is None:
             r = np.full(len(g), np.nan)
-        elif np.ndim(gl.desired) == 0:
-            r = np.full(len(g), float(gl.desired))
+        elif (d := np.asarray(gl.desired, float)).ndim == 0:
+            r = np.full(len(g), float(d))
         else:
-            r = np.asarray(gl.desired, float)
+            r = d
             if r.shape != (len(g),):
                 raise SceneError(
                     f"{gl.where}: desired has {len(r)} numbers for {len(g)} pairs", components=[gl.a, gl.b]

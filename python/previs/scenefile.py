@@ -564,11 +564,10 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
         keys = {**COMMON_KEYS, **SHAPE_KEYS.get(shape, {})} if isinstance(shape, str) else COMPONENT_KEYS
     before = len(r.problems)
     # a key that belongs to another shape gets a clearer word than "unknown"
-    other = [k for k in c if isinstance(shape, str) and k in COMPONENT_KEYS and k not in keys]
+    other = [k for k in c if k in COMPONENT_KEYS and k not in keys] if isinstance(shape, str) else []
     for k in other:
-        r.problem(
-            (*path, k), f"shape {shape!r} takes no key {k!r} (its keys: {', '.join(SHAPE_KEYS[shape])})"
-        )
+        its = ", ".join(SHAPE_KEYS[str(shape)])
+        r.problem((*path, k), f"shape {shape!r} takes no key {k!r} (its keys: {its})")
     v = r.table({k: x for k, x in c.items() if k not in other}, path, keys, label)
     bonds = None
     if "bonds" in c:
@@ -581,10 +580,12 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
     if len(r.problems) > before or shape is None or "name" not in v:
         return None
     params = {k: v[k] for k in SHAPE_KEYS[shape] if k in v}
-    kw = {k: v[k] for k in ("velocity", "damping", "gravity", "held", "self_collide", "offset") if k in v}
+    kw: dict[str, Any] = {
+        k: v[k] for k in ("velocity", "damping", "gravity", "held", "self_collide", "offset") if k in v
+    }
     try:
         if bonds is None:
-            bonds = S.chain(1, cyclic=True) if shape == "ring" else S._DEFAULT_BONDS[shape]
+            bonds = S._rules(S.chain(1, cyclic=True) if shape == "ring" else S._DEFAULT_BONDS[shape])
         comp = S.Component(v["name"], shape, params, bonds=bonds, rotate=rotate, **kw)
         comp.positions()
         comp.local_bonds()
@@ -608,7 +609,7 @@ def _component(c: dict[str, Any], path: tuple, r: _Reader) -> S.Component | None
 
 def _bonds(value: Any, path: tuple, r: _Reader) -> tuple[S.BondRule, ...] | None:
     if isinstance(value, list):
-        out = []
+        out: list[S.BondRule] = []
         for j, v in enumerate(value):
             one = _bonds(v, (*path, j), r)
             if one is None:

@@ -91,7 +91,7 @@ class Tear:
             raise ModelError(f"a tear limit must exceed 1 (times the desired distance), got {limit}")
         self.limit, self.between = float(limit), between
         self.torn: list[tuple[int, int, int]] = []
-        self._masks = None
+        self._masks: list[np.ndarray] | None = None
 
     def __call__(self, sim: Simulation) -> None:
         w = sim.world

@@ -19,6 +19,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .. import scene as S
 from ..errors import ModelError
@@ -92,7 +93,7 @@ def wheeled_scene(
     rot = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
     at = np.array([start[0], start[1], 0.0])
 
-    def place(p: np.ndarray) -> list:
+    def place(p: npt.ArrayLike) -> list:
         return np.round(np.asarray(p, float) @ rot.T + at, 12).tolist()
 
     radius = rim * spacing / (2 * np.pi)  # rim atoms as far apart as the floor's: they mesh

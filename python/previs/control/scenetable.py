@@ -71,10 +71,11 @@ class ControllerSpec:
         if hasattr(obj, "attach"):
             obj.attach(sim, every=self.every)
         else:
+            senses: dict[str, Any] | None = None
             if self.senses is not None:
                 senses = {k: SENSORS[v[0]](*v[1:]) for k, v in self.senses.items()}
-            else:
-                senses = obj.senses() if callable(getattr(obj, "senses", None)) else None
+            elif callable(getattr(obj, "senses", None)):
+                senses = obj.senses()
             sim.add_controller(obj, self.atoms, every=self.every, senses=senses, name=self.name)
         return obj
 

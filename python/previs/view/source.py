@@ -96,7 +96,7 @@ class Source:
         if any(b < a for a, b in zip(rounds, rounds[1:])):
             raise PrevisError(f"rounds must be ascending, got {rounds}")
         if self.traj is not None:
-            rec = self.rounds
+            rec = np.asarray(self.traj.rounds, np.int64)
             out = []
             for r in rounds:
                 hit = np.nonzero(rec == r)[0]
@@ -119,7 +119,7 @@ class Source:
         """Yield states every ``every`` rounds from 0 to ``last`` (a trajectory: its frames whose
         round is a multiple of ``every``, up to ``last``)."""
         if self.traj is not None:
-            for f, r in enumerate(self.rounds):
+            for f, r in enumerate(np.asarray(self.traj.rounds, np.int64)):
                 if (last is None or r <= last) and r % every == 0:
                     yield State(int(r), self.traj.positions(f), self.traj.velocities(f))
             return
