@@ -11,9 +11,15 @@ import numpy as np
 import pytest
 
 import previs
+from previs import _core
 from previs.model import ModelError
 
 ROUNDS = 12
+
+# Each build by the World's switches (set_simd, set_wide); a CPU runs the builds up to its best.
+BUILDS = {"portable": (False, False), "avx2": (True, False), "avx512": (True, True)}
+NEEDS = {"avx2": "AVX2 and FMA", "avx512": "AVX-512 F and VL, BMI2 and POPCNT"}
+HERE = list(BUILDS)[: list(BUILDS).index(_core.SIMD_BUILD) + 1]
 
 
 def extreme_model(seed: int) -> previs.Model | None:
@@ -66,9 +72,11 @@ def extreme_model(seed: int) -> previs.Model | None:
         return None
 
 
-def after(m: previs.Model, simd: bool, threads: int) -> np.ndarray | str:
+def after(m: previs.Model, build: str, threads: int) -> np.ndarray | str:
     w = previs.World(m, threads=threads)
+    simd, wide = BUILDS[build]
     w._w.set_simd(simd)
+    w._w.set_wide(wide)
     try:
         w.step(ROUNDS)
     except previs.RunawayError as e:  # a runaway must be the same in every build too
@@ -76,17 +84,31 @@ def after(m: previs.Model, simd: bool, threads: int) -> np.ndarray | str:
     return w.positions
 
 
+def same(got: np.ndarray | str, plain: np.ndarray | str, what: str) -> None:
+    if isinstance(plain, str) or isinstance(got, str):
+        assert got == plain, what
+    else:
+        assert np.array_equal(got, plain), f"{what}: max difference {np.abs(got - plain).max():.3e}"
+
+
+@pytest.mark.parametrize("build", list(BUILDS))
+def test_each_build_runs_here_or_is_named(build):
+    """One line per build in the report: checked against the portable one, or the reason not."""
+    if build not in HERE:
+        pytest.skip(f"{build} not run: it needs {NEEDS[build]}; this CPU's best build is {_core.SIMD_BUILD}")
+    for seed in (0, 1, 3):  # a dense ball, a lattice, a line
+        m = extreme_model(seed)
+        assert m is not None
+        same(after(m, build, 1), after(m, "portable", 1), f"{build}, seed {seed}")
+
+
 @pytest.mark.parametrize("seed", range(48))
 def test_every_build_and_thread_count_gives_the_same_bits(seed):
     m = extreme_model(seed)
     if m is None:
         pytest.skip("the draw put two atoms at one point")
-    plain = after(m, simd=False, threads=1)
-    for simd, threads in ((True, 1), (True, 2), (False, 2)):
-        got = after(m, simd, threads)
-        if isinstance(plain, str) or isinstance(got, str):
-            assert got == plain, f"simd {simd}, {threads} threads"
-        else:
-            assert np.array_equal(got, plain), (
-                f"simd {simd}, {threads} threads: max difference {np.abs(got - plain).max():.3e}"
-            )
+    plain = after(m, "portable", 1)
+    for build in HERE:
+        for threads in (1, 2):
+            if (build, threads) != ("portable", 1):
+                same(after(m, build, threads), plain, f"{build}, {threads} threads")

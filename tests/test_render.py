@@ -81,9 +81,15 @@ def test_plot_from_a_trajectory(tmp_path):
 @pytest.mark.parametrize("suffix", [".gif", ".mp4"])
 def test_video(tmp_path, suffix):
     import imageio.v3 as iio
+    import imageio_ffmpeg
 
     out = tmp_path / f"run{suffix}"
     r = render.write_video(open_source(balls_on_surface(side=7)), out, every=20, last=100, size=(160, 120))
     assert r["frames"] == 6
-    frames = iio.imread(out, index=None)
+    if suffix == ".gif":
+        frames = list(iio.imread(out, index=None))
+    else:  # imageio's ffmpeg reader leaves its pipes to the collector (a ResourceWarning): read here
+        gen = imageio_ffmpeg.read_frames(str(out))
+        w, h = next(gen)["size"]
+        frames = [np.frombuffer(b, np.uint8).reshape(h, w, 3) for b in gen]
     assert len(frames) == 6 and coloured(np.asarray(frames[-1])[..., :3]) > 100

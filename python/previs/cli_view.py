@@ -139,6 +139,7 @@ def _view(args) -> int:
     src = _source(args.target)
     limit = SPHERE_LIMIT if args.sphere_limit is None else args.sphere_limit
     title = f"previs: {src.label}"
+    view: TrajectoryView | LiveView
     if src.recorded:
         view = TrajectoryView(
             src.traj,

@@ -18,6 +18,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -80,16 +81,17 @@ def _colours(
         return colours.by_speed(vel)
     if by == "strain":
         return colours.by_strain(pos, src.bonds, src.desired)
-    if by == "height" and initial is not None:
+    if by == "height" and initial is not None and up is not None:
         return colours.by_height(src.groups, pos, initial, up, bonds=src.bonds)
     return colours.by_component(src.groups)
 
 
 # -- panel renderers -----------------------------------------------------------------------------
 def _ovito_panels(frames, cols, cam: Camera, size, quality: str) -> list[np.ndarray]:
+    # (ovito's type stub lacks OpenGLRenderer, which ovito.vis exports: hence the ignore below)
     from ovito.data import DataCollection
     from ovito.pipeline import Pipeline, StaticSource
-    from ovito.vis import OpenGLRenderer, TachyonRenderer, Viewport
+    from ovito.vis import OpenGLRenderer, TachyonRenderer, Viewport  # type: ignore[attr-defined]
     from PIL import Image
 
     global last_backend
@@ -137,6 +139,7 @@ def _matplotlib_panels(frames, cols, cam: Camera, size) -> list[np.ndarray]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     global last_backend
     last_backend = "matplotlib"
@@ -153,7 +156,7 @@ def _matplotlib_panels(frames, cols, cam: Camera, size) -> list[np.ndarray]:
         x, y, z, c = (rel @ right)[keep], (rel @ upv)[keep], z[keep], col[keep]
         sx, sy, sr = f * x / z, f * y / z, f / z  # normalised device units, radius 1
         fig = plt.figure(figsize=(size[0] / 100, size[1] / 100), dpi=100)
-        ax = fig.add_axes([0, 0, 1, 1])
+        ax = fig.add_axes((0, 0, 1, 1))
         aspect = size[0] / size[1]
         ax.set_xlim(-aspect, aspect)
         ax.set_ylim(-1, 1)
@@ -170,8 +173,9 @@ def _matplotlib_panels(frames, cols, cam: Camera, size) -> list[np.ndarray]:
             ax.add_patch(
                 plt.Circle((sx[i] - 0.35 * sr[i], sy[i] + 0.35 * sr[i]), sr[i] * 0.25, color=hl, lw=0)
             )
-        fig.canvas.draw()
-        out.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        out.append(np.asarray(canvas.buffer_rgba())[..., :3].copy())
         plt.close(fig)
     return out
 
@@ -195,7 +199,7 @@ def render_panels(frames, cols, cam: Camera, size=(480, 360), quality: str = "fi
 # -- figures -------------------------------------------------------------------------------------
 def render_figure(
     sources: Sequence[Source],
-    rounds: Sequence[int],
+    rounds: Sequence[Any],
     out: str | Path,
     *,
     quality: str = "final",
@@ -210,7 +214,7 @@ def render_figure(
 ) -> dict:
     """A grid of panels: one row per source, one column per round, written to ``out`` (PNG, PDF...).
 
-    ``rounds``: one list for every row, or a list of lists (one per row, of equal lengths).
+    ``rounds``: one list of rounds for every row, or a list of lists (one per row, of equal lengths).
 
     Each row has its own fixed camera (``same_camera``: one for every row, for variants of one
     scene); ``marks``: atoms drawn black, to show turning (a ring rolling); ``camera``: keywords
@@ -235,22 +239,22 @@ def render_figure(
     for src, rr in zip(sources, per_row):
         states = src.at(rr)
         rows.append((src, states))
-    cams = []
+    views = []  # (up, the frames of the row)
     for src, states in rows:
         up = up_for(src.gravity if src.gravity is not None else np.zeros(3))
-        cams.append((up, [s.positions for s in states]))
+        views.append((up, [s.positions for s in states]))
     if same_camera:
-        allf = [f for _, fr in cams for f in fr]
-        shared = Camera(allf, cams[0][0], **(camera or {}))
-        cams = [shared for _ in cams]
+        allf = [f for _, fr in views for f in fr]
+        shared = Camera(allf, views[0][0], **(camera or {}))
+        cams = [shared for _ in views]
     else:
-        cams = [Camera(fr, up, **(camera or {})) for up, fr in cams]
+        cams = [Camera(fr, up, **(camera or {})) for up, fr in views]
     images = []
     for (src, states), cam in zip(rows, cams):
         p0 = src.at([0])[0].positions if colour_by == "height" else None
         cols = [_colours(src, s.positions, s.velocities, colour_by, p0, cam.up) for s in states]
-        for c in cols:
-            c[[m for m in marks if m < len(c)]] = (25, 25, 25)
+        for col in cols:
+            col[[m for m in marks if m < len(col)]] = (25, 25, 25)
         if follow:  # each panel framed on its own atoms, the line of sight kept
             kw = camera or {}
             images.append(
@@ -268,7 +272,7 @@ def render_figure(
         for c, img in enumerate(row):
             x0 = (label_w + c * w) / fig.get_figwidth()
             y0 = top - (r + 1) * h / fig.get_figheight()
-            ax = fig.add_axes([x0, y0, w / fig.get_figwidth(), h / fig.get_figheight()])
+            ax = fig.add_axes((x0, y0, w / fig.get_figwidth(), h / fig.get_figheight()))
             ax.imshow(img)
             ax.set_xticks([])
             ax.set_yticks([])
@@ -416,5 +420,5 @@ def write_video(
     if out.suffix.lower() == ".gif":
         iio.imwrite(out, np.stack(imgs), extension=".gif", duration=1000 / fps, loop=0)
     else:
-        iio.imwrite(out, np.stack(imgs), plugin="pyav" if False else None, extension=".mp4", fps=fps)
+        iio.imwrite(out, np.stack(imgs), extension=".mp4", fps=fps)
     return {"frames": len(imgs), "seconds": time.perf_counter() - t0, "backend": last_backend}

@@ -152,6 +152,7 @@ class AtomsNode:
         self.n = n
         self.mode = "spheres" if n <= sphere_limit else "points"
         p = np.asarray(positions, np.float32)
+        self.handle: viser.BatchedMeshHandle | viser.PointCloudHandle
         if self.mode == "spheres":
             colors = _to_linear(colors)
             v, f = _icosphere(2 if n <= 2000 else 1)
@@ -159,7 +160,7 @@ class AtomsNode:
                 "/atoms",
                 v,
                 f,
-                batched_wxyzs=np.tile(np.float32([1, 0, 0, 0]), (n, 1)),
+                batched_wxyzs=np.tile(np.array([1, 0, 0, 0], np.float32), (n, 1)),
                 batched_positions=p,
                 batched_colors=colors,
                 lod="off",
@@ -181,12 +182,12 @@ class AtomsNode:
         h = self.handle
         if positions is not None:
             p = np.asarray(positions, np.float32)
-            if self.mode == "spheres":
+            if isinstance(h, viser.BatchedMeshHandle):
                 h.batched_positions = p
             else:
                 h.points = p
         if colors is not None:
-            if self.mode == "spheres":
+            if isinstance(h, viser.BatchedMeshHandle):
                 h.batched_colors = _to_linear(colors)
             else:
                 h.colors = colors
@@ -195,6 +196,8 @@ class AtomsNode:
 class _ViewBase:
     """What the live view and the trajectory view share: the server, the atoms, bonds, colours, the
     status line and the frame thread."""
+
+    gui_status: viser.GuiHtmlHandle  # made by each view's panel
 
     def __init__(
         self,
@@ -218,11 +221,11 @@ class _ViewBase:
         frame_scene(self.server, positions, gravity)
         self.server.scene.add_grid("/floor", width=200, height=200, visible=False)
         self.atoms = AtomsNode(self.server, positions, colours.by_component(self.groups), sphere_limit)
-        self._bond_node = None
+        self._bond_node: viser.LineSegmentsHandle | None = None
         self._stop = threading.Event()
         self._dirty = threading.Event()
         self.frames_sent = 0
-        self._last_sent_seq = -1
+        self._last_sent_seq: tuple[int, int] | None = None
         self._colour_mode = "component"
         self._colour_seq = 0
         self._last_status = 0.0
@@ -303,7 +306,7 @@ class _ViewBase:
                 seg = np.stack([pos[b[:, 0]], pos[b[:, 1]]], axis=1).astype(np.float32)
                 if self._bond_node is None:
                     self._bond_node = self.server.scene.add_line_segments(
-                        "/bonds", seg, colors=(90, 90, 90), line_width=1.5
+                        "/bonds", seg, colors=(90, 90, 90), thickness=1.5, thickness_units="screen"
                     )
                 else:
                     self._bond_node.points = seg
@@ -466,9 +469,9 @@ class LiveView(_ViewBase):
 
         # Callbacks are async so that viser runs them in order on its event loop: an "end" never
         # overtakes the last "update" (which would leave the atom pulled after release).
-        if self.atoms.mode == "spheres":
+        if isinstance(h := self.atoms.handle, viser.BatchedMeshHandle):  # spheres
 
-            @self.atoms.handle.on_drag("left")
+            @h.on_drag("left")
             async def _(e) -> None:
                 if e.instance_index is None or e.phase == "end":
                     self.runner.poke(None)
@@ -478,7 +481,7 @@ class LiveView(_ViewBase):
         else:  # points cannot be dragged: a click picks the atom, a gizmo on it pulls it
             self._gizmo = None
 
-            @self.server.scene.on_click()
+            @self.server.scene.on_click()  # type: ignore[arg-type]  # typed sync; viser awaits async ones
             async def _(e) -> None:
                 pos = self.runner.snapshot().positions
                 atom = pick_atom(pos, np.asarray(e.ray_origin), np.asarray(e.ray_direction))
@@ -650,5 +653,5 @@ class TrajectoryView(_ViewBase):
         if self._playing and now - self._t_last >= 1.0 / self.gui_rate.value:
             self._t_last = now
             self._frame = (self._frame + 1) % len(self.rounds)
-            self.gui_time.value = self._frame
+            self.gui_time.value = self._frame  # type: ignore[misc]  # viser's setter is apart from its getter
         super()._push()
