@@ -5,7 +5,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.deps-installed
 
-.PHONY: demo test build setup lint rust-test py-test browsers figures bench clean
+.PHONY: demo test build setup lint typecheck rust-test py-test browsers figures bench clean
 
 # The main job: build, simulate a shipped scene (the paper's colliding rods: trajectory in
 # runs/rod-rod.gsd, summary printed), then show it live in the browser view (Ctrl-C to stop).
@@ -14,8 +14,9 @@ demo: build
 	$(VENV)/bin/previs run $(DEMO_SCENE) --out runs
 	$(VENV)/bin/previs view $(DEMO_SCENE)
 
-# Every test: formatting and lints, Rust tests, Python tests.
-test: build lint rust-test py-test
+# Every test: formatting and lints, types, Rust tests, Python tests (in random order, warnings as
+# errors: see pyproject.toml).
+test: build lint typecheck rust-test py-test
 
 setup: $(STAMP)
 $(STAMP): pyproject.toml
@@ -44,6 +45,10 @@ lint: setup
 	cargo clippy --all-targets --release -- -D warnings
 	$(VENV)/bin/ruff check python tests examples scripts docs bench
 	$(VENV)/bin/ruff format --check python tests examples scripts docs bench
+
+# The package ships py.typed: mypy over python/previs (settings in pyproject.toml).
+typecheck: build
+	$(VENV)/bin/mypy
 
 rust-test:
 	cargo test --release -p previs-core

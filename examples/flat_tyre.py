@@ -1,10 +1,12 @@
 """Robot 3: the wheeled robot with a flat tyre veers off course (the paper's section 5).
 
-    python examples/flat_tyre.py
+    python examples/flat_tyre.py [--rounds 2000]
 
 Both wheels are driven at the same spin, open loop; the left wheel's ring is elastic (bound to 2
 neighbours each side, to the hubs by every fourth atom) and flattens under the load.
 """
+
+import argparse
 
 import numpy as np
 
@@ -23,8 +25,11 @@ def drive_straight(flat: str | None, rounds: int = 2000) -> dict:
     return {"flat": flat, "travel": end - start, "yaw": yaw}
 
 
-def main() -> list[dict]:
-    res = [drive_straight(None), drive_straight("wheel_l")]
+def main(argv: list[str] | None = None) -> list[dict]:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=2000)
+    rounds = ap.parse_args(argv).rounds
+    res = [drive_straight(None, rounds), drive_straight("wheel_l", rounds)]
     for r in res:
         d = r["travel"]
         what = "flat left tyre" if r["flat"] else "good tyres"
