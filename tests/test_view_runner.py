@@ -173,23 +173,26 @@ def test_previs_view_command_serves_loopback_and_stops_on_ctrl_c():
         "--port",
         str(port),
     ]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
-    try:
-        lines = [p.stdout.readline(), p.stdout.readline()]
-        assert "309 atoms drawn as spheres" in lines[0], lines
-        assert f"http://127.0.0.1:{port}/" in lines[1], lines
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=20) as r:
-            assert r.status == 200 and b"<html" in r.read(2000).lower()
-        with socket.socket() as s:  # not reachable on other addresses of this machine
-            s.settimeout(2)
-            addr = socket.gethostbyname(socket.gethostname())
-            if not addr.startswith("127."):
-                assert s.connect_ex((addr, port)) != 0, "the view listens beyond loopback"
-        p.send_signal(signal.SIGINT)
-        assert p.wait(20) == 130
-    finally:
-        if p.poll() is None:
-            p.kill()
+    # the with block closes the pipes (a ResourceWarning otherwise)
+    with subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ)
+    ) as p:
+        try:
+            lines = [p.stdout.readline(), p.stdout.readline()]
+            assert "309 atoms drawn as spheres" in lines[0], lines
+            assert f"http://127.0.0.1:{port}/" in lines[1], lines
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=20) as r:
+                assert r.status == 200 and b"<html" in r.read(2000).lower()
+            with socket.socket() as s:  # not reachable on other addresses of this machine
+                s.settimeout(2)
+                addr = socket.gethostbyname(socket.gethostname())
+                if not addr.startswith("127."):
+                    assert s.connect_ex((addr, port)) != 0, "the view listens beyond loopback"
+            p.send_signal(signal.SIGINT)
+            assert p.wait(20) == 130
+        finally:
+            if p.poll() is None:
+                p.kill()
     with socket.socket() as s:
         assert s.connect_ex(("127.0.0.1", port)) != 0, "still listening after Ctrl-C"
 
