@@ -87,7 +87,7 @@ def test_readings_are_read_only_views():
     assert np.allclose(seen["com"], [5, 0, 0]) and np.allclose(seen["ends"][:, 0], [0, 10])
 
 
-def test_a_controller_that_raises_names_itself_and_the_round_and_keeps_what_was_recorded(tmp_path):
+def test_a_controller_that_raises_names_itself_and_the_round_and_keeps_what_was_recorded(tmp_path, request):
     sim = free_atoms()
     out = tmp_path / "frames.txt"
 
@@ -104,6 +104,7 @@ def test_a_controller_that_raises_names_itself_and_the_round_and_keeps_what_was_
             self.f.flush()
 
     rec = Recorder()
+    request.addfinalizer(rec.f.close)
     sim.add_hook(rec, every=1, name="recorder")
 
     def brittle(s):
