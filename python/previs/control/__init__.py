@@ -26,7 +26,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from . import scenetable  # noqa: F401  (registers the [[controller]] table of scene files)
 from .contacts import ContactForce, ContactLog, Tactile
 from .controller import Controller, Senses
 from .drivers import Driver, Keyframes
