@@ -18,13 +18,13 @@ PACKAGE = Path(__file__).resolve().parent.parent / "python" / "previs"
 
 # Bottom to top. A module's layer is that of the longest name here that is it or its package.
 LAYERS: list[tuple[str, ...]] = [
-    ("errors", "_core"),
-    ("model",),
-    ("simulation", "trajectory", "measure"),
+    ("errors", "_core", "trust", "units"),  # trust: the rule for a scene's code; units: pint
+    ("model", "geometry"),  # geometry: meshes and primitives filled with atoms
+    ("simulation", "trajectory", "measure", "workloads", "matter"),  # matter: fluids' fills
     ("scene",),
-    ("control",),  # controllers and sensors; robots are built as scenes
+    ("control", "fluids", "urdf"),  # controllers and sensors; robots, fluids built as scenes
     ("scenefile",),  # reads [[controller]] through control.scenetable
-    ("cli", "cli_run", "cli_view", "view", "render"),
+    ("cli", "cli_run", "cli_view", "cli_geometry", "cli_sweep", "sweep", "view", "render"),
 ]
 TOP = len(LAYERS)  # previs/__init__.py
 

@@ -23,8 +23,6 @@ import numpy as np
 from . import scene as S
 from . import scenefile
 from . import trust as _trust
-from .control import scenekeys
-from .control.scenetable import attach as attach_controllers
 from .errors import HookError, PrevisError, RunawayError, SceneError, StabilityError
 from .model import World
 from .simulation import Simulation
@@ -148,16 +146,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     built = scene.build()
     world = World(built.model, threads=args.threads)
     sim = Simulation(world, built.names)
-    scenekeys.attach(sim, scene.extras)  # [[joint]] and [[motor]] tables
-    if scene.robots:  # [[robot]] tables: their moving joints
-        from .urdf import attach_robots
-
-        attach_robots(sim, scene)
-    attach_controllers(sim, scene.extras.get("controller"))  # [[controller]] tables
-    if scene.nozzles:  # [[nozzle]] tables: their release hooks
-        from .fluids import attach_nozzles
-
-        attach_nozzles(sim, scene.nozzles, scene.tau)
+    scene.attach(sim)  # joints, motors, robots, [[controller]] tables, nozzles
     text = scenefile.dumps(scene)
     label = scene.name or path.stem
     out = Path(args.out) / f"{path.stem}.gsd"

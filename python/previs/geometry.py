@@ -92,15 +92,17 @@ def _spacing(spacing: Any, where: str) -> float:
     try:
         h = float(spacing)
     except (TypeError, ValueError):
-        raise SceneError(f"{where}: spacing must be a number, got {spacing!r}") from None
+        raise SceneError(f"{where}: spacing must be a number, got {spacing!r}", key="spacing") from None
     if not (math.isfinite(h) and h > 0):
-        raise SceneError(f"{where}: spacing must be a finite number > 0, got {spacing!r}")
+        raise SceneError(f"{where}: spacing must be a finite number > 0, got {spacing!r}", key="spacing")
     return h
 
 
 def _fill_kind(fill: Any, where: str) -> str:
     if fill not in FILLS:
-        raise SceneError(f"{where}: fill must be one of {', '.join(map(repr, FILLS))}, got {fill!r}")
+        raise SceneError(
+            f"{where}: fill must be one of {', '.join(map(repr, FILLS))}, got {fill!r}", key="fill"
+        )
     return str(fill)
 
 
@@ -109,19 +111,21 @@ def load_mesh(path: str | Path, where: str = "mesh") -> Any:
     trimesh = _trimesh()
     p = Path(path)
     if not p.is_file():
-        raise SceneError(f"{where}: file: {str(p)!r}: no such mesh file")
+        raise SceneError(f"{where}: file: {str(p)!r}: no such mesh file", key="file")
     ext = p.suffix.lower().lstrip(".")
     if ext not in trimesh.exchange.load.mesh_formats():
         known = ", ".join(sorted(x for x in ("stl", "obj", "ply", "glb", "gltf", "off", "dae") if x))
         raise SceneError(
-            f"{where}: file: {p.name!r}: unsupported mesh format {ext!r} (formats: {known}, ...)"
+            f"{where}: file: {p.name!r}: unsupported mesh format {ext!r} (formats: {known}, ...)", key="file"
         )
     try:
         loaded = trimesh.load(str(p), force="mesh", process=True)
     except Exception as e:  # trimesh raises many kinds on a corrupted file
-        raise SceneError(f"{where}: file: {p.name!r}: cannot be read as a {ext.upper()} mesh ({e})") from None
+        raise SceneError(
+            f"{where}: file: {p.name!r}: cannot be read as a {ext.upper()} mesh ({e})", key="file"
+        ) from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise SceneError(f"{where}: file: {p.name!r}: holds no triangles")
+        raise SceneError(f"{where}: file: {p.name!r}: holds no triangles", key="file")
     return loaded
 
 
@@ -260,7 +264,7 @@ def fill_mesh(
         fill = "shell"
     if fill == "solid":
         if not volume > 0:
-            raise SceneError(f"{where}: file: the mesh encloses no volume (it is flat or empty)")
+            raise SceneError(f"{where}: file: the mesh encloses no volume (it is flat or empty)", key="file")
         mask, first = inside_mesh_lattice(v, np.asarray(mesh.faces, np.int64), h, where)
         pos = _grid_points(mask, first, h)
         if len(pos) == 0:
@@ -281,20 +285,20 @@ def _primitive_size(kind: str, p: dict[str, Any], where: str) -> Any:
         try:
             x = float(p[key])
         except (TypeError, ValueError, KeyError):
-            raise SceneError(f"{where}: {key} must be a number > 0, got {p.get(key)!r}") from None
+            raise SceneError(f"{where}: {key} must be a number > 0, got {p.get(key)!r}", key=key) from None
         if not (math.isfinite(x) and x > 0):
-            raise SceneError(f"{where}: {key} must be a finite number > 0, got {p[key]!r}")
+            raise SceneError(f"{where}: {key} must be a finite number > 0, got {p[key]!r}", key=key)
         return x
 
     if kind == "box":
         try:
             s = np.asarray(p["size"], float).reshape(-1)
         except (TypeError, ValueError):
-            raise SceneError(f"{where}: size must be 3 numbers > 0, got {p['size']!r}") from None
+            raise SceneError(f"{where}: size must be 3 numbers > 0, got {p['size']!r}", key="size") from None
         if s.shape == (1,):
             s = np.repeat(s, 3)
         if s.shape != (3,) or not (np.isfinite(s).all() and (s > 0).all()):
-            raise SceneError(f"{where}: size must be 3 finite numbers > 0, got {p['size']!r}")
+            raise SceneError(f"{where}: size must be 3 finite numbers > 0, got {p['size']!r}", key="size")
         return s
     if kind == "sphere":
         return positive("radius")
@@ -363,11 +367,15 @@ def _scale(scale: Any, where: str) -> np.ndarray:
     try:
         a = np.asarray(scale, float).reshape(-1)
     except (TypeError, ValueError):
-        raise SceneError(f"{where}: scale must be a number or 3 numbers, got {scale!r}") from None
+        raise SceneError(
+            f"{where}: scale must be a number or 3 numbers, got {scale!r}", key="scale"
+        ) from None
     if a.shape == (1,):
         a = np.repeat(a, 3)
     if a.shape != (3,) or not (np.isfinite(a).all() and (a > 0).all()):
-        raise SceneError(f"{where}: scale must be a finite number > 0 or 3 of them, got {scale!r}")
+        raise SceneError(
+            f"{where}: scale must be a finite number > 0 or 3 of them, got {scale!r}", key="scale"
+        )
     return a
 
 
@@ -376,7 +384,7 @@ def _file_key(path: str, where: str, what: str) -> tuple[str, int, int]:
     try:
         st = p.stat()
     except OSError:
-        raise SceneError(f"{where}: file: {path!r}: no such {what} file") from None
+        raise SceneError(f"{where}: file: {path!r}: no such {what} file", key="file") from None
     return str(p.resolve()), st.st_mtime_ns, st.st_size
 
 
@@ -550,11 +558,13 @@ def load_part(
     """Read a part written by :func:`save_part`: ``(positions, bonds, desired or None, info)``."""
     p = Path(path)
     if not p.is_file():
-        raise SceneError(f"{where}: file: {str(p)!r}: no such part file")
+        raise SceneError(f"{where}: file: {str(p)!r}: no such part file", key="file")
     try:
         with open(p, "rb") as fh, np.load(fh, allow_pickle=False) as z:  # our handle: closed on a bad file
             if "format" not in z or str(z["format"]) != PART_FORMAT:
-                raise SceneError(f"{where}: file: {p.name!r}: not a previs part file ({PART_FORMAT})")
+                raise SceneError(
+                    f"{where}: file: {p.name!r}: not a previs part file ({PART_FORMAT})", key="file"
+                )
             pos = np.ascontiguousarray(z["positions"], np.float64)
             bonds = np.ascontiguousarray(z["bonds"], np.int64)
             desired = np.ascontiguousarray(z["desired"], np.float64) if "desired" in z else None
@@ -562,15 +572,23 @@ def load_part(
     except SceneError:
         raise
     except Exception as e:  # a truncated or corrupted archive
-        raise SceneError(f"{where}: file: {p.name!r}: cannot be read as a previs part file ({e})") from None
+        raise SceneError(
+            f"{where}: file: {p.name!r}: cannot be read as a previs part file ({e})", key="file"
+        ) from None
     if pos.ndim != 2 or pos.shape[1] != 3 or len(pos) == 0 or not np.isfinite(pos).all():
-        raise SceneError(f"{where}: file: {p.name!r}: positions must be a non-empty finite (n, 3) array")
+        raise SceneError(
+            f"{where}: file: {p.name!r}: positions must be a non-empty finite (n, 3) array", key="file"
+        )
     if (
         bonds.ndim != 2
         or bonds.shape[1] != 2
         or (len(bonds) and (bonds.min() < 0 or bonds.max() >= len(pos)))
     ):
-        raise SceneError(f"{where}: file: {p.name!r}: bonds must be (B, 2) atom indices below {len(pos)}")
+        raise SceneError(
+            f"{where}: file: {p.name!r}: bonds must be (B, 2) atom indices below {len(pos)}", key="file"
+        )
     if desired is not None and (desired.shape != (len(bonds),) or not np.isfinite(desired).all()):
-        raise SceneError(f"{where}: file: {p.name!r}: desired must hold one finite number per bond")
+        raise SceneError(
+            f"{where}: file: {p.name!r}: desired must hold one finite number per bond", key="file"
+        )
     return pos, bonds, desired, info

@@ -444,7 +444,7 @@ def default_bonds(shape: str, params: Mapping[str, Any]) -> Any:
     if shape in GEOMETRY_SHAPES:
         return within(1.75 * float(params.get("spacing") or SHAPES[shape]["spacing"]))
     if shape == "grains":
-        from .fluids import GRAINS
+        from .matter import GRAINS
 
         k = GRAINS.get(str(params.get("grain", "single")), 1)
         return clusters(k) if k > 1 else none()
@@ -547,7 +547,7 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
     if shape in GEOMETRY_SHAPES or shape == "atoms":
         return geometry_fill(shape, p, where).positions
     if shape in FLUID_SHAPES or shape in CONTAINER_SHAPES:
-        from . import fluids  # above this module: it builds on its components
+        from . import matter as fluids  # the fills of previs.fluids's shapes
 
         region = {
             k: p[k] for k in ("size", "radius", "length", "file", "scale", "center") if p.get(k) is not None
@@ -991,6 +991,9 @@ class Scene:
     extras: dict[str, Any] = field(default_factory=dict)
     robots: list[Any] = field(default_factory=list)  # previs.urdf.Robot: made the components they name
     nozzles: list[Any] = field(default_factory=list)  # previs.fluids.Nozzle: release hooks
+    # what else joins a simulation of it: objects with ``attach(sim)`` (the [[joint]] and
+    # [[motor]] tables' previs.control.scenekeys.Tables), attached first
+    attachments: list[Any] = field(default_factory=list)
     units: Any = None  # previs.units.Units: what atom units stand for (a scene file's [units])
 
     # ---- editing ---------------------------------------------------------------------------
@@ -1247,20 +1250,21 @@ class Scene:
         """A :class:`previs.Simulation` of this scene at round 0, its component names set."""
         built = self.build()
         sim = Simulation(World(built.model, threads=threads), built.names)
-        from .control import scenekeys  # its [[joint]] and [[motor]] tables
+        self.attach(sim)
+        return sim
 
-        scenekeys.attach(sim, self.extras)
-        if self.robots:  # their moving joints, as hinges and sliders
-            from .urdf import attach_robots
-
-            attach_robots(sim, self)
+    def attach(self, sim: Simulation) -> None:
+        """Attach what acts in this scene to ``sim``: its attachments (joints and motors), its
+        robots' joints, its ``[[controller]]`` entries, then its nozzles. Each attaches itself,
+        so this module imports none of them (they sit above it)."""
+        for a in self.attachments:
+            a.attach(sim)
+        for rb in self.robots:
+            rb.attach(sim, self)
         for spec in self.extras.get("controller") or []:  # [[controller]]: previs.control.scenetable
             spec.attach(sim)
-        if self.nozzles:
-            from .fluids import attach_nozzles
-
-            attach_nozzles(sim, self.nozzles, self.tau)
-        return sim
+        for nz in self.nozzles:
+            nz.attach(sim, self.tau)
 
     def __repr__(self) -> str:
         comps = ", ".join(f"{n}:{c.shape}" for n, c in self.components.items())

@@ -731,9 +731,8 @@ def _nozzle(t: Any, path: tuple, scene: S.Scene, r: _Reader) -> list[str]:
         made = fluids.add_nozzle(scene, v["name"], v["count"], v["at"], gravity=v.get("gravity", (0, 0, 0)),
                                  damping=v.get("damping", 0.0), **kw)  # fmt: skip
     except SceneError as e:
-        msg = str(e).replace(f"nozzle {v['name']!r}: ", "")
-        key = msg.split(":", 1)[0].split()[0] if ":" in msg else msg.split()[0]
-        r.problem((*path, key) if key in NOZZLE_KEYS else path, msg)
+        msg = str(e).replace(f"nozzle {v['name']!r}: ", "", 1)
+        r.problem((*path, e.key) if e.key in NOZZLE_KEYS else path, msg)
         return []
     return made
 
@@ -792,11 +791,11 @@ def _robots(value: Any, r: _Reader) -> list[Any]:
                 )
             )
         except SceneError as e:
-            msg = str(e).replace(f"[[robot]] {i}: ", "")
-            key = msg.split(":", 1)[0]
-            r.problem(
-                (*path, key) if key in ROBOT_KEYS else path, msg[len(key) + 2 :] if key in ROBOT_KEYS else msg
-            )
+            msg = str(e).replace(f"[[robot]] {i}: ", "", 1)
+            key = getattr(e, "key", None)
+            if key in ROBOT_KEYS and msg.startswith(f"{key}: "):  # named once, by the report
+                msg = msg[len(key) + 2 :]
+            r.problem((*path, key) if key in ROBOT_KEYS else path, msg)
     return out
 
 

@@ -88,11 +88,20 @@ class Robot:
     meshes: dict[str, Any] = field(default_factory=dict)  # component -> its collision geometry (trimesh)
 
     def add_to(self, scene: S.Scene) -> S.Scene:
-        """Add the robot's components and glue to ``scene``."""
+        """Add the robot's components and glue to ``scene``; its simulations then get the
+        robot's joints (:meth:`attach`)."""
         scene.add(*self.components)
         for a, b, pairs in self.glue:
             scene.glue(a, b, pairs)
+        scene.robots.append(self)
         return scene
+
+    def attach(self, sim: Any, scene: Any = None) -> JointSpace:
+        """Its moving joints in ``sim`` (:func:`attach_joints`, with its table's ``max_force``,
+        ``max_torque`` and ``spacing`` and the scene's ``units``)."""
+        t, units = self.table, getattr(scene, "units", None)
+        limits = {"max_force": t.get("max_force"), "max_torque": t.get("max_torque")}
+        return attach_joints(sim, self, units=units, spacing=float(t.get("spacing", 1.0)), **limits)
 
 
 def _rpy(rpy: Any) -> np.ndarray:
@@ -174,13 +183,17 @@ def load_robot(
     mimic joints follow their leader); the rest are at 0."""
     path = Path(urdf)
     if not path.is_file():
-        raise SceneError(f"{where}: urdf: {str(path)!r}: no such URDF file")
+        raise SceneError(f"{where}: urdf: {str(path)!r}: no such URDF file", key="urdf")
     try:
         scale = float(scale)
     except (TypeError, ValueError):
-        raise SceneError(f"{where}: scale must be a number (atom radii per metre), got {scale!r}") from None
+        raise SceneError(
+            f"{where}: scale must be a number (atom radii per metre), got {scale!r}", key="scale"
+        ) from None
     if not (math.isfinite(scale) and scale > 0):
-        raise SceneError(f"{where}: scale must be a finite number > 0 (atom radii per metre), got {scale!r}")
+        raise SceneError(
+            f"{where}: scale must be a finite number > 0 (atom radii per metre), got {scale!r}", key="scale"
+        )
     h = G._spacing(spacing, where)
     import yourdfpy
 
@@ -194,7 +207,7 @@ def load_robot(
             load_collision_meshes=False,
         )
     except Exception as e:
-        raise SceneError(f"{where}: urdf: {path.name}: cannot be read as a URDF ({e})") from None
+        raise SceneError(f"{where}: urdf: {path.name}: cannot be read as a URDF ({e})", key="urdf") from None
     lines = _lines(path)
     robot = u.robot
     fname = path.name
@@ -231,7 +244,9 @@ def load_robot(
     q: dict[str, float] = {}
     for name, value in (joints or {}).items():
         if name not in by_name:
-            raise SceneError(f"{where}: joints: {fname} has no joint {name!r} (joints: {', '.join(by_name)})")
+            raise SceneError(
+                f"{where}: joints: {fname} has no joint {name!r} (joints: {', '.join(by_name)})", key="joints"
+            )
         q[name] = float(value)
     for j in robot.joints:
         if j.mimic is not None and str(j.mimic.joint) in q and str(j.name) not in q:
@@ -264,7 +279,7 @@ def load_robot(
     if links:
         unknown = [x for x in links if x not in links_by_name(robot)]
         if unknown:
-            raise SceneError(f"{where}: links: {fname} has no link {unknown[0]!r}")
+            raise SceneError(f"{where}: links: {fname} has no link {unknown[0]!r}", key="links")
     top = links[0] if links else roots[0]
     inv = np.linalg.inv(poses[top])
     poses = {k: base @ inv @ v for k, v in poses.items()}
@@ -539,15 +554,6 @@ def attach_joints(sim: Any, robot: Robot, *, units: Any = None, max_force: float
         sim.robot_joints = {}
     sim.robot_joints[robot.name] = space
     return space
-
-
-def attach_robots(sim: Any, scene: Any) -> None:
-    """Attach the joints of every robot of ``scene`` (their ``[[robot]]`` tables' ``max_force``,
-    ``max_torque`` and ``spacing``; the scene's ``units``)."""
-    for rb in scene.robots:
-        t = rb.table
-        attach_joints(sim, rb, units=getattr(scene, "units", None), max_force=t.get("max_force"),
-                      max_torque=t.get("max_torque"), spacing=float(t.get("spacing", 1.0)))  # fmt: skip
 
 
 class JointKeyframes:

@@ -24,6 +24,7 @@ import numpy as np
 
 from .. import scene as S
 from ..units import Units
+from . import scenekeys
 from .scenetable import ControllerSpec
 
 __all__ = ["soft_ball", "wrist_gripper_scene", "arm_scene", "arm_scenes"]
@@ -65,6 +66,7 @@ def wrist_gripper_scene(*, squeeze: float = 0.02, gravity: float = 0.00245, tau:
     sc.collide("ball", "floor")
     sc.collide("palm", "ball")
     down, up = -4.6, 3.0
+    scenekeys.tables(sc)  # the joints and motors below join its simulations
     sc.extras["joint"] = [
         {
             "type": "hinge",
@@ -168,6 +170,7 @@ def arm_scene(*, gravity: float = 0.002, tau: float = 0.05, pick=(0.4, 1.0), pla
     keys = [0, 900, 1700, 3000, 4300, 5100]  # reach down, grip, up over the top, down the far side
     shoulder = _keys(keys, [0.0, pick[0], pick[0], -np.pi / 2, place[0], place[0]])
     elbow = _keys(keys, [0.0, pick[1], pick[1], 0.0, place[1], place[1]])
+    scenekeys.tables(sc)  # the joints and motors below join its simulations
     sc.extras["joint"] = [
         {
             "type": "hinge",

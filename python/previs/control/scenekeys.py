@@ -40,7 +40,7 @@ from .drivers import Driver, Keyframes
 from .joints import Hinge, Slider
 from .motors import Motor, check_limit
 
-__all__ = ["read", "dump", "attach", "TABLES", "MOTOR_KEYS", "JOINT_KEYS"]
+__all__ = ["read", "dump", "attach", "tables", "Tables", "TABLES", "MOTOR_KEYS", "JOINT_KEYS"]
 
 TABLES = ("motor", "joint")
 MOTOR_KEYS = (
@@ -305,6 +305,7 @@ def read(data: dict, scene: Any, problem: Callable[[tuple, str], None]) -> None:
                 problem((table, i) if e.key is None else (table, i, e.key), str(e))
         if specs and len(specs) == len(rows):
             scene.extras[table] = specs
+            tables(scene)
 
 
 def dump(scene: Any) -> dict[str, list[dict]]:
@@ -382,6 +383,26 @@ def make_joint(spec: dict) -> Hinge | Slider:
         travel=spec.get("travel"),
         **kw,
     )
+
+
+class Tables:
+    """A scene's ``[[joint]]`` and ``[[motor]]`` tables (in ``scene.extras``) as one of its
+    ``attachments``: attached, they become joints and motors (:func:`attach`)."""
+
+    def __init__(self, scene: Any) -> None:
+        self.scene = scene
+
+    def attach(self, sim: Any) -> None:
+        attach(sim, self.scene.extras)
+
+    def __deepcopy__(self, memo: dict) -> Tables:  # a copied scene's own tables
+        return Tables(memo.get(id(self.scene), self.scene))
+
+
+def tables(scene: Any) -> None:
+    """Make ``scene`` attach its ``[[joint]]`` and ``[[motor]]`` tables (once)."""
+    if not any(isinstance(a, Tables) for a in scene.attachments):
+        scene.attachments.append(Tables(scene))
 
 
 def attach(sim: Any, extras: dict) -> dict[str, list]:
