@@ -41,6 +41,11 @@ class ModelError(PrevisError, ValueError):
     ``gap``              the self-collision gap of ``component`` is ``gap`` < 1
     ``gap_twice``        the self-collision rule of ``component`` is given twice
     ``coincident``       ``atoms`` (a pair) ``why`` ("bond", "may collide") but start at ``at``
+    ``friction``         friction rule ``row`` gives ``component`` and ``other_component`` the
+                         coefficient ``value``, not a finite number >= 0
+    ``friction_without_collision`` friction rule ``row`` names ``component`` and
+                         ``other_component``, whose atoms may not collide
+    ``friction_twice``   friction rule ``row`` names ``component`` and ``other_component`` again
     ``unstable``         (:class:`StabilityError`) ``tau`` > ``max_tau``; ``stiffest``: the
                          stiffest mode per round, around ``atom``
     ==================== ========================================================================

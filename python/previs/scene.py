@@ -1302,9 +1302,10 @@ def _name_atoms(e: ModelError, names: Mapping[str, np.ndarray], order: list[str]
             if len(idx) and idx[0] <= i <= idx[-1]:
                 said.append(f"{name!r} atom {i - int(idx[0])}")
                 comps += [] if name in comps else [name]
-    if e.component is not None and 0 <= e.component < len(order):
-        said.append(f"component {order[e.component]!r}")
-        comps += [] if order[e.component] in comps else [order[e.component]]
+    for c in (e.component, getattr(e, "other_component", None)):  # a friction rule names two
+        if c is not None and 0 <= c < len(order):
+            said.append(f"component {order[c]!r}")
+            comps += [] if order[c] in comps else [order[c]]
     new = type(e)(f"{e} (that is {', '.join(said)})" if said else str(e))
     new.__dict__.update(vars(e))
     new.components = comps

@@ -122,6 +122,31 @@ fn model_err(py: Python<'_>, e: ModelError) -> PyErr {
             a.push(attr(py, "value", *value));
             "tau"
         }
+        E::Friction { row, a: ga, b: gb, value } => {
+            a.extend([
+                attr(py, "row", *row),
+                attr(py, "component", *ga),
+                attr(py, "other_component", *gb),
+                attr(py, "value", *value),
+            ]);
+            "friction"
+        }
+        E::FrictionWithoutCollision { row, a: ga, b: gb } => {
+            a.extend([
+                attr(py, "row", *row),
+                attr(py, "component", *ga),
+                attr(py, "other_component", *gb),
+            ]);
+            "friction_without_collision"
+        }
+        E::FrictionTwice { row, a: ga, b: gb } => {
+            a.extend([
+                attr(py, "row", *row),
+                attr(py, "component", *ga),
+                attr(py, "other_component", *gb),
+            ]);
+            "friction_twice"
+        }
         E::Group {
             what,
             group,
