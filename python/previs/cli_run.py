@@ -84,9 +84,10 @@ def _fmt_vec(v: np.ndarray) -> str:
 
 
 class _Progress:
-    """A rich progress bar on stderr when it is a terminal; nothing otherwise."""
+    """A rich progress bar on stderr when it is a terminal; nothing otherwise. ``unit``: what it
+    counts (rounds for ``previs run``, frames for ``previs render --video``)."""
 
-    def __init__(self, total: int, label: str, quiet: bool) -> None:
+    def __init__(self, total: int, label: str, quiet: bool, unit: str = "rounds") -> None:
         self.bar: Any = None
         if quiet or not sys.stderr.isatty():
             return
@@ -97,21 +98,53 @@ class _Progress:
             TextColumn("[bold]{task.description}"),
             BarColumn(),
             MofNCompleteColumn(),
-            TextColumn("rounds  {task.fields[rate]:>8} rounds/s  ETA"),
+            TextColumn(f"{unit}  {{task.fields[rate]:>8}} {unit}/s  ETA"),
             TimeRemainingColumn(),
             console=Console(stderr=True),
             transient=True,
         )
         self.task = self.bar.add_task(label, total=total, rate="-")
+        self.label = label
+        self._stage = ("", 0.0)
         self.bar.start()
 
     def update(self, done: int, rate: float) -> None:
         if self.bar is not None:
             self.bar.update(self.task, completed=done, rate=f"{rate:,.0f}")
 
+    def frames(self, done: int, total: int, stage: str) -> None:
+        """A ``progress(done, total, stage)`` callback: each stage (computing, rendering) fills
+        the bar once, its rate counted from the stage's start."""
+        if self.bar is None:
+            return
+        now = time.perf_counter()
+        if stage != self._stage[0]:
+            self._stage = (stage, now)
+            self.bar.reset(self.task, total=total, description=f"{self.label}: {stage}")
+        el = now - self._stage[1]
+        self.bar.update(self.task, completed=done, total=total, rate=f"{done / el:,.1f}" if el > 0 else "-")
+
     def stop(self) -> None:
         if self.bar is not None:
             self.bar.stop()
+
+
+def _energy_lines(at0: dict, e1: float, start: int) -> list[str]:
+    """H at the start and now, and its change since then: absolute, relative to |H| and to the
+    kinetic energy at the start. H holds each bond's potential at rest (``s^2/2 - r^2 ln s`` at
+    ``s = r``), a constant that can be large and negative (the rods: about -1.06e6); only the
+    change says whether energy is kept."""
+    e0 = at0["total"]
+    d = e1 - e0
+    rel = [f"{d / abs(e0):+.3g} of |H|"] if e0 else []
+    if at0.get("kinetic", 0.0) > 0:
+        rel.append(f"{100 * d / at0['kinetic']:+.3g} % of the kinetic energy then")
+    since = f"change since round {start}"
+    note = " (H includes the bonds' potential at rest, a constant)" if at0.get("bond", 0.0) else ""
+    return [
+        f"energy      H {e0:,.2f} -> {e1:,.2f}{note}",
+        f"            {since} {d:+.3g}" + (f": {', '.join(rel)}" if rel else ""),
+    ]
 
 
 def _run_loop(sim: Simulation, rounds: int, progress: _Progress) -> None:
@@ -165,7 +198,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
         sim.add_hook(writer.hook, every=every, name="trajectory")
     start = world.round
-    e0, p0 = world.energy()["total"], world.momentum()
+    en0, p0 = world.energy(), world.momentum()
     progress = _Progress(rounds, label, args.quiet)
     t0, c0 = time.perf_counter(), time.process_time()
     status, code = "done", 0
@@ -204,7 +237,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     rate = f"{done / dt:,.0f} rounds/s" if dt > 0 else "-"
     print(f"time        {dt:.3f} s, {rate} ({cpu:.3f} s of CPU)")
-    print(f"energy      {e0:.9g} -> {e1:.9g} (change {e1 - e0:+.3g})")
+    for line in _energy_lines(en0, e1, start):
+        print(line)
     print(f"momentum    {_fmt_vec(p0)} -> {_fmt_vec(p1)}")
     if writer is not None:
         print(f"trajectory  {out}: {writer.frames} frames, every {every} rounds")

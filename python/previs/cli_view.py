@@ -44,6 +44,18 @@ def register(sub) -> None:
     p.add_argument("--fps", type=float, default=30.0, help="frames per second sent to the page (default: 30)")
     p.add_argument("--paused", action="store_true", help="start paused")
     p.add_argument(
+        "--rounds",
+        type=int,
+        default=None,
+        help="a scene: stop there, showing it is done (default: the scene's rounds); Play runs on",
+    )
+    p.add_argument(
+        "--no-follow",
+        dest="follow",
+        action="store_false",
+        help="a fixed camera (by default it follows the model; a checkbox on the page switches it)",
+    )
+    p.add_argument(
         "--sphere-limit",
         type=int,
         default=None,
@@ -65,7 +77,7 @@ def register(sub) -> None:
         default=[],
         help="comma-separated rounds (default: 0,250,350,450,700); once for all rows or once per row",
     )
-    p.add_argument("--out", default="figure.png", help="image to write (default: figure.png)")
+    p.add_argument("--out", default=None, help="image to write (default: figure.png)")
     p.add_argument(
         "--quality",
         choices=("final", "preview"),
@@ -94,11 +106,16 @@ def register(sub) -> None:
         help="draw this atom black (repeatable), to show turning",
     )
     p.add_argument("--zoom", type=float, default=1.0, help="closer than the default framing (> 1) or further")
-    p.add_argument("--follow", action="store_true", help="frame each panel on its own atoms")
-    p.add_argument("--title", default=None, help="a title above the figure")
+    p.add_argument(
+        "--follow",
+        action="store_true",
+        help="frame each panel on its own atoms (a video: the camera moves with the model)",
+    )
+    p.add_argument("--title", default=None, help="a title above the figure (or on every video frame)")
     p.add_argument("--video", default=None, help="instead of a figure, write the run as .mp4 or .gif")
-    p.add_argument("--every", type=int, default=10, help="video: rounds between frames (default: 10)")
+    p.add_argument("--every", type=int, default=None, help="video: rounds between frames (default: 10)")
     p.add_argument("--last", type=int, default=None, help="video: last round (default: the scene's rounds)")
+    p.add_argument("--quiet", "-q", action="store_true", help="video: no progress bar")
     p.set_defaults(func=_render)
 
     p = sub.add_parser(
@@ -140,6 +157,8 @@ def _view(args) -> int:
     limit = SPHERE_LIMIT if args.sphere_limit is None else args.sphere_limit
     title = f"previs: {src.label}"
     if src.recorded:
+        if args.rounds is not None:
+            raise PrevisError("--rounds stops a live scene; a trajectory plays the frames it holds")
         view = TrajectoryView(
             src.traj,
             host=args.host,
@@ -149,8 +168,14 @@ def _view(args) -> int:
             title=title,
             desired=src.desired,
             gravity=src.gravity,
+            follow=args.follow,
         )
     else:
+        if args.rounds is not None and args.rounds < 0:
+            raise PrevisError(f"--rounds must be >= 0, got {args.rounds}")
+        end = args.rounds
+        if end is None and src.scene is not None:
+            end = src.scene.rounds
         view = LiveView(
             src.sim,
             host=args.host,
@@ -160,6 +185,8 @@ def _view(args) -> int:
             playing=not args.paused,
             sphere_limit=limit,
             title=title,
+            rounds=end,
+            follow=args.follow,
         )
     view.start()
     what = "trajectory" if src.recorded else "scene"
@@ -167,6 +194,8 @@ def _view(args) -> int:
         f"previs view: {what} {src.label!r}, {src.n_atoms} atoms drawn as {view.atoms.mode}"
         + (f" (points above {limit} atoms)" if view.atoms.mode == "spheres" else f" (more than {limit})")
     )
+    if not src.recorded and end is not None:
+        print(f"it stops at round {end:,} (Play on the page runs on)")
     print(f"open {view.url} in a browser (Ctrl-C to stop)", flush=True)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"note: serving on {args.host}: other machines can connect", file=sys.stderr)
@@ -191,20 +220,50 @@ def _render(args) -> int:
     if not targets:
         raise PrevisError("render needs a scene or trajectory (or --scene, once per row)")
     sources = [_source(t) for t in targets]
+    n = sources[0].n_atoms
+    bad = [m for m in args.mark if not 0 <= m < min(s.n_atoms for s in sources)]
+    if bad:
+        raise PrevisError(f"--mark {bad[0]}: no such atom (the model has atoms 0..{n - 1})")
+    if args.zoom <= 0:
+        raise PrevisError(f"--zoom must be > 0, got {args.zoom:g}")
+    camera = {"elevation": args.elevation, "turn": args.turn, "margin": 1.0 / args.zoom}
     if args.video:
-        if len(sources) > 1:
-            raise PrevisError("--video takes one scene or trajectory")
-        r = render.write_video(
-            sources[0],
-            args.video,
-            every=args.every,
-            last=args.last,
-            size=_size(args.size),
-            quality="preview" if args.quality == "preview" else "final",
-            colour_by=args.colour_by,
-        )
+        # what a figure takes but a video of one run cannot: refused, never ignored
+        for given, why in (
+            (len(sources) > 1, "--video takes one scene or trajectory"),
+            (args.rounds, "--video takes its frames from --every and --last, not --rounds"),
+            (args.label, "--label names a figure's rows; a video has one scene (--title puts text on it)"),
+            (args.same_camera, "--same-camera shares a camera between a figure's rows; a video has one row"),
+            (args.out, "--video names the file to write; --out is a figure's"),
+        ):
+            if given:
+                raise PrevisError(why)
+        if args.every is not None and args.every < 1:
+            raise PrevisError(f"--every must be >= 1, got {args.every}")
+        from .cli_run import _Progress
+
+        bar = _Progress(0, "video", args.quiet, unit="frames")
+        try:
+            r = render.write_video(
+                sources[0],
+                args.video,
+                every=args.every or 10,
+                last=args.last,
+                size=_size(args.size),
+                quality="preview" if args.quality == "preview" else "final",
+                colour_by=args.colour_by,
+                camera=camera,
+                marks=args.mark,
+                follow=args.follow,
+                title=args.title,
+                progress=bar.frames,
+            )
+        finally:
+            bar.stop()
         print(f"wrote {args.video}: {r['frames']} frames in {r['seconds']:.1f} s ({r['backend']})")
         return 0
+    if args.every is not None or args.last is not None:
+        raise PrevisError("--every and --last choose a video's frames; a figure takes --rounds")
     if args.label and len(args.label) != len(sources):
         raise PrevisError(f"--label given {len(args.label)} times for {len(sources)} rows")
     rounds = [parse_rounds(r) for r in (args.rounds or ["0,250,350,450,700"])]
@@ -212,21 +271,22 @@ def _render(args) -> int:
         raise PrevisError(
             f"--rounds given {len(rounds)} times for {len(sources)} rows: once, or once per row"
         )
+    out = args.out or "figure.png"
     r = render.render_figure(
         sources,
         rounds if len(rounds) > 1 else rounds[0],
-        args.out,
+        out,
         quality=args.quality,
         size=_size(args.size),
         colour_by=args.colour_by,
         row_labels=args.label or None,
         title=args.title,
         same_camera=args.same_camera,
-        camera={"elevation": args.elevation, "turn": args.turn, "margin": 1.0 / args.zoom},
+        camera=camera,
         marks=args.mark,
         follow=args.follow,
     )
-    print(f"wrote {args.out}: {r['panels']} panels in {r['seconds']:.1f} s ({r['backend']})")
+    print(f"wrote {out}: {r['panels']} panels in {r['seconds']:.1f} s ({r['backend']})")
     return 0
 
 

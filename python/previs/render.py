@@ -8,7 +8,9 @@ rasterising renderer. Where OVITO cannot be imported or cannot render, a matplot
 shaded discs stands in, and :data:`last_backend` (and the command's output) says so.
 
 :func:`plot_diagnostics` draws energy, momentum and kinetic energy per component over the
-rounds; :func:`write_video` an MP4 or GIF of a run. Needs the ``view`` extra.
+rounds; :func:`write_video` an MP4 or GIF of a run. Coloured by speed or bond strain, a figure
+has a colour bar at its right and every video frame one at its foot, with the scale's numbers
+(one scale for the whole figure or video). Needs the ``view`` extra.
 """
 
 from __future__ import annotations
@@ -16,14 +18,14 @@ from __future__ import annotations
 import os
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from .errors import PrevisError
 from .view import colours
-from .view.camera import up_for, view_direction
+from .view.camera import Follow, up_for, view_direction
 from .view.source import Source
 
 __all__ = ["render_figure", "render_panels", "plot_diagnostics", "write_video", "Camera", "last_backend"]
@@ -62,6 +64,16 @@ class Camera:
         self.distance = max(r, 2.0) / np.sin(self.fov / 2) * margin
         self.position = self.centre - self.direction * self.distance
 
+    def moved(self, position: np.ndarray, look_at: np.ndarray) -> Camera:
+        """The same camera (field of view, up) at ``position``, looking at ``look_at``."""
+        out = object.__new__(Camera)
+        out.__dict__.update(self.__dict__)
+        out.position, out.centre = np.asarray(position, float), np.asarray(look_at, float)
+        d = out.centre - out.position
+        out.distance = float(np.linalg.norm(d))
+        out.direction = d / out.distance
+        return out
+
 
 COLOUR_BY = ("component", "height", "speed", "strain")
 
@@ -73,16 +85,59 @@ def _colours(
     by: str,
     initial: np.ndarray | None = None,
     up: np.ndarray | None = None,
+    top: float | None = None,
 ) -> np.ndarray:
     if by not in COLOUR_BY:
         raise PrevisError(f"colour by one of {', '.join(COLOUR_BY)}, not {by!r}")
     if by == "speed" and vel is not None:
-        return colours.by_speed(vel)
+        return colours.by_speed(vel, top)
     if by == "strain":
         return colours.by_strain(pos, src.bonds, src.desired)
     if by == "height" and initial is not None:
         return colours.by_height(src.groups, pos, initial, up, bonds=src.bonds)
     return colours.by_component(src.groups)
+
+
+def colour_scale(by: str, states) -> tuple[str, float] | None:
+    """(title, top) of the colour bar for ``by`` over ``states`` (speed: the fastest atom of any
+    of them, so one scale holds for all), or None where the colours have no scale."""
+    if by == "speed":
+        vels = [s.velocities for s in states if s.velocities is not None]
+        return ("speed (radii per unit time)", max((colours.top_speed(v) for v in vels), default=0.0))
+    if by == "strain":
+        return ("bond strain |d - r| / max(r, 1)", colours.STRAIN_FULL)
+    return None
+
+
+def _ticks(by: str, top: float) -> list[tuple[float, str]]:
+    if by == "strain":
+        return [(0.0, "0 %"), (0.5, f"{50 * top:g} %"), (1.0, f">= {100 * top:g} %")]
+    return [(0.0, "0"), (0.5, f"{top / 2:.3g}"), (1.0, f"{top:.3g}")]
+
+
+def _bar_on(im, by: str, scale: tuple[str, float]) -> None:
+    """Draw the colour bar of ``scale`` at the foot of the PIL image ``im`` (a video frame)."""
+    from PIL import ImageDraw, ImageFont
+
+    title, top = scale
+    w, h = im.size
+    bw, bh = max(w // 3, 90), 10
+    x0, y0 = w - bw - 12, h - bh - 22
+    grad = colours.ramp(np.linspace(0.0, 1.0, bw))
+    im.paste(_image(np.repeat(grad[None], bh, axis=0)), (x0, y0))
+    d = ImageDraw.Draw(im)
+    font = ImageFont.load_default(size=11)
+    d.rectangle((x0 - 1, y0 - 1, x0 + bw, y0 + bh), outline=(120, 120, 120))
+    d.text((x0 + bw, y0 - 3), title, fill=(30, 30, 30), font=font, anchor="rb")
+    for t, text in _ticks(by, top):
+        d.text((x0 + t * (bw - 1), y0 + bh + 2), text, fill=(30, 30, 30), font=font,
+               anchor="lt" if t == 0 else ("rt" if t == 1 else "mt"))  # fmt: skip
+
+
+def _image(a: np.ndarray):
+    from PIL import Image
+
+    return Image.fromarray(np.ascontiguousarray(a, np.uint8))
 
 
 # -- panel renderers -----------------------------------------------------------------------------
@@ -245,10 +300,12 @@ def render_figure(
         cams = [shared for _ in cams]
     else:
         cams = [Camera(fr, up, **(camera or {})) for up, fr in cams]
+    scale = colour_scale(colour_by, [s for _, states in rows for s in states])
+    top = scale[1] if scale else None
     images = []
     for (src, states), cam in zip(rows, cams):
         p0 = src.at([0])[0].positions if colour_by == "height" else None
-        cols = [_colours(src, s.positions, s.velocities, colour_by, p0, cam.up) for s in states]
+        cols = [_colours(src, s.positions, s.velocities, colour_by, p0, cam.up, top) for s in states]
         for c in cols:
             c[[m for m in marks if m < len(c)]] = (25, 25, 25)
         if follow:  # each panel framed on its own atoms, the line of sight kept
@@ -262,7 +319,8 @@ def render_figure(
     nr, nc = len(rows), len(per_row[0])
     w, h = size[0] / 100, size[1] / 100
     label_w = 0.35 if nr > 1 or row_labels else 0.0
-    fig = plt.figure(figsize=(nc * w + label_w, nr * h + (0.3 if title else 0)), dpi=100)
+    bar_w = 1.0 if scale else 0.0
+    fig = plt.figure(figsize=(nc * w + label_w + bar_w, nr * h + (0.3 if title else 0)), dpi=100)
     top = 1 - (0.3 / fig.get_figheight() if title else 0)
     for r, row in enumerate(images):
         for c, img in enumerate(row):
@@ -296,6 +354,20 @@ def render_figure(
                 va="center",
                 fontsize=11,
             )
+    if scale:  # one scale for every panel, at the right
+        from matplotlib.cm import ScalarMappable
+        from matplotlib.colors import ListedColormap, Normalize
+
+        fw, fh = fig.get_figwidth(), fig.get_figheight()
+        span = min(nr * h * 0.8, 3.0)  # inches, centred on the rows
+        middle = top - nr * h / 2 / fh
+        cax = fig.add_axes([(label_w + nc * w + 0.15) / fw, middle - span / 2 / fh, 0.15 / fw, span / fh])
+        cmap = ListedColormap(colours.ramp(np.linspace(0, 1, 256)) / 255.0)
+        bar = fig.colorbar(ScalarMappable(Normalize(0, scale[1] or 1.0), cmap), cax=cax)
+        bar.set_ticks([t * scale[1] for t, _ in _ticks(colour_by, scale[1])],
+                      labels=[text for _, text in _ticks(colour_by, scale[1])])  # fmt: skip
+        bar.ax.tick_params(labelsize=8)
+        bar.set_label(scale[0], fontsize=8)
     if title:
         fig.text(0.5, 1 - 0.15 / fig.get_figheight(), title, ha="center", va="center", fontsize=12)
     out = Path(out)
@@ -389,32 +461,70 @@ def write_video(
     size: tuple[int, int] = (640, 480),
     quality: str = "preview",
     colour_by: str = "component",
+    camera: dict | None = None,
+    marks: Sequence[int] = (),
+    follow: bool = False,
+    title: str | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
 ) -> dict:
     """An MP4 (H.264, imageio-ffmpeg) or GIF of the run, a frame every ``every`` rounds, each
-    labelled with its round. The camera frames the first frame (atoms that fly off leave the
-    picture). Returns ``{"frames", "seconds", "backend"}``."""
+    labelled with its round.
+
+    ``camera``: keywords for :class:`Camera` (``elevation``, ``turn``, ``fov_deg``, ``margin``),
+    which frames the first frame; ``follow``: the camera moves with the model's atoms that are not
+    held and backs away as they spread (:class:`~previs.view.camera.Follow`, as in the live view);
+    ``marks``: atoms drawn black; ``title``: drawn at the top of every frame. ``progress(done,
+    total, stage)`` is called as frames are computed (``stage`` "computing") and rendered
+    ("rendering"). Returns ``{"frames", "seconds", "backend"}``."""
     import imageio.v3 as iio
-    from PIL import Image, ImageDraw
+    from PIL import Image, ImageDraw, ImageFont
 
     t0 = time.perf_counter()
     out = Path(out)
     if out.suffix.lower() not in (".mp4", ".gif"):
         raise PrevisError(f"--video writes .mp4 or .gif, not {out.suffix or 'no suffix'!r}")
     up = up_for(src.gravity if src.gravity is not None else np.zeros(3))
-    states = list(src.frames(every, last))
-    cam = Camera([states[0].positions], up)
+    total = src.frame_count(every, last)
+    tell = progress or (lambda done, total, stage: None)
+    states = []
+    for s in src.frames(every, last):
+        states.append(s)
+        tell(len(states), total, "computing")
+    total = len(states)
+    cam0 = Camera([states[0].positions], up, **(camera or {}))
+    moving = None if src.held is None else np.nonzero(~src.held)[0]
+    follower = Follow(states[0].positions, moving) if follow else None
+    scale = colour_scale(colour_by, states)
+    top = scale[1] if scale else None
+    font = ImageFont.load_default(size=max(11, size[1] // 30))
     imgs = []
-    batch = 16
-    for k in range(0, len(states), batch):
+    batch = 1 if follow else 16
+    for k in range(0, total, batch):
         chunk = states[k : k + batch]
-        cols = [_colours(src, s.positions, s.velocities, colour_by, states[0].positions, up) for s in chunk]
+        cam = cam0
+        if follower is not None:
+            moved = follower.update(chunk[0].positions, cam0.position, cam0.centre)
+            if moved is not None:
+                cam0 = cam0.moved(*moved)
+            cam = cam0
+        cols = [
+            _colours(src, s.positions, s.velocities, colour_by, states[0].positions, up, top) for s in chunk
+        ]
+        for c in cols:
+            c[list(marks)] = (25, 25, 25)
         for s, img in zip(chunk, render_panels([s.positions for s in chunk], cols, cam, size, quality)):
             im = Image.fromarray(img)
-            ImageDraw.Draw(im).text((10, 8), f"round {s.round}", fill=(30, 30, 30))
+            d = ImageDraw.Draw(im)
+            d.text((10, 8), f"round {s.round}", fill=(30, 30, 30), font=font)
+            if title:
+                d.text((size[0] / 2, 8), title, fill=(30, 30, 30), font=font, anchor="mt")
+            if scale:
+                _bar_on(im, colour_by, scale)
             imgs.append(np.asarray(im))
+        tell(len(imgs), total, "rendering")
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.suffix.lower() == ".gif":
         iio.imwrite(out, np.stack(imgs), extension=".gif", duration=1000 / fps, loop=0)
     else:
-        iio.imwrite(out, np.stack(imgs), plugin="pyav" if False else None, extension=".mp4", fps=fps)
+        iio.imwrite(out, np.stack(imgs), extension=".mp4", fps=fps)
     return {"frames": len(imgs), "seconds": time.perf_counter() - t0, "backend": last_backend}

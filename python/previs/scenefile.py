@@ -285,8 +285,9 @@ _TABLES: dict[str, tuple[Callable[..., Any], Callable[[Any], Any]]] = {}
 def register_table(name: str, load: Callable[..., Any], dump: Callable[[Any], Any]) -> None:
     """Let a top-level table (``[[controller]]``, ...) be read by another module.
 
-    ``load(value, problem)`` gets the table's parsed value and ``problem(path, message)`` to report
-    a problem at a key path inside it (a tuple such as ``(0, "module")``); what it returns goes to
+    ``load(value, problem, folder)`` gets the table's parsed value, ``problem(path, message)`` to
+    report a problem at a key path inside it (a tuple such as ``(0, "module")``) and the scene
+    file's folder (None for text without a file: see :func:`loads`); what it returns goes to
     ``scene.extras[name]``. ``dump(obj)`` turns it back into TOML data when the scene is saved.
     """
     _TABLES[name] = (load, dump)
@@ -384,6 +385,7 @@ class _Reader:
         self.lines = locate(text)
         self.problems: list[tuple[str, int | None, str, str]] = []
         self.labels: dict[str, Callable[[int], str]] = {}
+        self.folder: str | Path | None = None
 
     def line(self, path: tuple) -> int | None:
         for n in range(len(path), 0, -1):
@@ -428,8 +430,13 @@ def _dotted(path: tuple) -> str:
     return out
 
 
-def loads(text: str, file: str = "<scene>", *, check_stability: bool = True) -> S.Scene:
+def loads(
+    text: str, file: str = "<scene>", *, check_stability: bool = True, folder: str | Path | None = None
+) -> S.Scene:
     """Read a scene from TOML text. Raises :class:`SceneFileError` listing every problem.
+
+    ``folder``: where the scene's own modules lie (a ``[[controller]]``'s ``module:object`` is
+    looked up there first); :func:`load` gives the scene file's folder.
 
     ``check_stability=False`` leaves out the check of ``tau`` against the bonds (``previs check``
     reports it itself); the scene's own ``check_stability`` still applies when it is built."""
@@ -439,6 +446,7 @@ def loads(text: str, file: str = "<scene>", *, check_stability: bool = True) -> 
         m = re.search(r"\(at line (\d+), column \d+\)", str(e))
         raise SceneFileError([(file, int(m.group(1)) if m else None, "", f"not valid TOML: {e}")]) from None
     r = _Reader(text, file)
+    r.folder = folder
     scene = _read(data, r)
     if not r.problems and scene is not None:
         try:
@@ -460,7 +468,7 @@ def load(path: str | Path, *, check_stability: bool = True) -> S.Scene:
         raise SceneError(f"no scene file {str(p)!r}") from None
     except UnicodeDecodeError:
         raise SceneError(f"{p} is not a UTF-8 text file") from None
-    return loads(text, str(p), check_stability=check_stability)
+    return loads(text, str(p), check_stability=check_stability, folder=p.parent)
 
 
 def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
@@ -541,7 +549,9 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
     for name, (load_fn, _) in _TABLES.items():
         if name in data:
             try:
-                scene.extras[name] = load_fn(data[name], lambda p, m, name=name: r.problem((name, *p), m))
+                scene.extras[name] = load_fn(
+                    data[name], lambda p, m, name=name: r.problem((name, *p), m), r.folder
+                )
             except (SceneError, ValueError, TypeError) as e:
                 r.problem((name,), str(e))
     return scene

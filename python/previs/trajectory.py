@@ -79,6 +79,7 @@ class TrajectoryWriter:
         self.scene_text = scene_text
         self.frames = 0
         self.last_round: int | None = None
+        self.last_on_close = False
         try:
             self._f = gsd.hoomd.open(str(self.path), mode="a" if append else "w")
         except (OSError, RuntimeError) as e:
@@ -127,8 +128,11 @@ class TrajectoryWriter:
             self.write()
 
     def close(self) -> None:
-        """Flush and close the file (safe to call twice)."""
+        """Flush and close the file (safe to call twice). With ``last_on_close`` (as
+        :func:`record` sets it), first write the world's round if no frame holds it yet."""
         if getattr(self, "_f", None) is not None:
+            if self.last_on_close:
+                self.hook()
             self._f.close()
             self._f = None
 
@@ -140,12 +144,15 @@ class TrajectoryWriter:
 
 
 def record(sim: Any, path: str | Path, every: int = 10, *, scene_text: str | None = None) -> TrajectoryWriter:
-    """Record ``sim`` (a :class:`~previs.Simulation`) to ``path`` every ``every`` rounds.
+    """Record ``sim`` (a :class:`~previs.Simulation`) to ``path``: a frame every ``every`` rounds
+    and one of the last round.
 
-    The caller closes the writer when the run ends; write the last round first with
-    ``writer.write()`` if it is not a multiple of ``every``.
+    The caller closes the writer when the run ends (or uses it as a context manager); closing
+    writes the round the run reached, unless a frame holds it already: ``sim.run(100)`` with
+    ``every=25`` gives the rounds 0, 25, 50, 75 and 100.
     """
     w = TrajectoryWriter(path, sim.world, sim.names, scene_text=scene_text)
+    w.last_on_close = True
     sim.add_hook(w.hook, every=every, name="trajectory")
     return w
 

@@ -10,8 +10,10 @@
     name = "steer"                                   # in error messages (default: the object's)
     senses = { com = ["CentreOfMass", "chassis"] }   # reading -> [sensor, its arguments...]
 
-``object``: a class is called with ``params`` to make the controller; a function is called with
-``params`` if there are any (a factory), else used itself as the controller. A controller with an
+``object``: ``module`` is looked up first in the scene file's folder (``module.py`` or a package
+``module/`` beside the scene: :func:`module_in_folder`), then on Python's import path. A class is
+called with ``params`` to make the controller; a function is called with ``params`` if there are
+any (a factory), else used itself as the controller. A controller with an
 ``attach(sim, every)`` method attaches itself (it may add several hooks: a gripper and its
 finger drivers); otherwise it is added by :meth:`previs.Simulation.add_controller`, with
 ``senses`` from the file or, if the file gives none, from its own ``senses()`` method. Sensor
@@ -24,14 +26,18 @@ names are those of :mod:`previs.control.sensors`.
 from __future__ import annotations
 
 import importlib
+import importlib.machinery
+import importlib.util
+import sys
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from .. import scenefile
 from ..errors import ModelError
 from . import sensors as _sensors
 
-__all__ = ["ControllerSpec", "attach", "load_table", "dump_table"]
+__all__ = ["ControllerSpec", "attach", "load_table", "dump_table", "module_in_folder", "import_object"]
 
 KEYS = ("object", "params", "atoms", "every", "name", "senses")
 SENSORS = {
@@ -41,7 +47,10 @@ SENSORS = {
 
 @dataclass
 class ControllerSpec:
-    """One ``[[controller]]`` entry, checked and with its object imported."""
+    """One ``[[controller]]`` entry, checked and with its object imported.
+
+    ``folder``: the scene file's folder, where ``object``'s module is looked up first (None for a
+    scene read from text)."""
 
     object: str
     params: dict[str, Any] = field(default_factory=dict)
@@ -49,19 +58,73 @@ class ControllerSpec:
     every: int = 1
     name: str = ""
     senses: dict[str, list] | None = None
+    folder: str | None = field(default=None, compare=False, repr=False)
 
     def target(self) -> Any:
-        return _import(self.object)
+        return import_object(self.object, self.folder)
 
 
-def _import(ref: str) -> Any:
+# Top-level module names this module loaded from a scene's folder: one of them may be replaced by
+# the module of the same name beside another scene; a module imported otherwise is never replaced.
+_FROM_FOLDER: dict[str, str] = {}
+
+
+def module_in_folder(module: str, folder: str | Path | None) -> Path | None:
+    """The file a scene in ``folder`` gets for ``module`` (dotted) from its own folder: the top
+    name as ``folder/top.py`` or a package ``folder/top/``; None where the folder has neither (the
+    module then comes from Python's import path). Runs no code, so a caller can decide whether to
+    trust the file before :func:`import_object` runs it."""
+    if folder is None:
+        return None
+    top = module.partition(".")[0]
+    spec = importlib.machinery.PathFinder.find_spec(top, [str(folder)])
+    if spec is None or not spec.origin or not Path(spec.origin).is_file():
+        return None
+    return Path(spec.origin).resolve()
+
+
+def _load_from_folder(module: str, file: Path) -> None:
+    """Put the top package or module of ``module`` from ``file`` in ``sys.modules``."""
+    top = module.partition(".")[0]
+    have = sys.modules.get(top)
+    if have is not None:
+        if Path(getattr(have, "__file__", None) or "").resolve() == file:
+            return
+        if top not in _FROM_FOLDER:
+            raise ModelError(
+                f"module {top!r} beside the scene ({file}) has the name of the module already "
+                f"imported from {getattr(have, '__file__', None) or 'Python itself'}; rename it"
+            )
+        for name in [m for m in sys.modules if m == top or m.startswith(top + ".")]:
+            del sys.modules[name]  # the module of that name beside another scene
+    spec = importlib.util.spec_from_file_location(
+        top, file, submodule_search_locations=[str(file.parent)] if file.name == "__init__.py" else None
+    )
+    assert spec is not None and spec.loader is not None
+    m = importlib.util.module_from_spec(spec)
+    sys.modules[top] = m
+    try:
+        spec.loader.exec_module(m)
+    except Exception as e:
+        del sys.modules[top]
+        raise ModelError(f"cannot import module {module!r} from {file}: {type(e).__name__}: {e}") from None
+    _FROM_FOLDER[top] = str(file)
+
+
+def import_object(ref: str, folder: str | Path | None = None) -> Any:
+    """The object ``ref`` = ``"module:object"`` names (``object`` may be dotted), its module looked
+    up in ``folder`` first (:func:`module_in_folder`), then on Python's import path."""
     mod, sep, obj = ref.partition(":")
     if not sep or not mod or not obj:
         raise ModelError(f"object must be 'module:object', got {ref!r}")
+    file = module_in_folder(mod, folder)
+    if file is not None:
+        _load_from_folder(mod, file)
     try:
         m = importlib.import_module(mod)
     except ImportError as e:
-        raise ModelError(f"cannot import module {mod!r}: {e}") from None
+        where = f" (nor beside the scene, in {folder})" if folder is not None and file is None else ""
+        raise ModelError(f"cannot import module {mod!r}{where}: {e}") from None
     out: Any = m
     for part in obj.split("."):
         if not hasattr(out, part):
@@ -70,8 +133,9 @@ def _import(ref: str) -> Any:
     return out
 
 
-def load_table(value: Any, problem) -> list[ControllerSpec]:
-    """``[[controller]]`` -> specs; every problem is reported at its key (``problem(path, msg)``)."""
+def load_table(value: Any, problem, folder: str | Path | None = None) -> list[ControllerSpec]:
+    """``[[controller]]`` -> specs; every problem is reported at its key (``problem(path, msg)``).
+    ``folder``: the scene file's folder, where each ``object``'s module is looked up first."""
     if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
         problem((), "controller must be an array of tables ([[controller]])")
         return []
@@ -87,7 +151,7 @@ def load_table(value: Any, problem) -> list[ControllerSpec]:
             problem((i, "object"), "[[controller]] needs object = 'module:object'")
             continue
         try:
-            _import(obj)
+            import_object(obj, folder)
         except ModelError as e:
             problem((i, "object"), str(e))
             bad = True
@@ -123,7 +187,8 @@ def load_table(value: Any, problem) -> list[ControllerSpec]:
                         )
                         bad = True
         if not bad:
-            out.append(ControllerSpec(obj, dict(params), atoms, every, name, senses))
+            where = None if folder is None else str(folder)
+            out.append(ControllerSpec(obj, dict(params), atoms, every, name, senses, where))
     return out
 
 

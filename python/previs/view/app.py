@@ -10,6 +10,11 @@ drag on one pokes it), above it as points with a sphere-like gradient (one verte
 cheaper for the page; points cannot be dragged, so a click picks the atom under the pointer and a
 translation gizmo on it pulls it while dragged). :attr:`AtomsNode.mode` says which.
 
+The camera follows the model by default ("Follow the model": :class:`~previs.view.camera.Follow`
+moves every page's camera with the model's centre and backs it away as the model spreads; a
+viewer's own orbit and zoom are kept). Colouring by speed or bond strain shows a colour bar with
+its scale. A live scene stops at its ``rounds`` and says it is done; Play runs on past them.
+
 Not here: the simulation thread (``runner.py``), colours (``colours.py``), HTML export
 (``export.py``).
 """
@@ -27,7 +32,7 @@ import viser
 
 from ..simulation import Simulation
 from . import colours
-from .camera import camera_for, pick_atom, up_for
+from .camera import Follow, camera_for, pick_atom, up_for
 from .runner import Runner
 
 __all__ = ["SPHERE_LIMIT", "AtomsNode", "LiveView", "TrajectoryView"]
@@ -138,6 +143,33 @@ def _to_linear(colors: np.ndarray) -> np.ndarray:
     return (np.clip(c, 0, 1) ** 2.2 * 255).round().astype(np.uint8)
 
 
+def colour_bar_html(mode: str, top: float | None = None) -> str:
+    """The colour bar of ``mode`` ("speed": 0 to ``top``; "bond strain": 0 to
+    :data:`~previs.view.colours.STRAIN_FULL`), with data attributes a test can read; "" for
+    "component" (the component legend says those colours)."""
+    if mode == "component":
+        return ""
+    stops = ", ".join(
+        f"rgb{tuple(int(x) for x in c)} {100 * i / 4:g}%" for i, c in enumerate(colours.ramp_stops())
+    )
+    if mode == "speed":
+        hi = float(top or 0.0)
+        title, lo_txt, mid_txt, hi_txt = "speed (radii per unit time)", "0", f"{hi / 2:.3g}", f"{hi:.3g}"
+    else:
+        hi = colours.STRAIN_FULL
+        title = "bond strain |d &minus; r| / max(r, 1); grey: no bonds"
+        lo_txt, mid_txt, hi_txt = "0 %", f"{50 * hi:g} %", f"&ge; {100 * hi:g} %"
+    return (
+        f'<div id="previs-scale" data-mode="{mode}" data-lo="0" data-hi="{hi:.6g}" '
+        'style="font-size:0.8em;padding:2px 0">'
+        f"<div>{title}</div>"
+        f'<div id="previs-scale-bar" style="height:12px;border-radius:2px;'
+        f'background:linear-gradient(to right, {stops})"></div>'
+        '<div style="display:flex;justify-content:space-between">'
+        f"<span>{lo_txt}</span><span>{mid_txt}</span><span>{hi_txt}</span></div></div>"
+    )
+
+
 class AtomsNode:
     """The atoms in the scene: instanced spheres (``mode == "spheres"``) or points (``"points"``)."""
 
@@ -209,6 +241,8 @@ class _ViewBase:
         fps: float,
         sphere_limit: int,
         title: str,
+        follow: bool = True,
+        follow_atoms: np.ndarray | None = None,
     ) -> None:
         self.groups = np.asarray(groups, np.int64)
         self.bonds = np.asarray(bonds, np.int64).reshape(-1, 2)
@@ -226,9 +260,33 @@ class _ViewBase:
         self._colour_mode = "component"
         self._colour_seq = 0
         self._last_status = 0.0
+        self._scale_text = ""
+        self._scale_t = 0.0
+        p0 = np.asarray(positions, float)
+        self._follow_from = (p0, follow_atoms)
+        self._follows: dict[int, Follow] = {}
+        self._cameras: set[int] = set()  # pages whose camera the server has heard from
+
+        @self.server.on_client_connect
+        def _(client) -> None:
+            @client.camera.on_update
+            def _(_cam, cid=client.client_id) -> None:
+                self._cameras.add(cid)
+
+        @self.server.on_client_disconnect
+        def _(client) -> None:
+            self._cameras.discard(client.client_id)
+            self._follows.pop(client.client_id, None)
+
         with self.server.gui.add_folder("View"):
             self.gui_colour = self.server.gui.add_dropdown(
                 "Colour by", COLOUR_MODES, initial_value="component"
+            )
+            self.gui_scale = self.server.gui.add_html("", visible=False)
+            self.gui_follow = self.server.gui.add_checkbox(
+                "Follow the model",
+                initial_value=bool(follow),
+                hint="the camera moves with the model and backs away as it spreads",
             )
             self.gui_bonds = self.server.gui.add_checkbox("Show bonds", initial_value=False)
             self.server.gui.add_markdown(
@@ -248,6 +306,7 @@ class _ViewBase:
         def _(_e) -> None:
             self._colour_mode = self.gui_colour.value
             self._colour_seq += 1
+            self._scale_text = ""
             self._dirty.set()
 
         @self.gui_bonds.on_update
@@ -259,6 +318,10 @@ class _ViewBase:
 
     # -- subclasses --------------------------------------------------------------------------
     def _can_poke(self) -> bool:
+        return False
+
+    def _follow_paused(self) -> bool:
+        """Whether the camera holds still for now (while an atom is dragged)."""
         return False
 
     def _is_moving(self) -> bool:
@@ -284,10 +347,42 @@ class _ViewBase:
     def _colors(self, pos: np.ndarray, vel: np.ndarray | None) -> np.ndarray | None:
         m = self._colour_mode
         if m == "speed" and vel is not None:
-            return colours.by_speed(vel)
+            top = colours.top_speed(vel)
+            self._show_scale(colour_bar_html(m, top))
+            return colours.by_speed(vel, top)
         if m == "bond strain":
+            self._show_scale(colour_bar_html(m))
             return colours.by_strain(pos, self.bonds, self.desired)
+        self._show_scale("")
         return colours.by_component(self.groups)
+
+    def _show_scale(self, html: str) -> None:
+        """The colour bar: shown for speed and strain, its numbers refreshed at most 4 times a
+        second (the speed's top changes every frame)."""
+        now = time.perf_counter()
+        soon = html and self._scale_text and now - self._scale_t < 0.25 and self._is_moving()
+        if html == self._scale_text or soon:
+            return
+        self._scale_text, self._scale_t = html, now
+        self.gui_scale.content = html
+        self.gui_scale.visible = bool(html)
+
+    def _follow(self, pos: np.ndarray) -> None:
+        """Move each page's camera with the model (see :class:`~previs.view.camera.Follow`)."""
+        if not self.gui_follow.value or self._follow_paused():
+            return
+        for cid, client in self.server.get_clients().items():
+            if cid not in self._cameras:
+                continue
+            f = self._follows.get(cid)
+            if f is None:  # a page starts at the initial camera, which framed round 0
+                f = self._follows[cid] = Follow(*self._follow_from)
+            cam = client.camera
+            moved = f.update(pos, cam.position, cam.look_at)
+            if moved is not None:
+                with client.atomic():
+                    cam.position = moved[0]
+                    cam.look_at = moved[1]
 
     def _push(self) -> None:
         seq, pos, vel = self._current()
@@ -310,6 +405,7 @@ class _ViewBase:
             elif self._bond_node is not None:
                 self._bond_node.remove()
                 self._bond_node = None
+            self._follow(pos)
             self.frames_sent += 1
             self._tick()
             now = time.perf_counter()
@@ -374,6 +470,9 @@ class LiveView(_ViewBase):
     """A live view of ``sim``: the simulation in its own thread, the page at up to ``fps`` Hz.
 
     ``names``: component name -> atom indices, for the legend (default: ``sim.names``).
+    ``rounds``: playing stops there and the page says the run is done (``previs view`` gives the
+    scene's ``rounds``; None runs on); Play then runs on past them. ``follow``: the camera keeps
+    the model framed (its atoms that are not held), switchable on the page.
     """
 
     def __init__(
@@ -388,10 +487,13 @@ class LiveView(_ViewBase):
         playing: bool = True,
         sphere_limit: int = SPHERE_LIMIT,
         title: str = "previs",
+        rounds: int | None = None,
+        follow: bool = True,
     ) -> None:
         w = sim.world
         m = w.model
-        self.runner = Runner(sim, speed=speed, frame_hz=fps, playing=playing)
+        self.runner = Runner(sim, speed=speed, frame_hz=fps, playing=playing, rounds=rounds)
+        moving = np.nonzero(~np.asarray(m.held, bool))[0]
         super().__init__(
             positions=w.positions,
             groups=m.groups,
@@ -403,6 +505,8 @@ class LiveView(_ViewBase):
             fps=fps,
             sphere_limit=sphere_limit,
             title=title,
+            follow=follow,
+            follow_atoms=moving if len(moving) else None,
         )
         self.names = dict(names if names is not None else sim.names)
         self._hist: dict[str, list[float]] = {"round": [], "total": [], "kinetic": [], "momentum": []}
@@ -503,6 +607,9 @@ class LiveView(_ViewBase):
     def _can_poke(self) -> bool:
         return True
 
+    def _follow_paused(self) -> bool:
+        return self.runner._poke is not None
+
     def _is_moving(self) -> bool:
         return self.runner.playing
 
@@ -512,12 +619,19 @@ class LiveView(_ViewBase):
 
     def _status(self) -> str:
         s = self.runner.snapshot()
-        state = "error" if self.runner.error else ("playing" if self.runner.playing else "paused")
+        r = self.runner
+        state = "error" if r.error else ("playing" if r.playing else ("done" if r.done else "paused"))
         text = f"round <b>{s.round}</b> &middot; {s.rounds_per_s:,.0f} rounds/s &middot; {state}"
-        if self.runner.error:
-            text += f"<br>{self.runner.error}"
+        if state == "done":
+            text = (
+                f"round <b>{s.round}</b> &middot; <b>done</b>: the scene's {r.rounds:,} rounds "
+                "&middot; Play runs on"
+            )
+        if r.error:
+            text += f"<br>{r.error}"
         return _status_html(
             round=s.round,
+            end="" if r.rounds is None else r.rounds,
             rounds_per_s=f"{s.rounds_per_s:.1f}",
             state=state,
             frame=self.frames_sent,
@@ -563,6 +677,8 @@ class TrajectoryView(_ViewBase):
 
     ``traj`` is anything with ``groups`` (N,), ``bonds`` (B, 2), ``rounds`` (F,),
     ``positions(i) -> (N, 3)`` and optionally ``desired`` (B,), ``velocities(i)`` and ``gravity``.
+    ``follow``: the camera keeps the model framed (the atoms that move between the first frame and
+    the last), switchable on the page.
     """
 
     def __init__(
@@ -576,10 +692,12 @@ class TrajectoryView(_ViewBase):
         title: str = "previs",
         desired: np.ndarray | None = None,
         gravity: np.ndarray | None = None,
+        follow: bool = True,
     ) -> None:
         self.traj = traj
         self.rounds = np.asarray(traj.rounds, np.int64)
         p0 = np.asarray(traj.positions(0), float)
+        moving = np.nonzero(np.any(np.asarray(traj.positions(len(self.rounds) - 1), float) != p0, axis=1))[0]
         bonds = np.asarray(getattr(traj, "bonds", np.zeros((0, 2))), np.int64).reshape(-1, 2)
         desired = getattr(traj, "desired", None) if desired is None else desired
         gravity = getattr(traj, "gravity", None) if gravity is None else gravity
@@ -596,6 +714,8 @@ class TrajectoryView(_ViewBase):
             fps=fps,
             sphere_limit=sphere_limit,
             title=title,
+            follow=follow,
+            follow_atoms=moving if len(moving) else None,
         )
         self._frame = 0
         self._cache: tuple[int, np.ndarray] = (0, p0)

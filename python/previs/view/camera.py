@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["up_for", "camera_for", "view_direction", "pick_atom"]
+__all__ = ["up_for", "camera_for", "view_direction", "pick_atom", "extent", "Follow"]
 
 
 def up_for(gravity: np.ndarray) -> np.ndarray:
@@ -52,3 +52,46 @@ def pick_atom(
     if not len(hit):
         return None
     return int(hit[np.argmin(t[hit])])
+
+
+def extent(positions: np.ndarray) -> tuple[np.ndarray, float]:
+    """(centre (3,), radius) of the box holding the atoms between each axis's 2nd and 98th
+    percentile: what a camera keeps in the picture (one atom flung far off does not count)."""
+    p = np.asarray(positions, float)
+    if len(p) == 0:
+        return np.zeros(3), 2.0
+    lo, hi = np.percentile(p, [2, 98], axis=0) if len(p) > 50 else (p.min(axis=0), p.max(axis=0))
+    return (lo + hi) / 2, max(float(np.linalg.norm(hi - lo)) / 2 + 1, 2.0)
+
+
+class Follow:
+    """Keeps a moving model framed: a camera (position, look_at) moves with the centre of the
+    followed atoms and backs away in proportion as they spread beyond their largest extent so far;
+    it never closes in by itself, so a viewer's own orbit and zoom are kept.
+
+    ``atoms``: the atoms to follow (default all; the live view leaves out held atoms: a held floor
+    does not move). ``update(positions, position, look_at)`` -> the new (position, look_at), or None
+    where the camera need not move."""
+
+    def __init__(
+        self, positions: np.ndarray, atoms: np.ndarray | None = None, tolerance: float = 0.01
+    ) -> None:
+        self.atoms = None if atoms is None or len(atoms) == 0 else np.asarray(atoms, np.int64)
+        self.tolerance = float(tolerance)
+        self.centre, self.radius = extent(self._of(positions))
+
+    def _of(self, positions: np.ndarray) -> np.ndarray:
+        p = np.asarray(positions, float)
+        return p if self.atoms is None else p[self.atoms]
+
+    def update(
+        self, positions: np.ndarray, position: np.ndarray, look_at: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        c, r = extent(self._of(positions))
+        shift = c - self.centre
+        grow = max(1.0, r / self.radius)
+        if float(np.linalg.norm(shift)) < self.tolerance * self.radius and grow < 1 + self.tolerance:
+            return None
+        self.centre, self.radius = c, max(r, self.radius)
+        look = np.asarray(look_at, float) + shift
+        return look + (np.asarray(position, float) - np.asarray(look_at, float)) * grow, look

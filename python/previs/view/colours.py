@@ -7,7 +7,17 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["PALETTE", "by_component", "by_speed", "by_strain", "bond_strain", "ramp"]
+__all__ = [
+    "PALETTE",
+    "STRAIN_FULL",
+    "by_component",
+    "by_speed",
+    "by_strain",
+    "bond_strain",
+    "ramp",
+    "ramp_stops",
+    "top_speed",
+]
 
 # Components in the order of their index: distinct, readable on white and on the dark theme.
 PALETTE = np.array(
@@ -28,6 +38,20 @@ PALETTE = np.array(
 
 # A perceptually ordered ramp (viridis at five stops), low -> high.
 _RAMP = np.array([(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37)], float)
+
+
+# by_strain's top of the ramp: bonds 5 % off their desired distance (or more) get its last colour.
+STRAIN_FULL = 0.05
+
+
+def ramp_stops() -> np.ndarray:
+    """(5, 3) uint8: the ramp's colours at 0, 1/4, 1/2, 3/4 and 1 (for colour bars)."""
+    return _RAMP.round().astype(np.uint8)
+
+
+def top_speed(velocities: np.ndarray) -> float:
+    """The largest |v|: the top of :func:`by_speed`'s ramp by default."""
+    return float(np.linalg.norm(np.asarray(velocities, float).reshape(-1, 3), axis=1).max(initial=0.0))
 
 
 def ramp(t: np.ndarray) -> np.ndarray:
@@ -64,7 +88,7 @@ def bond_strain(positions: np.ndarray, bonds: np.ndarray, desired: np.ndarray) -
 
 
 def by_strain(
-    positions: np.ndarray, bonds: np.ndarray, desired: np.ndarray, smax: float = 0.05
+    positions: np.ndarray, bonds: np.ndarray, desired: np.ndarray, smax: float = STRAIN_FULL
 ) -> np.ndarray:
     """Bond strain on the ramp, 0 -> ``smax`` (5 % by default); atoms without bonds in grey."""
     s = bond_strain(positions, bonds, desired)

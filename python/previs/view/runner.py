@@ -1,4 +1,5 @@
-"""The simulation thread behind the live view: play, pause, single round, reset, speed, poke.
+"""The simulation thread behind the live view: play, pause, single round, reset, speed, poke,
+and a stop at the scene's rounds.
 
 A :class:`Runner` owns a :class:`~previs.simulation.Simulation` and computes rounds in its own
 thread, so drawing never slows the rounds and a slow model never blocks the page. Everything that
@@ -80,6 +81,10 @@ class Runner:
     ``frame_hz``: frames per second the runner paces itself to when ``max_speed`` is off, so the
     round rate is ``speed * frame_hz`` where the machine allows; with ``max_speed`` on it computes
     flat out. Starts paused unless ``playing``.
+
+    ``rounds``: where playing stops (the scene's ``rounds``; None: it runs on). There the runner
+    pauses and :attr:`done` is true; :meth:`play` then runs on past it, and :meth:`reset` stops at
+    it again.
     """
 
     def __init__(
@@ -90,8 +95,11 @@ class Runner:
         frame_hz: float = 30.0,
         playing: bool = False,
         max_speed: bool = False,
+        rounds: int | None = None,
     ) -> None:
         self.sim = sim
+        self.rounds = None if rounds is None else int(rounds)
+        self._run_on = False
         self.world = sim.world
         self.speed = max(1, int(speed))
         self.frame_hz = float(frame_hz)
@@ -121,7 +129,19 @@ class Runner:
         self._thread.start()
         return self
 
+    @property
+    def done(self) -> bool:
+        """Whether playing has stopped at :attr:`rounds` (until :meth:`play` runs on)."""
+        return self._end() is not None and self._snap.round >= self._end() and not self.playing
+
+    def _end(self) -> int | None:
+        return None if self.rounds is None or self._run_on else self.rounds
+
     def play(self) -> None:
+        """Play; at or past :attr:`rounds`, run on past them."""
+        with self.lock:
+            if self.rounds is not None and self.world.round >= self.rounds:
+                self._run_on = True
         self._playing.set()
         self._wake.set()
 
@@ -137,8 +157,9 @@ class Runner:
         self._wake.set()
 
     def reset(self) -> None:
-        """Back to round 0 (keeps playing or paused as it was)."""
+        """Back to round 0 (keeps playing or paused as it was; stops at :attr:`rounds` again)."""
         with self.lock:
+            self._run_on = False
             self.world.reset()
             self._poke = None
             self._rate = _Rate()
@@ -224,7 +245,14 @@ class Runner:
                     self._wake.clear()
                     nxt = time.perf_counter()
                     continue
-                self._advance(self.speed, frame=True)
+                end = self._end()
+                n = self.speed if end is None else min(self.speed, end - self.world.round)
+                if n <= 0:  # the scene's rounds are done: stop there
+                    self._playing.clear()
+                    with self.lock:
+                        self._publish()
+                    continue
+                self._advance(n, frame=True)
                 if not self.max_speed:
                     nxt += period
                     delay = nxt - time.perf_counter()

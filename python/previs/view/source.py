@@ -33,7 +33,8 @@ class State:
 
 class Source:
     """A model to show. ``names``: component -> atom indices; ``groups`` (N,) int64; ``bonds``
-    (B, 2) int64 and ``desired`` (B,) float64; ``gravity`` (N, 3) or None; ``tau``; ``label``.
+    (B, 2) int64 and ``desired`` (B,) float64; ``gravity`` (N, 3) or None; ``tau``; ``label``;
+    ``held`` (N,) bool, or None where it is not known (a trajectory without its scene).
 
     ``sim`` is the simulation of a scene (None for a trajectory without its scene); ``traj`` the
     trajectory, if one was opened. :meth:`at` gives the state at a round; :attr:`rounds` lists the
@@ -54,6 +55,7 @@ class Source:
         traj=None,
         scene=None,
         default_rounds: int = 1000,
+        held: np.ndarray | None = None,
     ) -> None:
         self.label = label
         self.names = {k: np.asarray(v, np.int64) for k, v in names.items()}
@@ -66,6 +68,7 @@ class Source:
         self.traj = traj
         self.scene = scene
         self.default_rounds = int(default_rounds)
+        self.held = None if held is None else np.asarray(held, bool)
 
     @property
     def n_atoms(self) -> int:
@@ -132,6 +135,14 @@ class Source:
                 break
             sim.run(every)
 
+    def frame_count(self, every: int, last: int | None = None) -> int:
+        """How many states :meth:`frames` yields."""
+        if self.traj is not None:
+            r = self.rounds
+            return int(((r % every == 0) & (True if last is None else r <= last)).sum())
+        last = self.default_rounds if last is None else int(last)
+        return last // every + 1
+
     def world_for_diagnostics(self) -> World | None:
         """A world of the model, to evaluate energy at recorded states (None without the scene)."""
         if self.scene is not None:
@@ -155,6 +166,7 @@ def _from_scene(scene, label: str) -> Source:
         sim=sim,
         scene=scene,
         default_rounds=scene.rounds,
+        held=m.held,
     )
 
 
@@ -171,6 +183,7 @@ def open_source(target, label: str | None = None) -> Source:
             gravity=m.gravity,
             tau=m.tau,
             sim=target,
+            held=m.held,
         )
     path = Path(target)
     if path.suffix == ".gsd":
@@ -188,11 +201,11 @@ def open_source(target, label: str | None = None) -> Source:
         b = t.bonds
         if scene is not None:
             m = scene.build().model
-            gravity, desired = m.gravity, m.desired
+            gravity, desired, held = m.gravity, m.desired, m.held
             if len(desired) != len(b):
                 desired = np.linalg.norm(p0[b[:, 1]] - p0[b[:, 0]], axis=1)
         else:
-            gravity = None
+            gravity, held = None, None
             desired = np.linalg.norm(p0[b[:, 1]] - p0[b[:, 0]], axis=1) if len(b) else np.zeros(0)
         name = label or (scene.name if scene is not None and scene.name else path.stem)
         return Source(
@@ -205,6 +218,7 @@ def open_source(target, label: str | None = None) -> Source:
             tau=t.tau,
             traj=t,
             scene=scene,
+            held=held,
         )
     from .. import scenefile
 
