@@ -1,8 +1,12 @@
 """The ``previs`` command as a user runs it: output, files, exit codes and error messages."""
 
+import os
+import re
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from previs import scenefile
 from previs.trajectory import Trajectory
@@ -11,13 +15,14 @@ ROOT = Path(__file__).resolve().parents[1]
 RODS = ROOT / "scenes" / "paper" / "rod-thread.toml"
 
 
-def previs(*args, cwd):
+def previs(*args, cwd, env=None):
     return subprocess.run(
         [sys.executable, "-m", "previs.cli", *map(str, args)],
         cwd=cwd,
         capture_output=True,
         text=True,
         timeout=120,
+        env=env,
     )
 
 
@@ -111,3 +116,51 @@ def test_a_run_that_blows_up_says_where_and_keeps_its_frames(tmp_path):
     assert keeps.startswith("previs: runs/boom.gsd keeps ")
     with Trajectory(tmp_path / "runs" / "boom.gsd") as t:
         assert t.frames >= 2 and t.rounds[-1] == t.frames - 1
+
+
+def test_the_summary_shows_the_energy_change_since_round_0(tmp_path):
+    r = previs("run", RODS, "--rounds", 200, "--no-trajectory", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    i = next(k for k, line in enumerate(lines) if line.startswith("energy      H "))
+    h0 = float(lines[i].split()[2].replace(",", ""))
+    assert h0 < -1e5 and "the bonds' potential at rest, a constant" in lines[i]  # the rods' large H
+    m = re.fullmatch(
+        r" +change since round 0 (\S+): (\S+) of \|H\|, (\S+) % of the kinetic energy then", lines[i + 1]
+    )
+    assert m, lines[i + 1]
+    change, of_h, of_kinetic = map(float, m.groups())
+    assert of_h == float(f"{change / abs(h0):.3g}") and abs(of_kinetic) < 5  # energy is kept
+
+
+DOC = ROOT / "docs" / "scene-format.md"
+
+
+def controller_example() -> tuple[str, str]:
+    """The scene and the controller module of the format's [[controller]] section."""
+    section = DOC.read_text().split("## `[[controller]]`", 1)[1].split("\n## ", 1)[0]
+    (toml,) = re.findall(r"```toml\n(.*?)```", section, re.S)
+    (py,) = re.findall(r"```python\n(.*?)```", section, re.S)
+    return toml, py
+
+
+def test_a_controller_module_beside_its_scene_is_found_from_any_folder(tmp_path):
+    toml, py = controller_example()  # the docs' example, as a user copies it
+    (tmp_path / "cell").mkdir()
+    (tmp_path / "cell" / "push.toml").write_text(toml)
+    (tmp_path / "cell" / "steer.py").write_text(py)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    r = previs("run", "cell/push.toml", "--out", "out", "-q", cwd=tmp_path, env=env)
+    assert r.returncode == 0, r.stderr
+    with Trajectory(tmp_path / "out" / "push.gsd") as t:
+        assert np.allclose(t.positions(-1).mean(axis=0), [20, 0, 0], atol=0.1)  # pushed to the goal
+    # a module beside the scene may not take the name of one already imported
+    (tmp_path / "cell" / "numpy.py").write_text(py)
+    (tmp_path / "cell" / "clash.toml").write_text(toml.replace('"steer:Towards"', '"numpy:Towards"'))
+    r = previs("check", "cell/clash.toml", cwd=tmp_path, env=env)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert "module 'numpy' beside the scene" in r.stderr and "rename it" in r.stderr
+    # a module that is nowhere: the message says where it looked
+    (tmp_path / "cell" / "lost.toml").write_text(toml.replace('"steer:Towards"', '"nowhere:Towards"'))
+    r = previs("check", "cell/lost.toml", cwd=tmp_path, env=env)
+    assert r.returncode == 1 and "cannot import module 'nowhere' (nor beside the scene, in cell)" in r.stderr

@@ -162,7 +162,7 @@ def test_line_locator_skips_multiline_values_and_strings():
 
 
 def test_a_registered_table_is_loaded_and_saved():
-    def load(value, problem):
+    def load(value, problem, folder=None):
         for i, row in enumerate(value):
             if "module" not in row:
                 problem((i,), "a controller needs module")

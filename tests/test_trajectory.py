@@ -155,3 +155,27 @@ def test_flushing_less_often_still_keeps_every_frame_on_close(tmp_path):
     w.close()  # twice is harmless
     with Trajectory(tmp_path / "t.gsd") as t:
         assert t.rounds.tolist() == [0, 3, 6, 9, 12]
+
+
+def test_record_keeps_the_last_round_as_its_docstring_says(tmp_path):
+    sc = small_scene()
+    sim = sc.simulation()
+    w = record(sim, tmp_path / "a.gsd", every=25)
+    sim.run(100)  # the hooks ran at 0, 25, 50, 75: round 100 is written when the writer closes
+    w.close()
+    w.close()  # twice is harmless
+    with Trajectory(tmp_path / "a.gsd") as t:
+        assert t.rounds.tolist() == [0, 25, 50, 75, 100]
+        assert np.array_equal(t.positions(-1), sim.world.positions)
+    sim = sc.simulation()
+    with record(sim, tmp_path / "b.gsd", every=30):  # a round that is not a multiple of every
+        sim.run(70)
+    with Trajectory(tmp_path / "b.gsd") as t:
+        assert t.rounds.tolist() == [0, 30, 60, 70]
+    sim = sc.simulation()
+    w = record(sim, tmp_path / "c.gsd", every=10)
+    sim.run(10)
+    w.write()  # an explicit write of the last round is not doubled at close
+    w.close()
+    with Trajectory(tmp_path / "c.gsd") as t:
+        assert t.rounds.tolist() == [0, 10]

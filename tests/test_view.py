@@ -180,3 +180,112 @@ def test_points_mode_click_picks_an_atom_for_the_gizmo(browser):
         page.close()
     finally:
         view.close()
+
+
+def drifting_block() -> Simulation:
+    """Eight bonded atoms (a 2 x 2 x 2 block) moving along +x at 0.1 radii per round, and a held
+    atom left behind at the origin (held: the camera does not follow it)."""
+    block = np.array([[x, y, z] for z in (0, 2) for y in (0, 2) for x in (0, 2)], float) + [0, -1, -1]
+    pos = np.vstack([block, [[-3.0, 0.0, 0.0]]])
+    vel = np.zeros((9, 3))
+    vel[:8, 0] = 2.0  # tau 0.05: 0.1 per round
+    bonds = [(i, k) for i in range(8) for k in range(i + 1, 8)]
+    m = Model(pos, tau=0.05, velocities=vel, bonds=bonds, groups=[0] * 8 + [1], held=[8])
+    return Simulation(World(m), {"block": np.arange(8), "post": np.array([8])})
+
+
+def centre_pixels(page) -> int:
+    return coloured_pixels(screenshot_rgb(page, clip={"x": 300, "y": 200, "width": 300, "height": 300}))
+
+
+def test_the_camera_follows_a_model_that_moves_away_and_can_stay_put(browser):
+    view = LiveView(drifting_block(), port=free_port(), speed=5, fps=15).start()
+    try:
+        page, log = open_view(browser, view)
+        assert page.get_by_label("Follow the model").is_checked()  # on by default
+        wait_round_above(page, 300)  # 30 radii along x: far out of the first framing
+        page.get_by_role("button", name="Pause").click()
+        centre = view.runner.snapshot().positions[:8].mean(axis=0)
+        (client,) = view.server.get_clients().values()
+        t0 = time.time()  # the page reports its camera late when it renders in software
+        while abs(client.camera.look_at[0] - centre[0]) > 3.0 and time.time() - t0 < 20:
+            time.sleep(0.2)
+        look = client.camera.look_at
+        assert abs(look[0] - centre[0]) < 3.0, f"camera looks at x={look[0]:.1f}, the block is at {centre[0]:.1f}"
+        page.wait_for_timeout(1000)
+        assert centre_pixels(page) > 2000, "the block left the picture while followed"
+        page.get_by_role("button", name="Play").click()
+        page.get_by_label("Follow the model").click()  # off: the camera stays where it is
+        t0 = time.time()
+        while view.gui_follow.value and time.time() - t0 < 10:
+            time.sleep(0.1)
+        x0 = view._camera[client.client_id][1][0]
+        wait_round_above(page, int(status(page)["round"]) + 400, timeout=60)
+        page.get_by_role("button", name="Pause").click()
+        page.wait_for_timeout(1500)
+        assert view._camera[client.client_id][1][0] == pytest.approx(x0), "the camera moved with follow off"
+        assert centre_pixels(page) < 200, "the block stayed in the picture with follow off"
+        assert not log.errors, f"console errors: {log.errors}"
+        page.close()
+    finally:
+        view.close()
+
+
+def test_a_live_scene_stops_at_its_rounds_says_so_and_play_runs_on(browser):
+    view = LiveView(balls_on_surface(side=5), port=free_port(), speed=7, fps=15, rounds=100).start()
+    try:
+        page, log = open_view(browser, view)
+        t0 = time.time()
+        while status(page)["state"] != "done" and time.time() - t0 < 30:
+            time.sleep(0.1)
+        assert status(page) | {"frame": None} == {"round": "100", "state": "done", "frame": None, "mode": "spheres"}
+        assert "the scene's 100 rounds" in page.locator("#previs-status").inner_text()
+        page.wait_for_timeout(800)
+        assert status(page)["round"] == "100", "it ran on past the scene's rounds"
+        page.get_by_role("button", name="Play").click()
+        wait_round_above(page, 150)
+        page.get_by_role("button", name="Reset").click()  # and stops at them again
+        t0 = time.time()
+        while status(page)["state"] != "done" and time.time() - t0 < 30:
+            time.sleep(0.1)
+        assert status(page)["round"] == "100"
+        assert not log.errors, f"console errors: {log.errors}"
+        page.close()
+    finally:
+        view.close()
+
+
+def choose_colour(page, mode: str) -> None:
+    page.get_by_label("Colour by").click()
+    page.get_by_role("option", name=mode).click()
+    page.wait_for_timeout(800)
+
+
+def test_colouring_by_strain_or_speed_shows_its_colour_bar(browser):
+    view = LiveView(balls_on_surface(side=9), port=free_port(), speed=5, fps=15).start()
+    try:
+        page, log = open_view(browser, view)
+        wait_round_above(page, 50)
+        scale = page.locator("#previs-scale")
+        assert scale.count() == 0 or not scale.is_visible(), "a colour bar for component colours"
+        choose_colour(page, "bond strain")
+        assert scale.get_attribute("data-mode") == "bond strain" and scale.get_attribute("data-hi") == "0.05"
+        assert "0 %" in scale.inner_text() and "5 %" in scale.inner_text()
+        bar = page.locator("#previs-scale-bar").bounding_box()
+        assert bar["width"] > 100
+        img = screenshot_rgb(page, clip=bar)
+        assert coloured_pixels(img) > 0.8 * bar["width"] * bar["height"], "the bar shows no colours"
+        low, high = np.median(img[:, 3], axis=0), np.median(img[:, -4], axis=0)  # inside the rounded ends
+        assert abs(low - (68, 1, 84)).max() < 25 and abs(high - (253, 231, 37)).max() < 25  # the ramp's ends
+        choose_colour(page, "speed")
+        page.get_by_role("button", name="Pause").click()
+        page.wait_for_timeout(800)
+        top = np.linalg.norm(view.runner.snapshot().velocities, axis=1).max()
+        assert scale.get_attribute("data-mode") == "speed"
+        assert float(scale.get_attribute("data-hi")) == pytest.approx(top, rel=1e-5) and top > 0
+        choose_colour(page, "component")
+        assert not page.locator("#previs-scale").is_visible()
+        assert not log.errors, f"console errors: {log.errors}"
+        page.close()
+    finally:
+        view.close()

@@ -99,19 +99,20 @@ def _colours(
 
 
 def colour_scale(by: str, states) -> tuple[str, float] | None:
-    """(title, top) of the colour bar for ``by`` over ``states`` (speed: the fastest atom of any
-    of them, so one scale holds for all), or None where the colours have no scale."""
+    """(title, top) of the colour bar for ``by`` over ``states``, or None where the colours have
+    no scale. Speed runs from 0 to the fastest atom of any of the states (radii per unit time),
+    so one scale holds for all; bond strain ``| |d| - r | / max(r, 1)`` from 0 to 5 %."""
     if by == "speed":
         vels = [s.velocities for s in states if s.velocities is not None]
-        return ("speed (radii per unit time)", max((colours.top_speed(v) for v in vels), default=0.0))
+        return ("speed", max((colours.top_speed(v) for v in vels), default=0.0))
     if by == "strain":
-        return ("bond strain |d - r| / max(r, 1)", colours.STRAIN_FULL)
+        return ("bond strain", colours.STRAIN_FULL)
     return None
 
 
 def _ticks(by: str, top: float) -> list[tuple[float, str]]:
     if by == "strain":
-        return [(0.0, "0 %"), (0.5, f"{50 * top:g} %"), (1.0, f">= {100 * top:g} %")]
+        return [(0.0, "0 %"), (0.5, f"{50 * top:g} %"), (1.0, f"≥ {100 * top:g} %")]
     return [(0.0, "0"), (0.5, f"{top / 2:.3g}"), (1.0, f"{top:.3g}")]
 
 
@@ -129,8 +130,8 @@ def _bar_on(im, by: str, scale: tuple[str, float]) -> None:
     font = ImageFont.load_default(size=11)
     d.rectangle((x0 - 1, y0 - 1, x0 + bw, y0 + bh), outline=(120, 120, 120))
     d.text((x0 + bw, y0 - 3), title, fill=(30, 30, 30), font=font, anchor="rb")
-    for t, text in _ticks(by, top):
-        d.text((x0 + t * (bw - 1), y0 + bh + 2), text, fill=(30, 30, 30), font=font,
+    for t, text in _ticks(by, top):  # PIL's own font has no "≥"
+        d.text((x0 + t * (bw - 1), y0 + bh + 2), text.replace("≥", ">="), fill=(30, 30, 30), font=font,
                anchor="lt" if t == 0 else ("rt" if t == 1 else "mt"))  # fmt: skip
 
 

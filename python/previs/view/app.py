@@ -21,6 +21,7 @@ Not here: the simulation thread (``runner.py``), colours (``colours.py``), HTML 
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import io
 import threading
@@ -265,18 +266,28 @@ class _ViewBase:
         p0 = np.asarray(positions, float)
         self._follow_from = (p0, follow_atoms)
         self._follows: dict[int, Follow] = {}
-        self._cameras: set[int] = set()  # pages whose camera the server has heard from
+        # Each page's camera as the view last moved it (or the page last reported a move of its
+        # own). A page reports its camera late (a second or more under software WebGL), so a
+        # report of a position the view sent recently is an echo and ignored; any other report is
+        # the viewer's own orbit or zoom, and following goes on from there.
+        self._camera: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._sent: dict[int, collections.deque] = {}
 
         @self.server.on_client_connect
         def _(client) -> None:
+            cid = client.client_id
+            self._sent[cid] = collections.deque(maxlen=64)
+
             @client.camera.on_update
-            def _(_cam, cid=client.client_id) -> None:
-                self._cameras.add(cid)
+            def _(cam) -> None:
+                p = np.array(cam.position, float)
+                if not any(np.allclose(p, q, rtol=1e-5, atol=1e-5) for q in list(self._sent.get(cid, ()))):
+                    self._camera[cid] = (p, np.array(cam.look_at, float))
 
         @self.server.on_client_disconnect
         def _(client) -> None:
-            self._cameras.discard(client.client_id)
-            self._follows.pop(client.client_id, None)
+            for d in (self._camera, self._follows, self._sent):
+                d.pop(client.client_id, None)
 
         with self.server.gui.add_folder("View"):
             self.gui_colour = self.server.gui.add_dropdown(
@@ -372,17 +383,19 @@ class _ViewBase:
         if not self.gui_follow.value or self._follow_paused():
             return
         for cid, client in self.server.get_clients().items():
-            if cid not in self._cameras:
+            now = self._camera.get(cid)
+            if now is None:  # no camera reported yet
                 continue
             f = self._follows.get(cid)
             if f is None:  # a page starts at the initial camera, which framed round 0
                 f = self._follows[cid] = Follow(*self._follow_from)
-            cam = client.camera
-            moved = f.update(pos, cam.position, cam.look_at)
+            moved = f.update(pos, *now)
             if moved is not None:
+                self._camera[cid] = moved
+                self._sent[cid].append(moved[0])
                 with client.atomic():
-                    cam.position = moved[0]
-                    cam.look_at = moved[1]
+                    client.camera.position = moved[0]
+                    client.camera.look_at = moved[1]
 
     def _push(self) -> None:
         seq, pos, vel = self._current()
@@ -523,7 +536,7 @@ class LiveView(_ViewBase):
                 data=(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1)),
                 series=(
                     {"label": "round"},
-                    {"label": "H", "stroke": "#1f77b4", "scale": "E"},
+                    {"label": "H - H(start)", "stroke": "#1f77b4", "scale": "E"},
                     {"label": "kinetic", "stroke": "#2ca02c", "scale": "E"},
                     {"label": "|p|", "stroke": "#d62728", "scale": "p"},
                 ),
@@ -659,9 +672,9 @@ class LiveView(_ViewBase):
         if now - self._last_plot > 0.25 and len(self._hist["round"]) > 1:
             self._last_plot = now
             h = self._hist
-            self.gui_plot.data = tuple(
-                np.asarray(h[k], float) for k in ("round", "total", "kinetic", "momentum")
-            )
+            data = [np.asarray(h[k], float) for k in ("round", "total", "kinetic", "momentum")]
+            data[1] = data[1] - data[1][0]  # H holds the bonds' potential at rest, a large constant
+            self.gui_plot.data = tuple(data)
 
     def start(self):
         self.runner.start()
