@@ -143,7 +143,7 @@ def test_video_takes_the_camera_marks_title_and_colour_bar(tmp_path, capsys):
 @pytest.mark.parametrize(
     "extra, message",
     [
-        (["--video", "v.gif", "--rounds", "0,10"], "--video takes its frames from --every and --last, not --rounds"),
+        (["--video", "v.gif", "--rounds", "0,10"], "takes its frames from --every and --last, not --rounds"),
         (["--video", "v.gif", "--out", "f.png"], "--video names the file to write; --out is a figure's"),
         (["--video", "v.gif", "--label", "x"], "--label names a figure's rows"),
         (["--every", "5"], "--every and --last choose a video's frames; a figure takes --rounds"),

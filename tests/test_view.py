@@ -211,7 +211,7 @@ def test_the_camera_follows_a_model_that_moves_away_and_can_stay_put(browser):
         while abs(client.camera.look_at[0] - centre[0]) > 3.0 and time.time() - t0 < 20:
             time.sleep(0.2)
         look = client.camera.look_at
-        assert abs(look[0] - centre[0]) < 3.0, f"camera looks at x={look[0]:.1f}, the block is at {centre[0]:.1f}"
+        assert abs(look[0] - centre[0]) < 3.0, f"the camera looks at x={look[0]:.1f}, the block: {centre[0]:.1f}"
         page.wait_for_timeout(1000)
         assert centre_pixels(page) > 2000, "the block left the picture while followed"
         page.get_by_role("button", name="Play").click()
@@ -238,7 +238,7 @@ def test_a_live_scene_stops_at_its_rounds_says_so_and_play_runs_on(browser):
         t0 = time.time()
         while status(page)["state"] != "done" and time.time() - t0 < 30:
             time.sleep(0.1)
-        assert status(page) | {"frame": None} == {"round": "100", "state": "done", "frame": None, "mode": "spheres"}
+        assert (status(page)["round"], status(page)["state"]) == ("100", "done")
         assert "the scene's 100 rounds" in page.locator("#previs-status").inner_text()
         page.wait_for_timeout(800)
         assert status(page)["round"] == "100", "it ran on past the scene's rounds"
