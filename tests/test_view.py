@@ -211,7 +211,7 @@ def test_the_camera_follows_a_model_that_moves_away_and_can_stay_put(browser):
         while abs(client.camera.look_at[0] - centre[0]) > 3.0 and time.time() - t0 < 20:
             time.sleep(0.2)
         look = client.camera.look_at
-        assert abs(look[0] - centre[0]) < 3.0, f"the camera looks at x={look[0]:.1f}, the block: {centre[0]:.1f}"
+        assert abs(look[0] - centre[0]) < 3.0, f"camera at x={look[0]:.1f}, block at {centre[0]:.1f}"
         page.wait_for_timeout(1000)
         assert centre_pixels(page) > 2000, "the block left the picture while followed"
         page.get_by_role("button", name="Play").click()
