@@ -11,7 +11,7 @@ import pytest
 from previs import Model, PrevisError, World
 from previs.simulation import Simulation
 from previs.view import colours
-from previs.view.camera import camera_for, up_for, view_direction
+from previs.view.camera import Follow, camera_for, up_for, view_direction
 from previs.view.runner import Poke, Runner
 from previs.view.source import open_source, parse_rounds
 from previs.view.testing import balls_on_surface
@@ -178,6 +178,7 @@ def test_previs_view_command_serves_loopback_and_stops_on_ctrl_c():
         lines = [p.stdout.readline(), p.stdout.readline()]
         assert "309 atoms drawn as spheres" in lines[0], lines
         assert f"http://127.0.0.1:{port}/" in lines[1], lines
+        assert p.stdout.readline().startswith("it stops at round 6,000, showing it is done")  # its rounds
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=20) as r:
             assert r.status == 200 and b"<html" in r.read(2000).lower()
         with socket.socket() as s:  # not reachable on other addresses of this machine
@@ -202,3 +203,43 @@ def test_pick_atom_takes_the_first_atom_along_the_ray():
     assert pick_atom(pos, np.array([0, 0, -10.0]), np.array([0, 0, 1.0])) == 1
     assert pick_atom(pos, np.array([3.5, 0, 10.0]), np.array([0, 0, -1.0])) == 2
     assert pick_atom(pos, np.array([10.0, 10, 10]), np.array([0, 0, -1.0])) is None
+
+
+def test_runner_stops_at_the_scenes_rounds_and_play_runs_on():
+    r = Runner(balls_on_surface(side=5), speed=7, playing=True, rounds=50).start()
+    try:
+        wait(lambda: r.done)
+        assert r.snapshot().round == 50 and not r.playing  # 7 does not divide 50: the last frame is short
+        time.sleep(0.3)
+        assert r.snapshot().round == 50, "it ran on past its rounds"
+        r.play()  # runs on past them
+        wait(lambda: r.snapshot().round > 80)
+        assert not r.done
+        r.reset()  # and stops at them again
+        wait(lambda: r.done)
+        assert r.snapshot().round == 50
+    finally:
+        r.stop()
+    free = Runner(balls_on_surface(side=5), speed=50, playing=True).start()  # no rounds: no end
+    try:
+        wait(lambda: free.snapshot().round > 200)
+        assert not free.done
+    finally:
+        free.stop()
+
+
+def test_follow_moves_the_camera_with_the_model_and_backs_away_as_it_spreads():
+    p0 = np.array([[0.0, 0, 0], [2, 0, 0], [0, 2, 0], [30, 30, 0]])  # atom 3: held, not followed
+    f = Follow(p0, atoms=np.array([0, 1, 2]))
+    cam, look = np.array([0.0, -10, 5]), np.array([1.0, 1, 0])
+    assert f.update(p0, cam, look) is None  # nothing moved: the camera stays
+    moved = f.update(p0 + [[5, 0, 0], [5, 0, 0], [5, 0, 0], [0, 0, 0]], cam, look)
+    assert np.allclose(moved[1], look + [5, 0, 0]) and np.allclose(moved[0], cam + [5, 0, 0])
+    cam, look = moved
+    spread = p0.copy()
+    spread[:3] = (p0[:3] - [1, 1, 0]) * 3 + [1, 1, 0] + [5, 0, 0]  # about the centre of their box
+    far, look2 = f.update(spread, cam, look)
+    assert np.allclose(look2, look) and np.linalg.norm(far - look2) > 1.5 * np.linalg.norm(cam - look)
+    back = spread.copy()
+    back[:3] = p0[:3] + [5, 0, 0]  # drawn together again: it does not close in by itself
+    assert f.update(back, far, look2) is None

@@ -194,9 +194,9 @@ def _view(args) -> int:
         f"previs view: {what} {src.label!r}, {src.n_atoms} atoms drawn as {view.atoms.mode}"
         + (f" (points above {limit} atoms)" if view.atoms.mode == "spheres" else f" (more than {limit})")
     )
-    if not src.recorded and end is not None:
-        print(f"it stops at round {end:,} (Play on the page runs on)")
     print(f"open {view.url} in a browser (Ctrl-C to stop)", flush=True)
+    if not src.recorded and end is not None:
+        print(f"it stops at round {end:,}, showing it is done (Play on the page runs on)", flush=True)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"note: serving on {args.host}: other machines can connect", file=sys.stderr)
     view.serve_forever()
