@@ -231,7 +231,7 @@ def test_runner_stops_at_the_scenes_rounds_and_play_runs_on():
 def test_follow_moves_the_camera_with_the_model_and_backs_away_as_it_spreads():
     p0 = np.array([[0.0, 0, 0], [2, 0, 0], [0, 2, 0], [30, 30, 0]])  # atom 3: held, not followed
     f = Follow(p0, atoms=np.array([0, 1, 2]))
-    cam, look = np.array([0.0, -10, 5]), np.array([1.0, 1, 0])
+    cam, look = np.array([1.0, -3, 2]), np.array([1.0, 1, 0])  # closer than camera_for's: zoomed in
     assert f.update(p0, cam, look) is None  # nothing moved: the camera stays
     moved = f.update(p0 + [[5, 0, 0], [5, 0, 0], [5, 0, 0], [0, 0, 0]], cam, look)
     assert np.allclose(moved[1], look + [5, 0, 0]) and np.allclose(moved[0], cam + [5, 0, 0])
@@ -243,3 +243,6 @@ def test_follow_moves_the_camera_with_the_model_and_backs_away_as_it_spreads():
     back = spread.copy()
     back[:3] = p0[:3] + [5, 0, 0]  # drawn together again: it does not close in by itself
     assert f.update(back, far, look2) is None
+    roomy = Follow(p0, atoms=np.array([0, 1, 2]))  # a camera far enough for the spread model
+    cam, look = np.array([1.0, -30, 10]), np.array([1.0, 1, 0])
+    assert roomy.update(spread - [5, 0, 0], cam, look) is None, "it backed away with room to spare"

@@ -494,7 +494,8 @@ def write_video(
     total = len(states)
     cam0 = Camera([states[0].positions], up, **(camera or {}))
     moving = None if src.held is None else np.nonzero(~src.held)[0]
-    follower = Follow(states[0].positions, moving) if follow else None
+    fit = (camera or {}).get("margin", 1.0) / np.sin(cam0.fov / 2)  # as Camera frames a radius
+    follower = Follow(states[0].positions, moving, fit=fit) if follow else None
     scale = colour_scale(colour_by, states)
     top = scale[1] if scale else None
     font = ImageFont.load_default(size=max(11, size[1] // 30))

@@ -66,18 +66,24 @@ def extent(positions: np.ndarray) -> tuple[np.ndarray, float]:
 
 class Follow:
     """Keeps a moving model framed: a camera (position, look_at) moves with the centre of the
-    followed atoms and backs away in proportion as they spread beyond their largest extent so far;
-    it never closes in by itself, so a viewer's own orbit and zoom are kept.
+    followed atoms and, where they spread beyond their largest extent so far and no longer fit (a
+    camera ``fit`` times their radius away holds them: :func:`camera_for`'s 2.4), backs away in
+    proportion; it never closes in by itself, so a viewer's own orbit and zoom are kept.
 
     ``atoms``: the atoms to follow (default all; the live view leaves out held atoms: a held floor
     does not move). ``update(positions, position, look_at)`` -> the new (position, look_at), or None
     where the camera need not move."""
 
     def __init__(
-        self, positions: np.ndarray, atoms: np.ndarray | None = None, tolerance: float = 0.01
+        self,
+        positions: np.ndarray,
+        atoms: np.ndarray | None = None,
+        tolerance: float = 0.01,
+        fit: float = 2.4,
     ) -> None:
         self.atoms = None if atoms is None or len(atoms) == 0 else np.asarray(atoms, np.int64)
         self.tolerance = float(tolerance)
+        self.fit = float(fit)
         self.centre, self.radius = extent(self._of(positions))
 
     def _of(self, positions: np.ndarray) -> np.ndarray:
@@ -89,9 +95,12 @@ class Follow:
     ) -> tuple[np.ndarray, np.ndarray] | None:
         c, r = extent(self._of(positions))
         shift = c - self.centre
+        off = np.asarray(position, float) - np.asarray(look_at, float)
+        dist = float(np.linalg.norm(off))
         grow = max(1.0, r / self.radius)
-        if float(np.linalg.norm(shift)) < self.tolerance * self.radius and grow < 1 + self.tolerance:
+        scale = max(dist, min(dist * grow, self.fit * r)) / dist if dist > 0 else 1.0
+        if float(np.linalg.norm(shift)) < self.tolerance * self.radius and scale < 1 + self.tolerance:
             return None
         self.centre, self.radius = c, max(r, self.radius)
         look = np.asarray(look_at, float) + shift
-        return look + (np.asarray(position, float) - np.asarray(look_at, float)) * grow, look
+        return look + off * scale, look
