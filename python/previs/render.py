@@ -368,7 +368,8 @@ def render_figure(
         bar.set_ticks([t * scale[1] for t, _ in _ticks(colour_by, scale[1])],
                       labels=[text for _, text in _ticks(colour_by, scale[1])])  # fmt: skip
         bar.ax.tick_params(labelsize=8)
-        bar.set_label(scale[0], fontsize=8)
+        grey = colour_by == "strain" and span >= 1.6  # room to say what grey atoms are
+        bar.set_label(scale[0] + ("; grey: no bonds" if grey else ""), fontsize=8)
     if title:
         fig.text(0.5, 1 - 0.15 / fig.get_figheight(), title, ha="center", va="center", fontsize=12)
     out = Path(out)
