@@ -186,7 +186,8 @@ def test_every_example_in_the_format_docs_loads():
     doc = (ROOT / "docs" / "scene-format.md").read_text()
     blocks = re.findall(r"```toml\n(.*?)```", doc, re.S)
     assert blocks
-    full = [b for b in blocks if "[[component]]" in b and "tau" in b]
+    # the [[controller]] example needs its module beside it: test_cli.py runs it so
+    full = [b for b in blocks if "[[component]]" in b and "tau" in b and "[[controller]]" not in b]
     assert full, "the docs hold at least one complete scene"
     for b in full:
         assert scenefile.loads(b, "docs").build().model.n_atoms > 0
