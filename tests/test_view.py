@@ -198,32 +198,27 @@ def centre_pixels(page) -> int:
     return coloured_pixels(screenshot_rgb(page, clip={"x": 300, "y": 200, "width": 300, "height": 300}))
 
 
-def test_the_camera_follows_a_model_that_moves_away_and_can_stay_put(browser):
+def test_the_view_follows_a_model_that_moves_away_and_can_stay_put(browser):
     view = LiveView(drifting_block(), port=free_port(), speed=5, fps=15).start()
     try:
         page, log = open_view(browser, view)
         assert page.get_by_label("Follow the model").is_checked()  # on by default
         wait_round_above(page, 300)  # 30 radii along x: far out of the first framing
         page.get_by_role("button", name="Pause").click()
+        page.wait_for_timeout(1500)
         centre = view.runner.snapshot().positions[:8].mean(axis=0)
-        (client,) = view.server.get_clients().values()
-        t0 = time.time()  # the page reports its camera late when it renders in software
-        while abs(client.camera.look_at[0] - centre[0]) > 3.0 and time.time() - t0 < 20:
-            time.sleep(0.2)
-        look = client.camera.look_at
-        assert abs(look[0] - centre[0]) < 3.0, f"camera at x={look[0]:.1f}, block at {centre[0]:.1f}"
-        page.wait_for_timeout(1000)
+        assert centre[0] > 30 and abs(view.shift[0] - (centre[0] - 1.0)) < 0.6  # the block's start: x = 1
         assert centre_pixels(page) > 2000, "the block left the picture while followed"
-        page.get_by_role("button", name="Play").click()
-        page.get_by_label("Follow the model").click()  # off: the camera stays where it is
+        page.get_by_label("Follow the model").click()  # off: the block goes its way
         t0 = time.time()
         while view.gui_follow.value and time.time() - t0 < 10:
             time.sleep(0.1)
-        x0 = view._camera[client.client_id][1][0]
-        wait_round_above(page, int(status(page)["round"]) + 400, timeout=60)
+        shift = view.shift.copy()
+        page.get_by_role("button", name="Play").click()
+        wait_round_above(page, int(status(page)["round"]) + 300, timeout=60)
         page.get_by_role("button", name="Pause").click()
         page.wait_for_timeout(1500)
-        assert view._camera[client.client_id][1][0] == pytest.approx(x0), "the camera moved with follow off"
+        assert np.array_equal(view.shift, shift), "it kept following with follow off"
         assert centre_pixels(page) < 200, "the block stayed in the picture with follow off"
         assert not log.errors, f"console errors: {log.errors}"
         page.close()
@@ -269,6 +264,7 @@ def test_colouring_by_strain_or_speed_shows_its_colour_bar(browser):
         scale = page.locator("#previs-scale")
         assert scale.count() == 0 or not scale.is_visible(), "a colour bar for component colours"
         choose_colour(page, "bond strain")
+        page.wait_for_selector("#previs-scale", state="visible", timeout=15_000)
         assert scale.get_attribute("data-mode") == "bond strain" and scale.get_attribute("data-hi") == "0.05"
         assert "0 %" in scale.inner_text() and "5 %" in scale.inner_text()
         bar = page.locator("#previs-scale-bar").bounding_box()
@@ -284,7 +280,7 @@ def test_colouring_by_strain_or_speed_shows_its_colour_bar(browser):
         assert scale.get_attribute("data-mode") == "speed"
         assert float(scale.get_attribute("data-hi")) == pytest.approx(top, rel=1e-5) and top > 0
         choose_colour(page, "component")
-        assert not page.locator("#previs-scale").is_visible()
+        page.wait_for_selector("#previs-scale", state="hidden", timeout=15_000)  # no bar for components
         assert not log.errors, f"console errors: {log.errors}"
         page.close()
     finally:

@@ -10,9 +10,11 @@ drag on one pokes it), above it as points with a sphere-like gradient (one verte
 cheaper for the page; points cannot be dragged, so a click picks the atom under the pointer and a
 translation gizmo on it pulls it while dragged). :attr:`AtomsNode.mode` says which.
 
-The camera follows the model by default ("Follow the model": :class:`~previs.view.camera.Follow`
-moves every page's camera with the model's centre and backs it away as the model spreads; a
-viewer's own orbit and zoom are kept). Colouring by speed or bond strain shows a colour bar with
+The view follows the model by default ("Follow the model"): the atoms are drawn shifted by how
+far the centre of the moving (not held) atoms has gone (:attr:`_ViewBase.shift`), so the model
+stays where each viewer's camera looks, whatever their own orbit and zoom, and a page's camera
+backs away where the model spreads beyond what it holds. (Moving the cameras instead would race
+with the pages' late reports of their own cameras.) Colouring by speed or bond strain shows a colour bar with
 its scale. A live scene stops at its ``rounds`` and says it is done; Play runs on past them.
 
 Not here: the simulation thread (``runner.py``), colours (``colours.py``), HTML export
@@ -21,7 +23,6 @@ Not here: the simulation thread (``runner.py``), colours (``colours.py``), HTML 
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import io
 import threading
@@ -33,7 +34,7 @@ import viser
 
 from ..simulation import Simulation
 from . import colours
-from .camera import Follow, camera_for, pick_atom, up_for
+from .camera import camera_for, extent, pick_atom, up_for
 from .runner import Runner
 
 __all__ = ["SPHERE_LIMIT", "AtomsNode", "LiveView", "TrajectoryView"]
@@ -264,31 +265,13 @@ class _ViewBase:
         self._scale_text = ""
         self._scale_t = 0.0
         p0 = np.asarray(positions, float)
-        self._follow_from = (p0, follow_atoms)
-        self._follows: dict[int, Follow] = {}
-        # Each page's camera as the view last moved it (or the page last reported a move of its
-        # own). A page reports its camera late (a second or more under software WebGL), so a
-        # report of a position the view sent recently is an echo and ignored; any other report is
-        # the viewer's own orbit or zoom, and following goes on from there.
-        self._camera: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._sent: dict[int, collections.deque] = {}
-
-        @self.server.on_client_connect
-        def _(client) -> None:
-            cid = client.client_id
-            self._sent[cid] = collections.deque(maxlen=64)
-
-            @client.camera.on_update
-            def _(cam) -> None:
-                p = np.array(cam.position, float)
-                if not any(np.allclose(p, q, rtol=1e-5, atol=1e-5) for q in list(self._sent.get(cid, ()))):
-                    self._camera[cid] = (p, np.array(cam.look_at, float))
-
-        @self.server.on_client_disconnect
-        def _(client) -> None:
-            for d in (self._camera, self._follows, self._sent):
-                d.pop(client.client_id, None)
-
+        # Following: the atoms are drawn shifted by how far the followed atoms' centre moved (the
+        # model stays where the camera looks, whatever each viewer's orbit and zoom), and each
+        # page's camera backs away where they spread beyond what it holds (Follow's rule).
+        self._followed = None if follow_atoms is None or not len(follow_atoms) else np.asarray(follow_atoms)
+        self._centre0, self._radius = extent(self._of_followed(p0))
+        self.shift = np.zeros(3)  # drawn position = model position - shift
+        self._fit = 2.4  # camera_for's distance over the radius it frames
         with self.server.gui.add_folder("View"):
             self.gui_colour = self.server.gui.add_dropdown(
                 "Colour by", COLOUR_MODES, initial_value="component"
@@ -378,24 +361,28 @@ class _ViewBase:
         self.gui_scale.content = html
         self.gui_scale.visible = bool(html)
 
+    def _of_followed(self, pos: np.ndarray) -> np.ndarray:
+        return pos if self._followed is None else pos[self._followed]
+
     def _follow(self, pos: np.ndarray) -> None:
-        """Move each page's camera with the model (see :class:`~previs.view.camera.Follow`)."""
+        """Keep the model framed: update :attr:`shift`, and back each page's camera away from a
+        model that spread beyond its largest extent so far, as far as it no longer fits."""
         if not self.gui_follow.value or self._follow_paused():
             return
-        for cid, client in self.server.get_clients().items():
-            now = self._camera.get(cid)
-            if now is None:  # no camera reported yet
+        c, r = extent(self._of_followed(pos))
+        self.shift = c - self._centre0
+        if r <= self._radius * 1.01:
+            return
+        grow, self._radius = r / self._radius, r
+        for client in self.server.get_clients().values():
+            try:
+                cam, look = np.asarray(client.camera.position), np.asarray(client.camera.look_at)
+            except AssertionError:  # no camera reported yet: it starts from the initial camera
                 continue
-            f = self._follows.get(cid)
-            if f is None:  # a page starts at the initial camera, which framed round 0
-                f = self._follows[cid] = Follow(*self._follow_from)
-            moved = f.update(pos, *now)
-            if moved is not None:
-                self._camera[cid] = moved
-                self._sent[cid].append(moved[0])
-                with client.atomic():
-                    client.camera.position = moved[0]
-                    client.camera.look_at = moved[1]
+            dist = float(np.linalg.norm(cam - look))
+            new = max(dist, min(dist * grow, self._fit * r))
+            if dist > 0 and new > dist * 1.01:
+                client.camera.position = look + (cam - look) * (new / dist)
 
     def _push(self) -> None:
         seq, pos, vel = self._current()
@@ -403,8 +390,11 @@ class _ViewBase:
         if key == self._last_sent_seq:
             return
         recolour = self._colour_mode != "component" or key[1] != getattr(self, "_last_colour_seq", -1)
+        colors = self._colors(pos, vel) if recolour else None
+        self._follow(pos)
+        pos = pos - self.shift  # as drawn
         with self.server.atomic():
-            self.atoms.update(pos, self._colors(pos, vel) if recolour else None)
+            self.atoms.update(pos, colors)
             self._last_colour_seq = key[1]
             if self.gui_bonds.value and len(self.bonds):
                 b = self.bonds[:MAX_BONDS_DRAWN]
@@ -418,7 +408,6 @@ class _ViewBase:
             elif self._bond_node is not None:
                 self._bond_node.remove()
                 self._bond_node = None
-            self._follow(pos)
             self.frames_sent += 1
             self._tick()
             now = time.perf_counter()
@@ -590,7 +579,7 @@ class LiveView(_ViewBase):
                 if e.instance_index is None or e.phase == "end":
                     self.runner.poke(None)
                 else:
-                    self.runner.poke(int(e.instance_index), np.asarray(e.end_position, float))
+                    self.runner.poke(int(e.instance_index), np.asarray(e.end_position, float) + self.shift)
 
         else:  # points cannot be dragged: a click picks the atom, a gizmo on it pulls it
             self._gizmo = None
@@ -598,7 +587,8 @@ class LiveView(_ViewBase):
             @self.server.scene.on_click()
             async def _(e) -> None:
                 pos = self.runner.snapshot().positions
-                atom = pick_atom(pos, np.asarray(e.ray_origin), np.asarray(e.ray_direction))
+                shift = self.shift.copy()
+                atom = pick_atom(pos - shift, np.asarray(e.ray_origin), np.asarray(e.ray_direction))
                 if self._gizmo is not None:
                     self._gizmo.remove()
                     self._gizmo = None
@@ -606,7 +596,7 @@ class LiveView(_ViewBase):
                 if atom is None:
                     return
                 g = self.server.scene.add_transform_controls(
-                    "/poke", scale=4.0, disable_rotations=True, position=tuple(pos[atom])
+                    "/poke", scale=4.0, disable_rotations=True, position=tuple(pos[atom] - shift)
                 )
                 self._gizmo = g
 
@@ -615,7 +605,7 @@ class LiveView(_ViewBase):
                     if ev.phase == "end":
                         self.runner.poke(None)
                     else:
-                        self.runner.poke(atom, np.asarray(g.position, float))
+                        self.runner.poke(atom, np.asarray(g.position, float) + shift)
 
     def _can_poke(self) -> bool:
         return True
