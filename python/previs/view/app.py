@@ -300,7 +300,7 @@ class _ViewBase:
         def _(_e) -> None:
             self._colour_mode = self.gui_colour.value
             self._colour_seq += 1
-            self._scale_text = ""
+            self._scale_t = 0.0  # the new mode's bar at once
             self._dirty.set()
 
         @self.gui_bonds.on_update
