@@ -404,9 +404,9 @@ GLUE_KEYS = {
 }
 
 # Tables that other modules own: name -> (load(value, problem) -> object, dump(object) -> value).
-# ``load`` gets the table's parsed value and ``problem(path, message)`` to report a problem at a
-# key path inside it (a tuple such as ``(0, "object")``); what it returns goes to
-# ``scene.extras[name]``. ``dump`` turns it back into TOML data when the scene is saved.
+# ``load`` gets the table's parsed value, ``problem(path, message)`` to report a problem at a key
+# path inside it (a tuple such as ``(0, "object")``) and the scene file's folder (None for text);
+# what it returns goes to ``scene.extras[name]``. ``dump`` turns it back into TOML data.
 _TABLES: dict[str, tuple[Callable[..., Any], Callable[[Any], Any]]] = {
     "controller": (scenetable.load_table, scenetable.dump_table),
 }
@@ -504,6 +504,7 @@ class _Reader:
         self.lines = locate(text)
         self.problems: list[tuple[str, int | None, str, str]] = []
         self.labels: dict[str, Callable[[int], str]] = {}
+        self.folder: str | Path | None = None
 
     def line(self, path: tuple) -> int | None:
         for n in range(len(path), 0, -1):
@@ -549,19 +550,27 @@ def _dotted(path: tuple) -> str:
 
 
 def loads(
-    text: str, file: str = "<scene>", *, check_stability: bool = True, trust: _trust.TrustArg = None
+    text: str,
+    file: str = "<scene>",
+    *,
+    check_stability: bool = True,
+    trust: _trust.TrustArg = None,
+    folder: str | Path | None = None,
 ) -> S.Scene:
     """Read a scene from TOML text. Raises :class:`SceneFileError` listing every problem.
+
+    ``folder``: where the scene's own modules lie (a ``[[controller]]``'s ``module:object`` is
+    looked up there first); :func:`load` gives the scene file's folder.
 
     ``check_stability=False`` leaves out the check of ``tau`` against the bonds (``previs check``
     reports it itself); the scene's own ``check_stability`` still applies when it is built.
     ``trust``: which code the scene may name (:mod:`previs.trust`; default the user's trust list,
     whose folders do not apply to text); untrusted code is refused before it is imported."""
     with _trust.using(trust, None):
-        return _loads(text, file, check_stability)
+        return _loads(text, file, check_stability, folder)
 
 
-def _loads(text: str, file: str, check_stability: bool) -> S.Scene:
+def _loads(text: str, file: str, check_stability: bool, folder: str | Path | None = None) -> S.Scene:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -578,6 +587,7 @@ def _loads(text: str, file: str, check_stability: bool) -> S.Scene:
         units = U.read_table(data["units"], data.get("tau"), lambda p, m: r.problem(("units", *p), m))
     if units is not None or "units" not in data:  # (a bad [units] is reported once, above)
         data = U.convert_tree(data, units, r.problem)
+    r.folder = folder
     scene = _read(data, r)
     if scene is not None:
         scene.units = units
@@ -604,7 +614,7 @@ def load(path: str | Path, *, check_stability: bool = True, trust: _trust.TrustA
     except UnicodeDecodeError:
         raise SceneError(f"{p} is not a UTF-8 text file") from None
     with _trust.using(trust, p):
-        return _loads(text, str(p), check_stability)
+        return _loads(text, str(p), check_stability, folder=p.parent)
 
 
 def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
@@ -709,7 +719,9 @@ def _read(data: dict[str, Any], r: _Reader) -> S.Scene | None:
     for name, (load_fn, _) in _TABLES.items():
         if name in data:
             try:
-                scene.extras[name] = load_fn(data[name], lambda p, m, name=name: r.problem((name, *p), m))
+                scene.extras[name] = load_fn(
+                    data[name], lambda p, m, name=name: r.problem((name, *p), m), r.folder
+                )
             except (SceneError, ValueError, TypeError) as e:
                 r.problem((name,), str(e))
     return scene

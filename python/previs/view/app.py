@@ -10,6 +10,13 @@ drag on one pokes it), above it as points with a sphere-like gradient (one verte
 cheaper for the page; points cannot be dragged, so a click picks the atom under the pointer and a
 translation gizmo on it pulls it while dragged). :attr:`AtomsNode.mode` says which.
 
+The view follows the model by default ("Follow the model"): the atoms are drawn shifted by how
+far the centre of the moving (not held) atoms has gone (:attr:`_ViewBase.shift`), so the model
+stays where each viewer's camera looks, whatever their own orbit and zoom, and a page's camera
+backs away where the model spreads beyond what it holds. (Moving the cameras instead would race
+with the pages' late reports of their own cameras.) Colouring by speed or bond strain shows a colour bar with
+its scale. A live scene stops at its ``rounds`` and says it is done; Play runs on past them.
+
 Not here: the simulation thread (``runner.py``), colours (``colours.py``), HTML export
 (``export.py``).
 """
@@ -28,7 +35,7 @@ import viser
 
 from ..simulation import Simulation
 from . import colours, guard
-from .camera import camera_for, pick_atom, up_for
+from .camera import camera_for, extent, pick_atom, up_for
 from .runner import Runner
 
 __all__ = ["SPHERE_LIMIT", "AtomsNode", "LiveView", "TrajectoryView"]
@@ -139,6 +146,33 @@ def _to_linear(colors: np.ndarray) -> np.ndarray:
     return (np.clip(c, 0, 1) ** 2.2 * 255).round().astype(np.uint8)
 
 
+def colour_bar_html(mode: str, top: float | None = None) -> str:
+    """The colour bar of ``mode`` ("speed": 0 to ``top``; "bond strain": 0 to
+    :data:`~previs.view.colours.STRAIN_FULL`), with data attributes a test can read; "" for
+    "component" (the component legend says those colours)."""
+    if mode == "component":
+        return ""
+    stops = ", ".join(
+        f"rgb{tuple(int(x) for x in c)} {100 * i / 4:g}%" for i, c in enumerate(colours.ramp_stops())
+    )
+    if mode == "speed":
+        hi = float(top or 0.0)
+        title, lo_txt, mid_txt, hi_txt = "speed (radii per unit time)", "0", f"{hi / 2:.3g}", f"{hi:.3g}"
+    else:
+        hi = colours.STRAIN_FULL
+        title = "bond strain |d &minus; r| / max(r, 1); grey: no bonds"
+        lo_txt, mid_txt, hi_txt = "0 %", f"{50 * hi:g} %", f"&ge; {100 * hi:g} %"
+    return (
+        f'<div id="previs-scale" data-mode="{mode}" data-lo="0" data-hi="{hi:.6g}" '
+        'style="font-size:0.8em;padding:2px 0">'
+        f"<div>{title}</div>"
+        f'<div id="previs-scale-bar" style="height:12px;border-radius:2px;'
+        f'background:linear-gradient(to right, {stops})"></div>'
+        '<div style="display:flex;justify-content:space-between">'
+        f"<span>{lo_txt}</span><span>{mid_txt}</span><span>{hi_txt}</span></div></div>"
+    )
+
+
 class AtomsNode:
     """The atoms in the scene: instanced spheres (``mode == "spheres"``) or points (``"points"``)."""
 
@@ -213,6 +247,8 @@ class _ViewBase:
         fps: float,
         sphere_limit: int,
         title: str,
+        follow: bool = True,
+        follow_atoms: np.ndarray | None = None,
     ) -> None:
         self.groups = np.asarray(groups, np.int64)
         self.bonds = np.asarray(bonds, np.int64).reshape(-1, 2)
@@ -231,9 +267,25 @@ class _ViewBase:
         self._colour_mode = "component"
         self._colour_seq = 0
         self._last_status = 0.0
+        self._scale_text = ""
+        self._scale_t = 0.0
+        p0 = np.asarray(positions, float)
+        # Following: the atoms are drawn shifted by how far the followed atoms' centre moved (the
+        # model stays where the camera looks, whatever each viewer's orbit and zoom), and each
+        # page's camera backs away where they spread beyond what it holds (Follow's rule).
+        self._followed = None if follow_atoms is None or not len(follow_atoms) else np.asarray(follow_atoms)
+        self._centre0, self._radius = extent(self._of_followed(p0))
+        self.shift = np.zeros(3)  # drawn position = model position - shift
+        self._fit = 2.4  # camera_for's distance over the radius it frames
         with self.server.gui.add_folder("View"):
             self.gui_colour = self.server.gui.add_dropdown(
                 "Colour by", COLOUR_MODES, initial_value="component"
+            )
+            self.gui_scale = self.server.gui.add_html("", visible=False)
+            self.gui_follow = self.server.gui.add_checkbox(
+                "Follow the model",
+                initial_value=bool(follow),
+                hint="the camera moves with the model and backs away as it spreads",
             )
             self.gui_bonds = self.server.gui.add_checkbox("Show bonds", initial_value=False)
             self.server.gui.add_markdown(
@@ -255,6 +307,7 @@ class _ViewBase:
                 return
             self._colour_mode = self.gui_colour.value
             self._colour_seq += 1
+            self._scale_t = 0.0  # the new mode's bar at once
             self._dirty.set()
 
         @self.gui_bonds.on_update
@@ -266,6 +319,10 @@ class _ViewBase:
 
     # -- subclasses --------------------------------------------------------------------------
     def _can_poke(self) -> bool:
+        return False
+
+    def _follow_paused(self) -> bool:
+        """Whether the camera holds still for now (while an atom is dragged)."""
         return False
 
     def _is_moving(self) -> bool:
@@ -293,10 +350,48 @@ class _ViewBase:
     def _colors(self, pos: np.ndarray, vel: np.ndarray | None) -> np.ndarray | None:
         m = self._colour_mode
         if m == "speed" and vel is not None:
-            return colours.by_speed(vel)
+            top = colours.top_speed(vel)
+            self._show_scale(colour_bar_html(m, top))
+            return colours.by_speed(vel, top)
         if m == "bond strain":
+            self._show_scale(colour_bar_html(m))
             return colours.by_strain(pos, self.bonds, self.desired)
+        self._show_scale("")
         return colours.by_component(self.groups)
+
+    def _show_scale(self, html: str) -> None:
+        """The colour bar: shown for speed and strain, its numbers refreshed at most 4 times a
+        second (the speed's top changes every frame)."""
+        now = time.perf_counter()
+        soon = html and self._scale_text and now - self._scale_t < 0.25 and self._is_moving()
+        if html == self._scale_text or soon:
+            return
+        self._scale_text, self._scale_t = html, now
+        self.gui_scale.content = html
+        self.gui_scale.visible = bool(html)
+
+    def _of_followed(self, pos: np.ndarray) -> np.ndarray:
+        return pos if self._followed is None else pos[self._followed]
+
+    def _follow(self, pos: np.ndarray) -> None:
+        """Keep the model framed: update :attr:`shift`, and back each page's camera away from a
+        model that spread beyond its largest extent so far, as far as it no longer fits."""
+        if not self.gui_follow.value or self._follow_paused():
+            return
+        c, r = extent(self._of_followed(pos))
+        self.shift = c - self._centre0
+        if r <= self._radius * 1.01:
+            return
+        grow, self._radius = r / self._radius, r
+        for client in self.server.get_clients().values():
+            try:
+                cam, look = np.asarray(client.camera.position), np.asarray(client.camera.look_at)
+            except AssertionError:  # no camera reported yet: it starts from the initial camera
+                continue
+            dist = float(np.linalg.norm(cam - look))
+            new = max(dist, min(dist * grow, self._fit * r))
+            if dist > 0 and new > dist * 1.01:
+                client.camera.position = look + (cam - look) * (new / dist)
 
     def _push(self) -> None:
         seq, pos, vel = self._current()
@@ -304,8 +399,11 @@ class _ViewBase:
         if key == self._last_sent_seq:
             return
         recolour = self._colour_mode != "component" or key[1] != getattr(self, "_last_colour_seq", -1)
+        colors = self._colors(pos, vel) if recolour else None
+        self._follow(pos)
+        pos = pos - self.shift  # as drawn
         with self.server.atomic():
-            self.atoms.update(pos, self._colors(pos, vel) if recolour else None)
+            self.atoms.update(pos, colors)
             self._last_colour_seq = key[1]
             if self.gui_bonds.value and len(self.bonds):
                 b = self.bonds[:MAX_BONDS_DRAWN]
@@ -383,6 +481,9 @@ class LiveView(_ViewBase):
     """A live view of ``sim``: the simulation in its own thread, the page at up to ``fps`` Hz.
 
     ``names``: component name -> atom indices, for the legend (default: ``sim.names``).
+    ``rounds``: playing stops there and the page says the run is done (``previs view`` gives the
+    scene's ``rounds``; None runs on); Play then runs on past them. ``follow``: the camera keeps
+    the model framed (its atoms that are not held), switchable on the page.
     """
 
     def __init__(
@@ -397,10 +498,13 @@ class LiveView(_ViewBase):
         playing: bool = True,
         sphere_limit: int = SPHERE_LIMIT,
         title: str = "previs",
+        rounds: int | None = None,
+        follow: bool = True,
     ) -> None:
         w = sim.world
         m = w.model
-        self.runner = Runner(sim, speed=speed, frame_hz=fps, playing=playing)
+        self.runner = Runner(sim, speed=speed, frame_hz=fps, playing=playing, rounds=rounds)
+        moving = np.nonzero(~np.asarray(m.held, bool))[0]
         super().__init__(
             positions=w.positions,
             groups=m.groups,
@@ -412,6 +516,8 @@ class LiveView(_ViewBase):
             fps=fps,
             sphere_limit=sphere_limit,
             title=title,
+            follow=follow,
+            follow_atoms=moving if len(moving) else None,
         )
         self.names = dict(names if names is not None else sim.names)
         self._hist: dict[str, list[float]] = {"round": [], "total": [], "kinetic": [], "momentum": []}
@@ -428,7 +534,7 @@ class LiveView(_ViewBase):
                 data=(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1)),
                 series=(
                     {"label": "round"},
-                    {"label": "H", "stroke": "#1f77b4", "scale": "E"},
+                    {"label": "H - H(start)", "stroke": "#1f77b4", "scale": "E"},
                     {"label": "kinetic", "stroke": "#2ca02c", "scale": "E"},
                     {"label": "|p|", "stroke": "#d62728", "scale": "p"},
                 ),
@@ -482,7 +588,7 @@ class LiveView(_ViewBase):
                 if e.instance_index is None or e.phase == "end":
                     self.runner.poke(None)
                 else:
-                    self.runner.poke(int(e.instance_index), np.asarray(e.end_position, float))
+                    self.runner.poke(int(e.instance_index), np.asarray(e.end_position, float) + self.shift)
 
         else:  # points cannot be dragged: a click picks the atom, a gizmo on it pulls it
             self._gizmo = None
@@ -490,7 +596,8 @@ class LiveView(_ViewBase):
             @self.server.scene.on_click()  # type: ignore[arg-type]  # typed sync; viser awaits async ones
             async def _(e) -> None:
                 pos = self.runner.snapshot().positions
-                atom = pick_atom(pos, np.asarray(e.ray_origin), np.asarray(e.ray_direction))
+                shift = self.shift.copy()
+                atom = pick_atom(pos - shift, np.asarray(e.ray_origin), np.asarray(e.ray_direction))
                 if self._gizmo is not None:
                     self._gizmo.remove()
                     self._gizmo = None
@@ -498,7 +605,7 @@ class LiveView(_ViewBase):
                 if atom is None:
                     return
                 g = self.server.scene.add_transform_controls(
-                    "/poke", scale=4.0, disable_rotations=True, position=tuple(pos[atom])
+                    "/poke", scale=4.0, disable_rotations=True, position=tuple(pos[atom] - shift)
                 )
                 self._gizmo = g
 
@@ -507,10 +614,13 @@ class LiveView(_ViewBase):
                     if ev.phase == "end":
                         self.runner.poke(None)
                     else:
-                        self.runner.poke(atom, np.asarray(g.position, float))
+                        self.runner.poke(atom, np.asarray(g.position, float) + shift)
 
     def _can_poke(self) -> bool:
         return True
+
+    def _follow_paused(self) -> bool:
+        return self.runner._poke is not None
 
     def _is_moving(self) -> bool:
         return self.runner.playing
@@ -521,12 +631,19 @@ class LiveView(_ViewBase):
 
     def _status(self) -> str:
         s = self.runner.snapshot()
-        state = "error" if self.runner.error else ("playing" if self.runner.playing else "paused")
+        r = self.runner
+        state = "error" if r.error else ("playing" if r.playing else ("done" if r.done else "paused"))
         text = f"round <b>{s.round}</b> &middot; {s.rounds_per_s:,.0f} rounds/s &middot; {state}"
-        if self.runner.error:
-            text += f"<br>{self.runner.error}"
+        if state == "done":
+            text = (
+                f"round <b>{s.round}</b> &middot; <b>done</b>: the scene's {r.rounds:,} rounds "
+                "&middot; Play runs on"
+            )
+        if r.error:
+            text += f"<br>{r.error}"
         return _status_html(
             round=s.round,
+            end="" if r.rounds is None else r.rounds,
             rounds_per_s=f"{s.rounds_per_s:.1f}",
             state=state,
             frame=self.frames_sent,
@@ -554,9 +671,9 @@ class LiveView(_ViewBase):
         if now - self._last_plot > 0.25 and len(self._hist["round"]) > 1:
             self._last_plot = now
             h = self._hist
-            self.gui_plot.data = tuple(
-                np.asarray(h[k], float) for k in ("round", "total", "kinetic", "momentum")
-            )
+            data = [np.asarray(h[k], float) for k in ("round", "total", "kinetic", "momentum")]
+            data[1] = data[1] - data[1][0]  # H holds the bonds' potential at rest, a large constant
+            self.gui_plot.data = tuple(data)
 
     def start(self):
         self.runner.start()
@@ -572,6 +689,8 @@ class TrajectoryView(_ViewBase):
 
     ``traj`` is anything with ``groups`` (N,), ``bonds`` (B, 2), ``rounds`` (F,),
     ``positions(i) -> (N, 3)`` and optionally ``desired`` (B,), ``velocities(i)`` and ``gravity``.
+    ``follow``: the camera keeps the model framed (the atoms that move between the first frame and
+    the last), switchable on the page.
     """
 
     def __init__(
@@ -585,10 +704,12 @@ class TrajectoryView(_ViewBase):
         title: str = "previs",
         desired: np.ndarray | None = None,
         gravity: np.ndarray | None = None,
+        follow: bool = True,
     ) -> None:
         self.traj = traj
         self.rounds = np.asarray(traj.rounds, np.int64)
         p0 = np.asarray(traj.positions(0), float)
+        moving = np.nonzero(np.any(np.asarray(traj.positions(len(self.rounds) - 1), float) != p0, axis=1))[0]
         bonds = np.asarray(getattr(traj, "bonds", np.zeros((0, 2))), np.int64).reshape(-1, 2)
         desired = getattr(traj, "desired", None) if desired is None else desired
         gravity = getattr(traj, "gravity", None) if gravity is None else gravity
@@ -605,6 +726,8 @@ class TrajectoryView(_ViewBase):
             fps=fps,
             sphere_limit=sphere_limit,
             title=title,
+            follow=follow,
+            follow_atoms=moving if len(moving) else None,
         )
         self._frame = 0
         self._cache: tuple[int, np.ndarray] = (0, p0)

@@ -1,4 +1,5 @@
-"""The simulation thread behind the live view: play, pause, single round, reset, speed, poke.
+"""The simulation thread behind the live view: play, pause, single round, reset, speed, poke,
+and a stop at the scene's rounds.
 
 A :class:`Runner` owns a :class:`~previs.simulation.Simulation` and computes rounds in its own
 thread, so drawing never slows the rounds and a slow model never blocks the page. Everything that
@@ -85,6 +86,10 @@ class Runner:
     Every control value is checked here, whoever sends it (the page, a forged message): ``speed``
     is kept within 1..:attr:`MAX_SPEED`, ``frame_hz`` within 1..:attr:`MAX_HZ`, and a poke of an
     atom that does not exist or toward a target that is not finite and within reach is ignored.
+
+    ``rounds``: where playing stops (the scene's ``rounds``; None: it runs on). There the runner
+    pauses and :attr:`done` is true; :meth:`play` then runs on past it, and :meth:`reset` stops at
+    it again.
     """
 
     MAX_SPEED = 10_000  # rounds per frame: an engine call stays well under a second at 10^4 atoms
@@ -98,8 +103,11 @@ class Runner:
         frame_hz: float = 30.0,
         playing: bool = False,
         max_speed: bool = False,
+        rounds: int | None = None,
     ) -> None:
         self.sim = sim
+        self.rounds = None if rounds is None else int(rounds)
+        self._run_on = False
         self.world = sim.world
         self.speed = speed
         self.frame_hz = frame_hz
@@ -145,7 +153,19 @@ class Runner:
         self._thread.start()
         return self
 
+    @property
+    def done(self) -> bool:
+        """Whether playing has stopped at :attr:`rounds` (until :meth:`play` runs on)."""
+        return self._end() is not None and self._snap.round >= self._end() and not self.playing
+
+    def _end(self) -> int | None:
+        return None if self.rounds is None or self._run_on else self.rounds
+
     def play(self) -> None:
+        """Play; at or past :attr:`rounds`, run on past them."""
+        with self.lock:
+            if self.rounds is not None and self.world.round >= self.rounds:
+                self._run_on = True
         self._playing.set()
         self._wake.set()
 
@@ -161,8 +181,9 @@ class Runner:
         self._wake.set()
 
     def reset(self) -> None:
-        """Back to round 0 (keeps playing or paused as it was)."""
+        """Back to round 0 (keeps playing or paused as it was; stops at :attr:`rounds` again)."""
         with self.lock:
+            self._run_on = False
             self.world.reset()
             self._poke = None
             self._rate = _Rate()
@@ -256,7 +277,14 @@ class Runner:
                     self._wake.clear()
                     nxt = time.perf_counter()
                     continue
-                self._advance(self.speed, frame=True)
+                end = self._end()
+                n = self.speed if end is None else min(self.speed, end - self.world.round)
+                if n <= 0:  # the scene's rounds are done: stop there
+                    self._playing.clear()
+                    with self.lock:
+                        self._publish()
+                    continue
+                self._advance(n, frame=True)
                 if not self.max_speed:
                     nxt += period
                     delay = nxt - time.perf_counter()
