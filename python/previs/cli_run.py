@@ -23,7 +23,7 @@ import numpy as np
 from . import scene as S
 from . import scenefile
 from . import trust as _trust
-from .errors import HookError, PrevisError, RunawayError, SceneError, StabilityError
+from .errors import HookError, PrevisError, RunawayError, SceneError
 from .model import World
 from .simulation import Simulation
 from .trajectory import Trajectory, TrajectoryError, TrajectoryWriter, export_xyz, scene_hash
@@ -287,14 +287,12 @@ def cmd_check(args: argparse.Namespace) -> int:
         # without --trust, an audit: code the scene names outside previs is listed, not imported
         audit = None if args.trust else _trust.Trust.from_config(audit=True)
         scene = scenefile.load(path, check_stability=False, trust=audit)  # all problems but stability
-        try:
-            scene.build(check_stability=True)  # even where the scene turns the check off
-            stable = True
-        except StabilityError:
-            stable = False
         built = scene.build(check_stability=False)
         m = built.model
         st = m.stability()
+        # the engine's own test (even where the scene turns the check off), from the same figures:
+        # within the Gershgorin bound, or below the power iteration's 4 / lambda_max
+        stable = m.tau <= st["gershgorin_tau"] or m.tau < st["max_tau"]
         where, local = built.component_of(int(st["atom"])) if m.n_atoms else ("-", 0)
         print(f"{path}: {scene.name or path.stem}")
         for name, idx in built.names.items():

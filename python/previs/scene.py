@@ -722,6 +722,7 @@ class Component:
             self.held = tuple(_int(_Key(where, "held", "held atom"), i) for i in held)
         self._pos: np.ndarray | None = None
         self._pos_key = ""
+        self._bonds_cache: tuple[str, tuple[np.ndarray, np.ndarray | None]] | None = None
         self.positions()  # a bad shape fails here, naming the component
 
     @property
@@ -748,7 +749,16 @@ class Component:
     def local_bonds(self) -> tuple[np.ndarray, np.ndarray | None]:
         """Union of its bond rules: ``(B, 2)`` local pairs ``i < k`` and ``(B,)`` desired distances
         (NaN where the initial distance applies), or None when every bond uses its initial distance.
-        A pair named by two rules is kept once, with the first rule's desired distance."""
+        A pair named by two rules is kept once, with the first rule's desired distance. Kept for
+        the same shape, placement and rules (a scene's components are built several times)."""
+        key = repr((self.shape, self.params, self.rotate, self.offset, self.bonds))
+        cached = self._bonds_cache
+        if cached is None or cached[0] != key:
+            cached = self._bonds_cache = (key, self._local_bonds())
+        p, r = cached[1]
+        return p.copy(), None if r is None else r.copy()
+
+    def _local_bonds(self) -> tuple[np.ndarray, np.ndarray | None]:
         pos = self.positions()
         ps, rs, any_r = [], [], False
         for j, rule in enumerate(self.bonds):
