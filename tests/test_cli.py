@@ -151,16 +151,18 @@ def test_a_controller_module_beside_its_scene_is_found_from_any_folder(tmp_path)
     (tmp_path / "cell" / "steer.py").write_text(py)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     r = previs("run", "cell/push.toml", "--out", "out", "-q", cwd=tmp_path, env=env)
+    assert r.returncode == 1 and "'steer:Towards' is not part of previs and is not trusted" in r.stderr
+    r = previs("run", "cell/push.toml", "--out", "out", "-q", "--trust", cwd=tmp_path, env=env)
     assert r.returncode == 0, r.stderr
     with Trajectory(tmp_path / "out" / "push.gsd") as t:
         assert np.allclose(t.positions(-1).mean(axis=0), [20, 0, 0], atol=0.1)  # pushed to the goal
     # a module beside the scene may not take the name of one already imported
     (tmp_path / "cell" / "numpy.py").write_text(py)
     (tmp_path / "cell" / "clash.toml").write_text(toml.replace('"steer:Towards"', '"numpy:Towards"'))
-    r = previs("check", "cell/clash.toml", cwd=tmp_path, env=env)
+    r = previs("check", "cell/clash.toml", "--trust", cwd=tmp_path, env=env)
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert "module 'numpy' beside the scene" in r.stderr and "rename it" in r.stderr
     # a module that is nowhere: the message says where it looked
     (tmp_path / "cell" / "lost.toml").write_text(toml.replace('"steer:Towards"', '"nowhere:Towards"'))
-    r = previs("check", "cell/lost.toml", cwd=tmp_path, env=env)
+    r = previs("check", "cell/lost.toml", "--trust", cwd=tmp_path, env=env)
     assert r.returncode == 1 and "cannot import module 'nowhere' (nor beside the scene, in cell)" in r.stderr

@@ -252,9 +252,9 @@ def test_contact_forces_are_logged_in_the_trajectory_and_plotted(tmp_path):
     with Trajectory(tmp_path / "t.gsd") as t:
         logs = t.logs()
     squeeze, kind = logs["contact/box:floor/squeeze"]
-    assert kind == "force" and squeeze.shape == (30, 1)
+    assert kind == "force" and squeeze.shape == (31, 1)  # rounds 0, 50, ..., 1450 and the last, 1500
     assert squeeze[-1, 0] == pytest.approx(8 * 0.002, rel=0.02)  # at rest: it carries the box's weight
-    assert logs["contact/box:floor/tactile"][0].shape == (30, 8)
+    assert logs["contact/box:floor/tactile"][0].shape == (31, 8)
     from previs import render
     from previs.view.source import open_source
 

@@ -298,26 +298,26 @@ def test_the_readmes_live_view_example_serves_and_stops(browser):
     root = Path(__file__).resolve().parents[1]
     blocks = re.findall(r"```python\n(.*?)```", (root / "README.md").read_text(), re.S)
     (code,) = [b for b in blocks if "LiveView" in b]
-    p = subprocess.Popen(
+    with subprocess.Popen(  # the with block closes its pipes (a ResourceWarning otherwise)
         [sys.executable, "-c", code],
         cwd=root,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    try:
-        line = p.stdout.readline()
-        assert line.startswith("open http://127.0.0.1:"), line + p.stderr.read() if p.poll() else line
-        page = browser.new_page()
-        log = PageLog(page)
-        page.goto(line.split()[1])
-        page.wait_for_selector("#previs-status", timeout=30_000)
-        wait_round_above(page, 20)
-        assert status(page)["mode"] == "spheres" and not log.errors
-        page.close()
-        p.send_signal(signal.SIGINT)  # Ctrl-C: the example closes the view and ends cleanly
-        assert p.wait(20) == 0 and "Traceback" not in p.stderr.read()
-    finally:
-        if p.poll() is None:
-            p.kill()
+    ) as p:
+        try:
+            line = p.stdout.readline()
+            assert line.startswith("open http://127.0.0.1:"), line + p.stderr.read() if p.poll() else line
+            page = browser.new_page()
+            log = PageLog(page)
+            page.goto(line.split()[1])
+            page.wait_for_selector("#previs-status", timeout=30_000)
+            wait_round_above(page, 20)
+            assert status(page)["mode"] == "spheres" and not log.errors
+            page.close()
+            p.send_signal(signal.SIGINT)  # Ctrl-C: the example closes the view and ends cleanly
+            assert p.wait(20) == 0 and "Traceback" not in p.stderr.read()
+        finally:
+            if p.poll() is None:
+                p.kill()

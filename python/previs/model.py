@@ -36,7 +36,7 @@ MAX_ATOMS = 10**8  # atoms in one model, whatever the memory
 MAX_COMPONENTS = 2**20  # component indices (groups) and n_groups
 MAX_THREADS = max(256, 4 * (os.cpu_count() or 1))
 MAX_BONDS = 10**9  # bonds a scene may make
-MAX_COORD = 1e9  # |coordinate| of an atom, in atom radii: past it a round's steps are lost to rounding
+MAX_COORD = 1e12  # |coordinate| of an atom, in atom radii: past it a round calls the state a runaway
 MAX_INDEX = 2**62  # any other integer handed to the core (a self-collision gap)
 # What a model and its world take per atom at most, by measurement (a block with within(2) bonds:
 # 13 bonds an atom, its positions, velocities and the scene's intermediate arrays, about 1.2 kB).
@@ -94,6 +94,14 @@ def _check_shape(name: str, a: np.ndarray, shape: tuple[int | None, ...]) -> Non
         raise ModelError(f"{name} must have shape {want}, got {a.shape}")
 
 
+def _array(name: str, value: Any) -> np.ndarray:
+    """``np.asarray(value)``, a ragged or otherwise unreadable value refused with its name."""
+    try:
+        return np.asarray(value)
+    except Exception as e:  # ragged lists, integers past 64 bits and the like
+        raise ModelError(f"{name} cannot be read as an array: {e}") from None
+
+
 def _real(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
     """``value`` as a C-contiguous float64 array of ``shape`` (None = any length)."""
     try:
@@ -135,7 +143,7 @@ def _per_atom(name: str, value: Any, n: int, default: float) -> np.ndarray:
     """A scalar, or one value per atom: ``(n,)`` float64."""
     if value is None:
         return np.full(n, default)
-    a = np.asarray(value)
+    a = _array(name, value)
     if a.ndim == 0:
         return np.full(n, float(_real(name, a, ())))
     return _real(name, a, (n,))
@@ -145,7 +153,7 @@ def _per_atom3(name: str, value: Any, n: int) -> np.ndarray:
     """None, one (3,) vector for every atom, or ``(n, 3)``."""
     if value is None:
         return np.zeros((n, 3))
-    a = np.asarray(value)
+    a = _array(name, value)
     if a.ndim == 1:
         return np.tile(_real(name, a, (3,)), (n, 1))
     return _real(name, a, (n, 3))
@@ -155,7 +163,7 @@ def _mask(name: str, value: Any, n: int) -> np.ndarray:
     """A boolean mask ``(n,)`` or a list of atom indices -> ``(n,)`` bool."""
     if value is None:
         return np.zeros(n, bool)
-    a = np.asarray(value)
+    a = _array(name, value)
     if a.dtype == bool:
         if a.shape != (n,):
             raise ModelError(f"{name} as a mask must have shape ({n},), got {a.shape}")
