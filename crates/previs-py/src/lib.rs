@@ -122,7 +122,12 @@ fn model_err(py: Python<'_>, e: ModelError) -> PyErr {
             a.push(attr(py, "value", *value));
             "tau"
         }
-        E::Friction { row, a: ga, b: gb, value } => {
+        E::Friction {
+            row,
+            a: ga,
+            b: gb,
+            value,
+        } => {
             a.extend([
                 attr(py, "row", *row),
                 attr(py, "component", *ga),
