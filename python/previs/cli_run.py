@@ -326,7 +326,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
-def _fills(scene_text: str, where: Any) -> dict[str, str]:
+def _fills(scene_text: str | None, where: Any) -> dict[str, str]:
     """The fill summary of each geometry component of an embedded scene, where its files are
     still at hand (a mesh that is gone is said so, not an error: the trajectory holds the atoms)."""
     if not scene_text or "shape" not in scene_text:

@@ -547,7 +547,8 @@ def save_part(path: str | Path, positions: Any, bonds: Any = None, desired: Any 
         arrays[f"info_{k}"] = np.array(v)
     tmp = p.with_name(p.name + ".part-tmp")
     with open(tmp, "wb") as f:
-        np.savez_compressed(f, **arrays)
+        # allow_pickle named (numpy's default) so that no key of arrays is taken for it
+        np.savez_compressed(f, allow_pickle=True, **arrays)
     tmp.replace(p)  # never a half-written part under the real name
     return p
 

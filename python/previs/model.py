@@ -250,7 +250,7 @@ class Model:
                 f"atom {at} is in component {int(g[at]):,}; previs takes components 0..{MAX_COMPONENTS - 1:,}"
             )
         n_groups = 0 if n_groups is None else _bounded("n_groups", n_groups, 0, MAX_COMPONENTS)
-        pairs = []
+        pairs: list[tuple[int, int]] = []
         for row, p in enumerate(collide):
             try:
                 a, c = p
@@ -258,8 +258,12 @@ class Model:
                 raise ModelError(
                     f"collide entry {row} must be a pair of component indices, got {p!r}"
                 ) from None
+            where = f"collide entry {row}"
             pairs.append(
-                tuple(_bounded(f"collide entry {row}", x, -MAX_COMPONENTS, MAX_COMPONENTS) for x in (a, c))
+                (
+                    _bounded(where, a, -MAX_COMPONENTS, MAX_COMPONENTS),
+                    _bounded(where, c, -MAX_COMPONENTS, MAX_COMPONENTS),
+                )
             )
         gaps = []
         for comp, gap in dict(self_collide or {}).items():
@@ -268,9 +272,9 @@ class Model:
                 (_bounded(f"{where}: component", comp, 0, MAX_COMPONENTS), _bounded(where, gap, 0, MAX_INDEX))
             )
         mus = []
-        for row, p in enumerate(friction):
+        for row, f in enumerate(friction):
             try:
-                a, c, mu = p
+                a, c, mu = f
                 mus.append(
                     (
                         _bounded(f"friction entry {row}", a, 0, MAX_COMPONENTS),
@@ -280,7 +284,7 @@ class Model:
                 )
             except (TypeError, ValueError):
                 raise ModelError(
-                    f"friction entry {row} must be (component, component, mu), got {p!r}"
+                    f"friction entry {row} must be (component, component, mu), got {f!r}"
                 ) from None
         self._m = _core.Model(
             pos, vel, tau, b, r, g, n_groups, pairs, gaps,

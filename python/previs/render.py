@@ -311,8 +311,8 @@ def render_figure(
     for (src, states), cam in zip(rows, cams):
         p0 = src.at([0])[0].positions if colour_by == "height" else None
         cols = [_colours(src, s.positions, s.velocities, colour_by, p0, cam.up, top) for s in states]
-        for c in cols:
-            c[[m for m in marks if m < len(c)]] = (25, 25, 25)
+        for col in cols:
+            col[[m for m in marks if m < len(col)]] = (25, 25, 25)
         if follow:  # each panel framed on its own atoms, the line of sight kept
             kw = camera or {}
             images.append(
@@ -366,7 +366,7 @@ def render_figure(
         fw, fh = fig.get_figwidth(), fig.get_figheight()
         span = min(nr * h * 0.8, 3.0)  # inches, centred on the rows
         middle = top - nr * h / 2 / fh
-        cax = fig.add_axes([(label_w + nc * w + 0.15) / fw, middle - span / 2 / fh, 0.15 / fw, span / fh])
+        cax = fig.add_axes(((label_w + nc * w + 0.15) / fw, middle - span / 2 / fh, 0.15 / fw, span / fh))
         cmap = ListedColormap(colours.ramp(np.linspace(0, 1, 256)) / 255.0)
         bar = fig.colorbar(ScalarMappable(Normalize(0, scale[1] or 1.0), cmap), cax=cax)
         bar.set_ticks([t * scale[1] for t, _ in _ticks(colour_by, scale[1])],

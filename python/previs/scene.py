@@ -754,8 +754,9 @@ class Component:
         for j, rule in enumerate(self.bonds):
             if rule.rule == "stored" and self.shape == "atoms":
                 _, p, r, _ = G.cached_part(str(self.params["file"]), self.where)
-                if rule.desired is not None:
-                    r = np.full(len(p), float(rule.desired)) if np.ndim(rule.desired) == 0 else None
+                d = rule.desired
+                if d is not None:  # one number sets every stored bond; a tuple (ndim 1) gives None
+                    r = np.full(len(p), float(d)) if not isinstance(d, tuple) and np.ndim(d) == 0 else None
             else:
                 p, r = rule.local_pairs(pos, f"{self.where} bond rule {j} ({rule.rule})")
             p = np.sort(p, axis=1)

@@ -172,7 +172,8 @@ class Units:
     def to(self, x: Any, kind: str) -> Any:
         """``x`` (atom units, a number or an array) as a number or array in the kind's SI unit."""
         f = self.factor[kind].to(self.shown[kind] or "dimensionless").magnitude
-        return np.asarray(x, float) * f if not np.isscalar(x) else float(x) * f
+        scalar = np.isscalar(x)  # a plain bool: numpy's TypeGuard would narrow x to str | bytes | ...
+        return np.asarray(x, float) * f if not scalar else float(x) * f
 
     def show(self, x: float, kind: str, digits: int = 4) -> str:
         """``x`` (atom units) as text in the kind's unit, with an SI prefix: ``'3.2 mN'``."""

@@ -32,6 +32,8 @@ from ..errors import ModelError
 from .sensors import Frame, Sensor, frozen, resolve_atoms
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from ..simulation import Simulation
 
 __all__ = ["friction_table", "contact_impulses", "ContactForce", "Tactile", "ContactLog"]
@@ -196,10 +198,15 @@ class ContactLog:
             force = ContactForce(a, b)
             force.bind(sim)
             key = f"contact/{a}:{b}"
-            sim.logs[f"{key}/squeeze"] = (lambda f=force: f.read(sim.frame())[2, 0], "force")
-            sim.logs[f"{key}/normal"] = (lambda f=force: f.read(sim.frame())[0], "force")
-            sim.logs[f"{key}/tangential"] = (lambda f=force: f.read(sim.frame())[1], "force")
+            sim.logs[f"{key}/squeeze"] = (_reading(sim, force, (2, 0)), "force")
+            sim.logs[f"{key}/normal"] = (_reading(sim, force, 0), "force")
+            sim.logs[f"{key}/tangential"] = (_reading(sim, force, 1), "force")
             if self.tactile:
                 t = Tactile(a, b)
                 t.bind(sim)
-                sim.logs[f"{key}/tactile"] = (lambda t=t: t.read(sim.frame())[:, 0], "force")
+                sim.logs[f"{key}/tactile"] = (_reading(sim, t, (slice(None), 0)), "force")
+
+
+def _reading(sim: Simulation, sensor: Sensor, index: Any) -> Callable[[], Any]:
+    """The log entry: ``sensor``'s reading of ``sim``'s current frame at ``index``."""
+    return lambda: sensor.read(sim.frame())[index]

@@ -66,6 +66,10 @@ def _unit(v: np.ndarray) -> np.ndarray:
 class _Joint:
     kind = ""
     position_kind = rate_kind = effort_kind = ""
+    # the state between runs, set by attach and reset (None: not yet measured)
+    _last: float | None  # the raw coordinate at the last run (to count whole turns)
+    _gain: float | None  # the effective-mass divisor of the gains (see _response)
+    _was: float | None  # the coordinate at the last run (for the rate)
 
     def __init__(
         self,
@@ -141,6 +145,21 @@ class _Joint:
         sim.logs[f"{key}/position"] = (lambda: self.position, self.position_kind)
         sim.logs[f"{key}/rate"] = (lambda: self.rate, self.rate_kind)
         sim.logs[f"{key}/effort"] = (lambda: self.effort, self.effort_kind)
+
+    # ---- what each kind defines ----------------------------------------------------------------
+    def _setup(self, sim: Simulation, p: np.ndarray) -> None:  # pragma: no cover - abstract
+        """What the kind adds to the world at attachment (a hinge's axle bonds)."""
+        raise NotImplementedError
+
+    def _raw(self, p: np.ndarray) -> float:  # pragma: no cover - abstract
+        """The joint's coordinate at positions ``p``, before the zero and the whole turns."""
+        raise NotImplementedError
+
+    def _impulses(
+        self, sim: Simulation, p: np.ndarray, v: np.ndarray, tau: float, k: int
+    ) -> np.ndarray:  # pragma: no cover - abstract
+        """The (C, 3) impulses on the child for the next ``k`` rounds."""
+        raise NotImplementedError
 
     def _local(self, p: np.ndarray, r: np.ndarray, x: np.ndarray) -> np.ndarray:
         """The child's atoms in the parent's frame (rotation ``r``, centre ``x``)."""

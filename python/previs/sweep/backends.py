@@ -1,6 +1,7 @@
 """Where a sweep's runs execute: one by one here, a local process pool, or Ray.
 
-Each backend takes :class:`~previs.sweep.worker.Task` s and yields their rows as they finish
+Each backend takes :class:`~previs.sweep.worker.Task` s (or plain
+:class:`~previs.sweep.worker.Call` s) and yields their rows as they finish
 (``submit`` then iterate ``results()``), runs each through the same
 :func:`~previs.sweep.worker.run_one`, and so gives the same measures, bit for bit, whichever it
 is and however many workers it has. A worker that dies (killed, out of memory) is replaced and its
@@ -23,6 +24,7 @@ import time
 from collections import deque
 from collections.abc import Iterator
 from multiprocessing.connection import wait
+from multiprocessing.context import BaseContext
 from typing import Any
 
 from ..errors import PrevisError
@@ -43,7 +45,7 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
-def _lost(task: Task, how: str, tries: int) -> dict[str, Any]:
+def _lost(task: Task | Call, how: str, tries: int) -> dict[str, Any]:
     error = f"WorkerDied: the worker {how} while running it ({tries} tries)"
     nan = float("nan")
     return {"index": task.index, "key": task.key, "status": "lost", "rounds": 0, "wall_s": nan, "cpu_s": nan,
@@ -54,7 +56,7 @@ class Backend:
     name = ""
     workers = 1
 
-    def submit(self, task: Task) -> None:
+    def submit(self, task: Task | Call) -> None:
         raise NotImplementedError
 
     def results(self) -> Iterator[dict[str, Any]]:
@@ -70,9 +72,9 @@ class Serial(Backend):
     name = "serial"
 
     def __init__(self) -> None:
-        self.queue: deque[Task] = deque()
+        self.queue: deque[Task | Call] = deque()
 
-    def submit(self, task: Task) -> None:
+    def submit(self, task: Task | Call) -> None:
         self.queue.append(task)
 
     def results(self) -> Iterator[dict[str, Any]]:
@@ -99,7 +101,7 @@ class _Worker:
         self.proc = ctx.Process(target=_serve, args=(child,), daemon=True)
         self.proc.start()
         child.close()
-        self.task: Task | None = None
+        self.task: Task | Call | None = None
 
     def died(self) -> str:
         code = self.proc.exitcode
@@ -132,16 +134,17 @@ class LocalPool(Backend):
     def __init__(self, workers: int, retries: int = 1) -> None:
         self.workers = workers
         self.retries = retries
+        self.ctx: BaseContext
         if "forkserver" in mp.get_all_start_methods():  # workers forked from a clean process
             self.ctx = mp.get_context("forkserver")  # that has imported previs once
             self.ctx.set_forkserver_preload(["previs.sweep.worker"])
         else:  # pragma: no cover - not Linux
             self.ctx = mp.get_context("spawn")
         self.pool = [_Worker(self.ctx) for _ in range(workers)]
-        self.queue: deque[Task] = deque()
+        self.queue: deque[Task | Call] = deque()
         self.tries: dict[int, int] = {}
 
-    def submit(self, task: Task) -> None:
+    def submit(self, task: Task | Call) -> None:
         self.queue.append(task)
 
     def _feed(self) -> None:
@@ -246,11 +249,11 @@ class RayPool(Backend):
         self.workers = workers or max(1, total // threads)
         self.threads = threads
         self.remote = ray.remote(num_cpus=threads, max_retries=retries)(run_one)
-        self.pending: dict[Any, Task] = {}
-        self.queue: deque[Task] = deque()
+        self.pending: dict[Any, Task | Call] = {}
+        self.queue: deque[Task | Call] = deque()
         self.retries = retries
 
-    def submit(self, task: Task) -> None:
+    def submit(self, task: Task | Call) -> None:
         self.queue.append(task)
 
     def _feed(self) -> None:

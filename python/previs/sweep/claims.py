@@ -8,6 +8,9 @@ states ("87 % of 40 drops roll").
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 
 from .. import measure as M
@@ -109,7 +112,8 @@ def ring_falls_sideways(t, P, names, ring: str = "ring", surface: str = "surface
     }
 
 
-CLAIMS = {
+# name -> claim: (t, P, names, **params) -> its figures
+CLAIMS: dict[str, Callable[..., dict[str, Any]]] = {
     "ring_rolls": ring_rolls,
     "strings_collide": strings_collide,
     "balls_on_surface": balls_on_surface,

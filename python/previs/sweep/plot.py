@@ -85,7 +85,7 @@ def plot_measures(res: Any) -> dict[str, Path]:
                 lines = {("all",): rows}
             for label, rs in lines.items():
                 xs = sorted({r[x] for r in rs})
-                stats = []
+                stats: list[list[float] | np.ndarray] = []  # (lower, middle, upper) per x
                 for xv in xs:
                     v = np.array([r.get(col, math.nan) for r in rs if r[x] == xv], float)
                     v = v[np.isfinite(v)]

@@ -27,6 +27,7 @@ import json
 import math
 import sys
 import zlib
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -196,7 +197,7 @@ class Sweep:
                 raise SweepError(f"{f}: seeds.jitter.{k} must be a number, got {amount!r}")
         for label, sc in self._scenes.items():
             for a in self._axes:
-                for k in a.set or {a.name: None}:
+                for k in a.set or [a.name]:
                     K.check_key(sc, k, f"{f}: values")
             for k in s.jitter:
                 K.check_key(sc, k, f"{f}: seeds.jitter")
@@ -219,6 +220,7 @@ class Sweep:
         if not self._axes:
             return [{}]
         names = [a.name for a in self._axes]
+        combos: Iterable[tuple[Any, ...]]
         if self.combine == "zip":
             combos = zip(*(a.values for a in self._axes))
         else:
@@ -227,7 +229,7 @@ class Sweep:
 
     def runs(self) -> list[RunSpec]:
         """Every run: scenes x combinations x seeds, each with its resume key."""
-        out = []
+        out: list[RunSpec] = []
         measures = [m.__dict__ for m in self.measures]
         for label, sc in self._scenes.items():
             text = scenefile.dumps(sc)

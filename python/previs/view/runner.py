@@ -156,7 +156,8 @@ class Runner:
     @property
     def done(self) -> bool:
         """Whether playing has stopped at :attr:`rounds` (until :meth:`play` runs on)."""
-        return self._end() is not None and self._snap.round >= self._end() and not self.playing
+        end = self._end()
+        return end is not None and self._snap.round >= end and not self.playing
 
     def _end(self) -> int | None:
         return None if self.rounds is None or self._run_on else self.rounds

@@ -138,8 +138,11 @@ class Source:
     def frame_count(self, every: int, last: int | None = None) -> int:
         """How many states :meth:`frames` yields."""
         if self.traj is not None:
-            r = self.rounds
-            return int(((r % every == 0) & (True if last is None else r <= last)).sum())
+            r = np.asarray(self.traj.rounds, np.int64)
+            keep = r % every == 0
+            if last is not None:
+                keep &= r <= last
+            return int(keep.sum())
         last = self.default_rounds if last is None else int(last)
         return last // every + 1
 
