@@ -40,7 +40,7 @@ def test_gripper_lifts_a_thread_that_sags_and_swings_and_puts_it_down_elsewhere(
 @pytest.fixture(scope="module")
 def arrivals():
     out = {}
-    for floor in ("held", "elastic"):
+    for floor in ("held", "elastic", "friction"):
         sim, ctl = load(f"wheeled-{floor}.toml")
         dip = 0.0
         while sim.world.round < 3000 and ctl["steer"].arrived is None:
@@ -54,6 +54,13 @@ def test_wheeled_robot_steers_to_its_goal_on_a_rigid_and_on_a_caving_floor(arriv
     (held_at, held_dip), (soft_at, soft_dip) = arrivals["held"], arrivals["elastic"]
     assert held_at is not None and soft_at is not None  # both reach the goal from a wrong heading
     assert held_dip == 0 and soft_dip > 0.5  # the elastic floor caves in under the robot
+
+
+def test_wheeled_robot_grips_by_friction_at_its_tyres_as_well_as_with_the_tyres_controller(arrivals):
+    # wheeled-friction.toml: no Tyres controller, Coulomb friction between wheels and floor
+    # instead; it arrives within 10 % of the Tyres version's rounds (2080 against 1960).
+    (tyres_at, _), (friction_at, _) = arrivals["held"], arrivals["friction"]
+    assert friction_at is not None and friction_at < 1.1 * tyres_at
 
 
 def test_a_flat_tyre_makes_the_robot_veer():

@@ -15,7 +15,7 @@ motors carry them, as a real arm's servos do); what they handle does.
   up over the base to the other side and lays it down there.
 
 Neither needs friction; with friction between the fingers and the ball, the bonding grip can go
-(see docs/grasping-control.md).
+(see docs/grasping.md).
 """
 
 from __future__ import annotations

@@ -67,6 +67,7 @@ def wheeled_scene(
     gravity: float = 0.002,
     rim: int = 16,
     tau: float = 0.05,
+    friction: float | None = None,
 ) -> S.Scene:
     """A two-wheeled robot on a floor of ``size`` atoms ``spacing`` apart (the paper's plane, each
     atom bound to its 8 neighbours), facing ``yaw`` radians from +x with its axle midpoint at
@@ -77,7 +78,9 @@ def wheeled_scene(
     apart as the floor's atoms, each bound to all but its opposite atoms (a rigid ring), on an axle
     of two hub atoms bound to every rim atom and to the whole chassis. ``flat``: ``"wheel_l"`` or
     ``"wheel_r"`` makes that wheel a flat tyre: its rim bound only to 2 neighbours either side, and
-    to the hubs by every fourth atom, so it flattens under the load. Components: ``floor``,
+    to the hubs by every fourth atom, so it flattens under the load. ``friction``: Coulomb's mu
+    between the wheels and the floor (none: the paper's model, and the robot needs
+    :class:`Tyres` to grip). Components: ``floor``,
     ``chassis`` (a rigid block with a skid at each end), ``hub_l``, ``wheel_l`` (+y side),
     ``hub_r``, ``wheel_r``.
     """
@@ -112,7 +115,7 @@ def wheeled_scene(
             sc.glue(f"hub_{side}", f"wheel_{side}", [[h, i] for h in (0, 1) for i in range(0, rim, 4)])
         else:
             sc.glue(f"hub_{side}", f"wheel_{side}", within=100.0)
-        sc.collide(f"wheel_{side}", "floor")
+        sc.collide(f"wheel_{side}", "floor", friction=friction)
         sc.collide(f"wheel_{side}", "chassis")
     sc.collide("chassis", "floor")
     return sc
@@ -429,6 +432,9 @@ def attach_drive(sim, controller: WheelMotor, every: int = 10, name: str = "driv
                               name=name)  # fmt: skip
 
 
+TYRE_MU = 1.0  # wheels-floor friction of scenes/robotics/wheeled-friction.toml
+
+
 def robot_scenes() -> dict[str, S.Scene]:
     """The scenes of ``scenes/robotics``, by file name, with their ``[[controller]]`` tables
     (``examples/write_robot_scenes.py`` writes them; a test checks the files match)."""
@@ -454,6 +460,15 @@ def robot_scenes() -> dict[str, S.Scene]:
         # rounds misses contacts (it took 2820 rounds to arrive instead of 1960)
         sc.extras["controller"] = [replace(tyres, every=1), steer]
         out[f"wheeled-{floor}.toml"] = sc
+    sc = wheeled_scene("held", yaw=0.4, friction=TYRE_MU)
+    sc.description = (
+        f"Robot 2b: steered from a wrong heading to the goal {goal} on a held floor, gripping by"
+        f" Coulomb friction (mu {TYRE_MU}) between wheels and floor: no Tyres controller."
+    )
+    sc.extras["controller"] = [
+        ControllerSpec("previs.control.robots:GoalSteering", {"goal": goal}, wheels, every, "steer")
+    ]
+    out["wheeled-friction.toml"] = sc
     sc = wheeled_scene("held", flat="wheel_l")
     sc.rounds = 2000
     sc.description = (
