@@ -85,6 +85,46 @@ def test_dam_break_front_against_ritter():
     assert 0.7 < speed / ritter < 1.0, (speed, ritter)
 
 
+def repose_angle(grain: str, seed: int, atoms: int = 300, mu: float = 0.8, rounds: int = 10000) -> float:
+    """The angle of repose (degrees) of ``atoms`` atoms of grains poured from a narrow column
+    (radius 6, 250 high, each grain jittered off its site) onto a rough floor (held atoms 1.5
+    apart at random heights 0-1), grain-grain and grain-floor friction ``mu``, damping 0.001 (a
+    terminal speed of 2 radii a time unit, so they land gently): the pile taken as a cone, its
+    height (the 99th percentile of z over the floor) over its base's radius (the 95th percentile
+    of the atoms' distance from the column's axis)."""
+    k = F.GRAINS[grain]
+    rng = np.random.default_rng(1000 + seed)
+    u = np.arange(-40, 40.01, 1.5)
+    fx, fy = np.meshgrid(u, u)
+    floor = np.stack([fx.ravel(), fy.ravel(), rng.uniform(0, 1.0, fx.size)], 1)
+    sc = S.Scene(tau=TAU)
+    sc.add(S.points("floor", floor, held=True))
+    column = {"radius": 6, "length": 250, "center": (0, 0, 128), "jitter": 5.0, "seed": seed}
+    sc.add(
+        F.grains(
+            "sand", "cylinder", grain=grain, count=atoms // k, gravity=(0, 0, -G), damping=0.001, **column
+        )
+    )
+    sc.collide("sand", "sand", friction=mu)
+    sc.collide("sand", "floor", friction=mu)
+    sim = sc.simulation()
+    idx = sim.atoms("sand")
+    sim.run(rounds)
+    p = sim.world.positions[idx]
+    r = np.hypot(p[:, 0], p[:, 1])
+    return math.degrees(math.atan(np.percentile(p[:, 2] - 0.5, 99) / np.percentile(r, 95)))
+
+
+def test_granularity_follows_pairs_and_triples():
+    """The paper: 'the granularity of the fluid is controlled by introducing pairs, or triples, of
+    atoms with bond forces'. With friction, the same 300 atoms poured as singles, pairs and
+    triples pile steeper the longer the grain: mean angles over four seeded pours in order, the
+    triples' at least 4 degrees above the singles'."""
+    angles = {g: [repose_angle(g, s) for s in range(3)] for g in ("single", "pair", "triple")}
+    means = [float(np.mean(a)) for a in angles.values()]
+    assert means[0] < means[1] < means[2] and means[2] - means[0] > 4, angles
+
+
 def test_grains_are_bonded_pairs_and_triples_in_random_orientations():
     for grain, k in (("single", 1), ("pair", 2), ("triple", 3)):
         c = F.grains("g", "box", grain=grain, size=(30, 30, 30), count=40, seed=3)

@@ -8,8 +8,9 @@ with bond forces in to the fluid." This module makes those words into components
 - :func:`fluid`: unbonded atoms filling a region (a box, cylinder, sphere or mesh) at a denseness
   (atoms per radius^3) or a count, each colliding with every other (``self_collide = 1``), with the
   damping that sets the fluid's stiffness.
-- :func:`grains`: single atoms, bonded pairs or bonded triples (equilateral, side 2: touching
-  without overlapping), in random orientations, filling a region the same way.
+- :func:`grains`: single atoms, bonded pairs or bonded triples (a straight rod of three, each 2
+  from the next: touching without overlapping), in random orientations, filling a region the
+  same way.
 - Containers of held atoms: :func:`open_box`, :func:`cup` and :func:`funnel` (surfaces sampled at
   ``spacing``, 1 by default, so that no atom of radius 1 slips between two of theirs).
 - :class:`Nozzle`: releases the atoms of a fluid component over time at a rate. The atoms wait
@@ -82,11 +83,13 @@ def fluid(name: str, region: str = "box", *, count: int | None = None, denseness
 
 
 def grains(name: str, region: str = "box", *, grain: str = "single", count: int | None = None,
-           denseness: float | None = None, seed: int = 0, **region_and_kw: Any) -> S.Component:  # fmt: skip
+           denseness: float | None = None, jitter: float = 0.0, seed: int = 0,
+           **region_and_kw: Any) -> S.Component:  # fmt: skip
     """Granular matter: ``grain`` = ``"single"``, ``"pair"`` or ``"triple"``, ``count`` grains
-    (or a ``denseness`` of grains per radius^3) filling a region; each grain bonded within."""
+    (or a ``denseness`` of grains per radius^3) filling a region; each grain bonded within, moved
+    off its lattice site by up to ``jitter`` radii at random (seeded; 0 by default)."""
     params, kw = _split(region, region_and_kw)
-    params.update(region=region, grain=grain, count=count, denseness=denseness, seed=seed)
+    params.update(region=region, grain=grain, count=count, denseness=denseness, jitter=jitter, seed=seed)
     kw.setdefault("self_collide", 1)
     return _component(name, "grains", params, **kw)
 
@@ -269,8 +272,11 @@ def add_nozzle(scene: S.Scene, name: str, count: int, at: Any, *, gravity: Any =
     where = f"nozzle {name!r}"
     n = int(_num(f"{where}: count", count, least=1))
     g = np.asarray(gravity, float)
-    at3 = tuple(float(x) for x in np.broadcast_to(np.asarray(at, float), 3))
-    nz = Nozzle(name, at3, **nozzle, count=n, gravity=tuple(float(x) for x in g), damping=float(damping))
+    ax, ay, az = (float(x) for x in np.broadcast_to(np.asarray(at, float), 3))
+    if g.shape != (3,):
+        raise SceneError(f"{where}: gravity must be 3 numbers, got {gravity!r}", key="gravity")
+    gx, gy, gz = (float(x) for x in g)
+    nz = Nozzle(name, (ax, ay, az), **nozzle, count=n, gravity=(gx, gy, gz), damping=float(damping))
     nz.check(scene.tau, n, where)
     parked, pegs = nz.parking(n, g)
     for p in (parked, pegs):

@@ -20,14 +20,16 @@ DENSEST = 1 / CONTACT**3  # atoms per radius^3: a cubic lattice at the contact d
 REGIONS = ("box", "cylinder", "sphere", "mesh")
 GRAINS = {"single": 1, "pair": 2, "triple": 3}
 REACH = 1e9  # radii: far inside the engine's runaway bound (1e12), so a run can move from there
-# a grain's atoms about its centre (pair: a rod of length 2; triple: an equilateral triangle of
-# side 2); their farthest reach sets how far apart two grains' centres must be
+# a grain's atoms about its centre (pair: a rod of length 2; triple: a straight rod of three, 2
+# apart, bonded all three ways so it stays straight); their farthest reach sets how far apart two
+# grains' centres must be. The triple is a rod, not a triangle of side 2, because a pile's angle
+# of repose comes from how grains interlock: the triangle is nearly round (as long as it is wide)
+# and piled no steeper than pairs over four seeded pours (37.3 +- 2.2 deg against 37.9 +- 1.2,
+# friction 0.8), the rod of three (aspect 3, against the pair's 2) at 40.0 +- 3.0 (docs/fluids.md).
 _GRAIN_SHAPES = {
     1: np.zeros((1, 3)),
     2: np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),
-    3: np.array(
-        [[0.0, 2 / math.sqrt(3), 0.0], [-1.0, -1 / math.sqrt(3), 0.0], [1.0, -1 / math.sqrt(3), 0.0]]
-    ),
+    3: np.array([[-2.0, 0.0, 0.0], [0.0, 0.0, 0.0], [2.0, 0.0, 0.0]]),
 }
 
 
@@ -162,11 +164,12 @@ def _rotations(n: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def grain_positions(region: str, p: Mapping[str, Any], kind: str = "single", *, count: int | None = None,
-                    denseness: float | None = None, seed: int = 0,
+                    denseness: float | None = None, jitter: float = 0.0, seed: int = 0,
                     where: str = "grains") -> np.ndarray:  # fmt: skip
     """Positions of grains (``count`` or ``denseness`` in grains): each grain's atoms consecutive,
-    a pair 2 apart, a triple an equilateral triangle of side 2, turned at random (seeded) about
-    its lattice site; sites far enough apart that atoms of two grains are at least 2 apart."""
+    a pair 2 apart, a triple a straight rod of three 2 apart, turned at random (seeded) about
+    its lattice site and moved off it by up to ``jitter`` radii along each axis (as far as keeps
+    atoms of two grains at least 2 apart); the sites far enough apart that they are."""
     if kind not in GRAINS:
         raise SceneError(
             f"{where}: grain must be one of {', '.join(map(repr, GRAINS))}, got {kind!r}", key="grain"
@@ -184,6 +187,10 @@ def grain_positions(region: str, p: Mapping[str, Any], kind: str = "single", *, 
         )
     rng = np.random.default_rng(seed)
     rot = _rotations(len(sites), rng)
+    room = (s - CONTACT - 2 * reach) / (2 * math.sqrt(3))  # how far a grain may move and stay apart
+    amount = min(_num(f"{where}: jitter", jitter, least=0.0), room)
+    if amount > 0:
+        sites = sites + _jitter(len(sites), amount, rng)
     atoms = sites[:, None, :] + np.einsum("gij,aj->gai", rot, shape)
     return np.ascontiguousarray(atoms.reshape(-1, 3))
 

@@ -409,7 +409,7 @@ SHAPES: dict[str, dict[str, Any]] = {
     "atoms": {"file": None},  # a part saved by previs.geometry.save_part (previs atomize)
     # Fluids and grains (previs.fluids): a region filled at a denseness or a count.
     "fluid": {**_REGION, "count": None, "denseness": None, "jitter": 0.1, "seed": 0},
-    "grains": {**_REGION, "grain": "single", "count": None, "denseness": None, "seed": 0},
+    "grains": {**_REGION, "grain": "single", "count": None, "denseness": None, "jitter": 0.0, "seed": 0},
     # Containers of held atoms (previs.fluids).
     "open_box": {"size": None, "center": (0.0, 0.0, 0.0), "spacing": 1.0},
     "cup": {"radius": None, "height": None, "center": (0.0, 0.0, 0.0), "spacing": 1.0},
@@ -558,7 +558,7 @@ def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray
                                           seed=int(p["seed"]), where=where)  # fmt: skip
         if shape == "grains":
             return fluids.grain_positions(str(p["region"]), region, str(p["grain"]),
-                                          count=p["count"], denseness=p["denseness"],
+                                          count=p["count"], denseness=p["denseness"], jitter=p["jitter"],
                                           seed=int(p["seed"]), where=where)  # fmt: skip
         return fluids.container_positions(shape, p, where)
     raise SceneError(f"{where}: unknown shape {shape!r} (shapes: {', '.join(SHAPES)})")
@@ -1169,7 +1169,7 @@ class Scene:
         for ca, cb in self.collisions:
             ga, gb = index[ca], index[cb]
             if ga == gb:
-                if ga in gaps:
+                if gaps.get(ga, 1) != 1:  # self_collide = 1 is the same rule (a fluid's default)
                     raise SceneError(
                         f"component {ca!r} has self_collide = {gaps[ga]} and a collide rule naming it twice; "
                         "give one of them",

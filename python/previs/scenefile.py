@@ -376,7 +376,11 @@ SHAPE_KEYS: dict[str, dict[str, Key]] = {
     "atoms": {"file": Key(t_str, True, doc="a part file of `previs atomize`, relative to the scene file")},
     # fluids (docs/fluids.md)
     "fluid": {**_REGION_KEYS, "jitter": Key(t_num, doc="random shift of each atom, radii (default 0.1)")},
-    "grains": {**_REGION_KEYS, "grain": Key(t_grain, doc='"single" (default), "pair" or "triple"')},
+    "grains": {
+        **_REGION_KEYS,
+        "grain": Key(t_grain, doc='"single" (default), "pair" or "triple"'),
+        "jitter": Key(t_num, doc="random shift of each grain, radii (default 0)"),
+    },
     "open_box": {"size": Key(t_vec(3), True, doc="inner x, y and wall height"), **_SURFACE_KEYS},
     "cup": {"radius": Key(t_pos, True), "height": Key(t_pos, True), **_SURFACE_KEYS},
     "funnel": {
@@ -394,6 +398,7 @@ BOND_KEYS: dict[str, dict[str, Key]] = {
     "within": {"distance": Key(t_pos)},
     "pairs": {"pairs": Key(t_pairs, True)},
     "stored": {},
+    "clusters": {"k": Key(t_int(1), True)},  # grains: every pair within each run of k atoms
 }
 ROTATE_KEYS = {"axis": Key(t_vec(3), True), "degrees": Key(t_num, True)}
 GLUE_KEYS = {
@@ -1023,6 +1028,8 @@ def _bond_value(rule: S.BondRule) -> Any:
         out.update(k=rule.k, cyclic=rule.cyclic)
     elif rule.rule == "within":
         out["distance"] = rule.distance
+    elif rule.rule == "clusters":
+        out["k"] = rule.k
     elif rule.rule == "pairs":
         out["pairs"] = [list(p) for p in rule.pairs]
     if d is not None:
