@@ -5,8 +5,9 @@ break of 10^6 atoms, rounds a second on a given number of threads, and the peak 
     python bench/fluids.py --threads 1 --only pour-1e5
 
 Targets (issue 28): the settled pour at 150 rounds a second or more on 2 threads, the dam break of
-10^6 atoms at 20 or more. Each case runs in a fresh process; its first rounds (the fluid landing
-on the floor, the lists' first builds) are run before the timed ones.
+10^6 atoms at 20 or more. Each case runs in a fresh process; its first rounds (the fluid settling
+into the cup or starting to fall, the lists' first builds) are run before the timed ones. The pour
+is the cup as a pour leaves it: filled at the fluid's settled denseness, damped, at rest.
 """
 
 from __future__ import annotations
@@ -27,14 +28,13 @@ def build(case: str):
 
     sc = S.Scene(tau=0.02)
     g = (0.0, 0.0, -0.002)
-    if case == "pour-1e5":  # a cup of radius 40 filled 21 high: 10^5 atoms at denseness 0.095
-        sc.add(F.cup("cup", 42, 60))
-        length = 21 * 4 / 0.38  # the count spread over a column about 4x the settled height
-        sc.add(F.fluid("water", "cylinder", radius=40, length=length, center=(0, 0, 1.5 + length / 2),
-                       count=100_000, gravity=g, damping=0.01))  # fmt: skip
+    if case == "pour-1e5":  # 10^5 atoms at denseness 0.1 filling a cup of radius 60 about 88 high
+        sc.add(F.cup("cup", 60, 100))
+        sc.add(F.fluid("water", "cylinder", radius=58.5, length=92, center=(0, 0, 2 + 46), count=100_000,
+                       gravity=g, damping=0.01))  # fmt: skip
         sc.collide("water", "cup")
     else:  # a column 250 x 100 x 400 at denseness 0.1 (10^6 atoms) in a channel 1000 long
-        sc.add(F.open_box("tank", (1000, 102.5, 420)))
+        sc.add(F.open_box("tank", (1000, 102.5, 420), spacing=2.0))
         sc.add(F.fluid("water", "box", size=(250, 100, 400), center=(-373.4, 0, 201.6), denseness=0.1,
                        gravity=g, damping=0.0005))  # fmt: skip
         sc.collide("water", "tank")

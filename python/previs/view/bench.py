@@ -1,6 +1,7 @@
 """Measure the live view in headless Chromium: frames per second the page receives and draws.
 
     python -m previs.view.bench [--seconds 6] [--out results.json]
+    python -m previs.view.bench --fluid 100000 --fluid 1000000    # dam breaks of that many atoms
 
 For each model (the paper's scenes, and gases of 10^4 and 10^5 atoms drawn as spheres and as
 points), it starts a :class:`~previs.view.LiveView` (rounds as fast as possible, one frame of
@@ -85,6 +86,21 @@ def measure(
         view.close()
 
 
+def dam_break(n: int) -> Simulation:
+    """A dam break of about ``n`` fluid atoms (docs/fluids.md): a column 2.5 k wide, k deep and
+    4 k high at denseness 0.1 (``k = n^(1/3)``) at one end of a tank 10 k long of held atoms 2 apart."""
+    from .. import fluids as F
+    from .. import scene as S
+
+    k = n ** (1 / 3)
+    sc = S.Scene(tau=0.02)
+    sc.add(F.open_box("tank", (10 * k, k + 2.5, 4.2 * k), spacing=2.0))
+    sc.add(F.fluid("water", "box", size=(2.5 * k, k, 4 * k), center=(-3.75 * k + 1.6, 0, 2 * k + 1.6),
+                   count=n, gravity=(0, 0, -0.002), damping=0.0005))  # fmt: skip
+    sc.collide("water", "tank")
+    return sc.simulation()
+
+
 def main(argv=None) -> int:
     from playwright.sync_api import sync_playwright
 
@@ -98,6 +114,8 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--max-speed", action="store_true", help="rounds as fast as possible")
     ap.add_argument("--skip-large-spheres", action="store_true", help="leave out 10^5 atoms as spheres")
+    ap.add_argument("--fluid", type=int, action="append", metavar="N",
+                    help="only a dam break of N fluid atoms, drawn as points (repeatable)")  # fmt: skip
     a = ap.parse_args(argv)
     cases = []
     for f in ("rod-rod", "balls-on-surface", "ring-inelastic"):
@@ -106,6 +124,8 @@ def main(argv=None) -> int:
     for n in (10_000, 100_000):
         cases.append((f"gas-{n}", lambda n=n: gas(n), 10**9, 1))  # spheres
         cases.append((f"gas-{n}", lambda n=n: gas(n), 0, 1))  # points
+    if a.fluid:
+        cases = [(f"dam-break-{n}", lambda n=n: dam_break(n), 0, 1) for n in a.fluid]
     if a.skip_large_spheres:
         cases = [c for c in cases if not (c[0] == "gas-100000" and c[2])]
     rows = []
