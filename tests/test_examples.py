@@ -64,6 +64,19 @@ def test_gripper_grips_carries_and_lets_go():
     assert at[0] > 15.0, "carried about 20 radii along x"
 
 
+def test_panda_hand_from_its_urdf_lifts_the_thread_by_friction():
+    out = run("panda_hand_thread.py")
+    rest, low, lifted, between = re.search(
+        rf"rested at height ({NUM}); its lowest atom is now at ({NUM}) \(({NUM}) above where it lay\), "
+        r"(\d+) atoms between the fingers",
+        out,
+    ).groups()
+    assert float(low) > float(rest) + 10.0, "the whole thread is off the floor, well above it"
+    assert int(between) >= 2, "held between the fingertips"
+    opening = [float(x) for x in re.findall(rf"finger opening\s+({NUM})", out)]
+    assert opening[0] == 3.0 and 0.5 < opening[-1] < 2.0, "the fingers closed and stopped on the thread"
+
+
 def test_wheeled_robot_reaches_the_goal_on_both_floors():
     out = run("wheeled_robot.py")
     rows = dict(

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import warnings
 from pathlib import Path
+from types import SimpleNamespace
 
 import airo_models  # a robot description package (the test extra)
 import numpy as np
@@ -157,3 +158,37 @@ def test_package_paths_resolve_against_a_root(tmp_path):
     sc = S.Scene(tau=0.01)
     r.add_to(sc)
     assert sc.build().model.n_atoms == sum(c.n for c in r.components)
+
+
+def test_pkg_names_a_urdf_inside_an_installed_robot_package():
+    from importlib import metadata
+
+    path = U.locate("pkg://example-robot-data/robots/panda_description/urdf/panda.urdf")
+    dist = Path(str(metadata.distribution("example-robot-data").locate_file("")))
+    assert path.is_file() and dist in path.parents and path.name == "panda.urdf"
+    with pytest.raises(SceneError, match="the Python package 'no-such-robots' is not installed"):
+        U.locate("pkg://no-such-robots/r.urdf")
+    with pytest.raises(SceneError, match="'example-robot-data' has no file 'robots/none.urdf'"):
+        U.locate("pkg://example-robot-data/robots/none.urdf")
+
+
+def test_the_panda_hand_scene_builds_its_fingers_and_keeps_its_pkg_name():
+    """The Franka Panda hand (example-robot-data): prismatic fingers of boxes, one mimicking the
+    other, built 2 cm open; the scene file keeps the pkg:// name when saved."""
+    scene_file = Path(__file__).resolve().parent.parent / "scenes/robotics/panda-hand-thread.toml"
+    sc = scenefile.load(scene_file)
+    (hand,) = sc.robots
+    by = {j.name: j for j in hand.joints if j.child is not None}
+    assert set(by) == {"panda_finger_joint1", "panda_finger_joint2"}
+    j1, j2 = by["panda_finger_joint1"], by["panda_finger_joint2"]
+    assert j1.type == "prismatic" and j1.upper == pytest.approx(0.04 * 150) and j1.effort == 100.0
+    assert j2.mimic == ("panda_finger_joint1", 1.0, 0.0) and j1.start == pytest.approx(0.02 * 150)
+    assert np.dot(j1.axis, j2.axis) == pytest.approx(-1.0)  # the fingers close towards each other
+    assert 'urdf = "pkg://example-robot-data/' in scenefile.dumps(sc)
+    sim = sc.simulation()
+    space = sim.robot_joints["panda"]
+    assert space.position("panda_finger_joint1") == pytest.approx(3.0, abs=0.05)
+    ctrl = U.JointKeyframes("panda", {"panda_finger_joint1": [[0, 0.01], [10, 0.01]]})
+    ctrl.step(SimpleNamespace(sim=sim, round=0))  # what a controller is given: the round, the sim
+    assert space.target("panda_finger_joint1") == pytest.approx(1.5)  # metres in, radii set
+    assert space.target("panda_finger_joint2") == pytest.approx(1.5)  # the mimic follows

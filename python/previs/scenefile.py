@@ -269,7 +269,7 @@ NOZZLE_KEYS: dict[str, Key] = {
     "damping": Key(t_damping),
 }
 ROBOT_KEYS: dict[str, Key] = {
-    "urdf": Key(t_str, True, doc="the URDF file, relative to the scene file's folder"),
+    "urdf": Key(t_str, True, doc="the URDF file, relative to the scene file's folder, or pkg://DIST/path"),
     "prefix": Key(t_str, doc="put before each link's name to name its component (default none)"),
     "scale": Key(t_pos, doc="atom radii per metre of the URDF (default 500: a radius is 2 mm)"),
     "spacing": Key(t_pos, doc="lattice spacing of the links' atoms, in radii (default 1)"),
@@ -783,12 +783,14 @@ def _robots(value: Any, r: _Reader) -> list[Any]:
             continue
         try:
             table = dict(v)
-            table["urdf"] = str(_beside(r.file, v["urdf"]))
+            # pkg://DIST/...: a file of an installed Python package, kept as named (urdf.locate)
+            named = v["urdf"] if v["urdf"].startswith(urdf.PKG) else _beside(r.file, v["urdf"])
+            table["urdf"] = str(named)
             if "root" in v:
                 table["root"] = str(_beside(r.file, v["root"]))
             out.append(
                 urdf.load_robot(
-                    _beside(r.file, v["urdf"]),
+                    named,
                     prefix=v.get("prefix", ""),
                     scale=v.get("scale", 500.0),
                     spacing=v.get("spacing", 1.0),

@@ -43,7 +43,9 @@ from . import geometry as G
 from . import scene as S
 from .errors import SceneError
 
-__all__ = ["RobotJoint", "Robot", "load_robot", "JOINT_TYPES"]
+__all__ = ["RobotJoint", "Robot", "load_robot", "locate", "JOINT_TYPES"]
+
+PKG = "pkg://"
 
 JOINT_TYPES = ("fixed", "revolute", "continuous", "prismatic", "floating")
 
@@ -86,6 +88,7 @@ class Robot:
     frames_only: list[str] = field(default_factory=list)
     table: dict[str, Any] = field(default_factory=dict)
     meshes: dict[str, Any] = field(default_factory=dict)  # component -> its collision geometry (trimesh)
+    scale: float = 500.0  # atom radii per metre of the URDF
 
     def add_to(self, scene: S.Scene) -> S.Scene:
         """Add the robot's components and glue to ``scene``; its simulations then get the
@@ -102,6 +105,33 @@ class Robot:
         t, units = self.table, getattr(scene, "units", None)
         limits = {"max_force": t.get("max_force"), "max_torque": t.get("max_torque")}
         return attach_joints(sim, self, units=units, spacing=float(t.get("spacing", 1.0)), **limits)
+
+
+def locate(name: str | Path, beside: str | Path | None = None, where: str = "robot") -> Path:
+    """The URDF file a scene names. ``pkg://DIST/rest``: the file of the installed Python
+    distribution DIST (a robot description package on PyPI) whose path ends with ``rest``, found
+    through :mod:`importlib.metadata` (so a shipped scene names no folder of one machine); other
+    names as given if absolute, else relative to the folder ``beside`` (the scene file's)."""
+    text = str(name)
+    if text.startswith(PKG):
+        from importlib import metadata
+
+        dist_name, _, rest = text[len(PKG) :].partition("/")
+        try:
+            dist = metadata.distribution(dist_name)
+        except metadata.PackageNotFoundError:
+            raise SceneError(
+                f"{where}: urdf: {text!r}: the Python package {dist_name!r} is not installed", key="urdf"
+            ) from None
+        tail = "/" + rest.strip("/")
+        for f in dist.files or []:
+            if ("/" + str(f.as_posix() if hasattr(f, "as_posix") else f)).endswith(tail):
+                return Path(str(dist.locate_file(f)))
+        raise SceneError(f"{where}: urdf: {text!r}: {dist_name!r} has no file {rest!r}", key="urdf")
+    p = Path(text).expanduser()
+    if p.is_absolute() or beside is None:
+        return p
+    return Path(beside) / p
 
 
 def _rpy(rpy: Any) -> np.ndarray:
@@ -181,7 +211,7 @@ def load_robot(
     of these links only (an end effector out of a whole arm); ``at`` then places the first of them.
     ``joints``: the configuration to build in, by joint name (radians, or metres for a slider;
     mimic joints follow their leader); the rest are at 0."""
-    path = Path(urdf)
+    path = locate(urdf, where=where)
     if not path.is_file():
         raise SceneError(f"{where}: urdf: {str(path)!r}: no such URDF file", key="urdf")
     try:
@@ -283,7 +313,9 @@ def load_robot(
     top = links[0] if links else roots[0]
     inv = np.linalg.inv(poses[top])
     poses = {k: base @ inv @ v for k, v in poses.items()}
-    out = Robot(name=str(robot.name), urdf=path, poses=poses, table=dict(table or {"urdf": str(path)}))
+    out = Robot(
+        name=str(robot.name), urdf=path, poses=poses, table=dict(table or {"urdf": str(path)}), scale=scale
+    )
     comp_of: dict[str, str] = {}
     held_links = set(links_map) if held is True else set(held or [])
     for name in order:
@@ -379,8 +411,8 @@ def load_robot(
                 child=body(name) if name in comp_of else None,
                 parent_link=str(j.parent),
                 child_link=str(name),
-                origin=tuple(float(x) for x in T[:3, 3]),
-                axis=tuple(float(x) for x in axis),
+                origin=(float(T[0, 3]), float(T[1, 3]), float(T[2, 3])),
+                axis=(float(axis[0]), float(axis[1]), float(axis[2])),
                 lower=lower,
                 upper=upper,
                 effort=None if lim is None or lim.effort is None else float(lim.effort),
@@ -542,12 +574,15 @@ def attach_joints(sim: Any, robot: Robot, *, units: Any = None, max_force: float
             t = space.target(name)
             return 0.0 if t is None else t - start  # None: hold the built configuration
 
-        kw = {"name": f"{robot.name}/{j.name}"}
+        label = f"{robot.name}/{j.name}"
+        joint: Hinge | Slider
         if hinge:
             joint = Hinge(j.parent, j.child, ends, angle=target, max_torque=limit,
-                          angles=None if j.type == "continuous" else stops, **kw)  # fmt: skip
+                          angles=None if j.type == "continuous" else stops, name=label)  # fmt: skip
         else:
-            joint = Slider(j.parent, j.child, ends, position=target, max_force=limit, travel=stops, **kw)
+            joint = Slider(
+                j.parent, j.child, ends, position=target, max_force=limit, travel=stops, name=label
+            )
         joint.attach(sim)
         made[j.name] = joint
     if not hasattr(sim, "robot_joints"):
@@ -560,7 +595,9 @@ class JointKeyframes:
     """A controller that sets a robot's joint targets by name along keyframes (joint-space
     control from a scene file): ``[[controller]] object = "previs.urdf:JointKeyframes"``,
     ``params = { robot = "NAME", joints = { panda_finger_joint1 = [[0, 0.04], [600, 0.0]] } }``:
-    per joint, ``[round, value]`` pairs, values eased between them."""
+    per joint, ``[round, value]`` pairs, values eased between them, in the URDF's units (radians,
+    or metres for a prismatic joint: times the robot's ``scale`` they are the radii of
+    :meth:`JointSpace.set`)."""
 
     def __init__(self, robot: str, joints: dict[str, Any]) -> None:
         from .control.drivers import Keyframes
@@ -578,4 +615,6 @@ class JointKeyframes:
         if space is None:
             raise SceneError(f"JointKeyframes: no robot {self.robot!r} with joints in this simulation")
         for name, path in self.paths.items():
-            space.set(name, float(path(s.round)[0]))
+            spec = space.spec.get(name)
+            per = space.robot.scale if spec is not None and spec.type == "prismatic" else 1.0
+            space.set(name, float(path(s.round)[0]) * per)
