@@ -113,6 +113,11 @@ def register(sub) -> None:
         action="store_true",
         help="frame each panel on its own atoms (a video: the camera moves with the model)",
     )
+    p.add_argument(
+        "--mesh",
+        action="store_true",
+        help="draw the mesh components' and robot links' meshes over their atoms",
+    )
     p.add_argument("--title", default=None, help="a title above the figure (or on every video frame)")
     p.add_argument("--video", default=None, help="instead of a figure, write the run as .mp4 or .gif")
     p.add_argument("--every", type=int, default=None, help="video: rounds between frames (default: 10)")
@@ -195,8 +200,11 @@ def _view(args) -> int:
         end = args.rounds
         if end is None and src.scene is not None:
             end = src.scene.rounds
+        from .view.meshes import MeshOverlay
+
         view = LiveView(
             src.sim,
+            meshes=MeshOverlay.of(src.scene, src.sim.names, src.sim.world.positions),
             host=args.host,
             port=args.port,
             speed=args.speed,
@@ -258,6 +266,7 @@ def _render(args) -> int:
             (args.label, "--label names a figure's rows; a video has one scene (--title puts text on it)"),
             (args.same_camera, "--same-camera shares a camera between a figure's rows; a video has one row"),
             (args.out, "--video names the file to write; --out is a figure's"),
+            (args.mesh, "--mesh draws the meshes on a figure, not a video"),
         ):
             if given:
                 raise PrevisError(why)
@@ -308,6 +317,7 @@ def _render(args) -> int:
         camera=camera,
         marks=args.mark,
         follow=args.follow,
+        mesh=args.mesh,
     )
     print(f"wrote {out}: {r['panels']} panels in {r['seconds']:.1f} s ({r['backend']})")
     return 0

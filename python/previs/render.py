@@ -143,11 +143,15 @@ def _image(a: np.ndarray):
 
 
 # -- panel renderers -----------------------------------------------------------------------------
-def _ovito_panels(frames, cols, cam: Camera, size, quality: str) -> list[np.ndarray]:
+MESH_RGB, MESH_TRANSPARENCY = (0.6, 0.68, 0.8), 0.6  # the source meshes of --mesh, over the atoms
+MESH_ATOM_RADIUS = 0.5  # with --mesh the atoms are drawn at half radius, so the mesh around them shows
+
+
+def _ovito_panels(frames, cols, cam: Camera, size, quality: str, meshes=None) -> list[np.ndarray]:
     # (ovito's type stub lacks OpenGLRenderer, which ovito.vis exports: hence the ignore below)
     from ovito.data import DataCollection
     from ovito.pipeline import Pipeline, StaticSource
-    from ovito.vis import OpenGLRenderer, TachyonRenderer, Viewport  # type: ignore[attr-defined]
+    from ovito.vis import OpenGLRenderer, TachyonRenderer, TriangleMeshVis, Viewport  # type: ignore[attr-defined]
     from PIL import Image
 
     global last_backend
@@ -169,8 +173,14 @@ def _ovito_panels(frames, cols, cam: Camera, size, quality: str) -> list[np.ndar
             dc = DataCollection()
             p = dc.create_particles(count=len(pos))
             p.create_property("Position", data=pos)
-            p.create_property("Radius", data=np.ones(len(pos)))
+            radius = MESH_ATOM_RADIUS if meshes else 1.0
+            p.create_property("Radius", data=np.full(len(pos), radius))
             p.create_property("Color", data=col.astype(float) / 255.0)
+            for pm in meshes[k] if meshes else []:  # half-transparent, over the atoms
+                vis = TriangleMeshVis(color=MESH_RGB, transparency=MESH_TRANSPARENCY, backface_culling=False)
+                tm = dc.triangle_meshes.create(pm.name, vis=vis)
+                tm.set_vertices(pm.placed())
+                tm.set_faces(pm.faces)
             pipe = Pipeline(source=StaticSource(data=dc))
             pipe.add_to_scene()
             try:
@@ -189,7 +199,7 @@ def _ovito_panels(frames, cols, cam: Camera, size, quality: str) -> list[np.ndar
     return out
 
 
-def _matplotlib_panels(frames, cols, cam: Camera, size) -> list[np.ndarray]:
+def _matplotlib_panels(frames, cols, cam: Camera, size, meshes=None) -> list[np.ndarray]:
     """Fallback: perspective-projected discs, far to near, each shaded like a lit sphere."""
     import matplotlib
 
@@ -205,12 +215,13 @@ def _matplotlib_panels(frames, cols, cam: Camera, size) -> list[np.ndarray]:
     upv = np.cross(right, d)
     f = 1 / np.tan(cam.fov / 2)
     out = []
-    for pos, col in zip(frames, cols):
+    for k, (pos, col) in enumerate(zip(frames, cols)):
         rel = pos - cam.position
         z = rel @ d
         keep = z > 0.5
         x, y, z, c = (rel @ right)[keep], (rel @ upv)[keep], z[keep], col[keep]
-        sx, sy, sr = f * x / z, f * y / z, f / z  # normalised device units, radius 1
+        radius = MESH_ATOM_RADIUS if meshes else 1.0
+        sx, sy, sr = f * x / z, f * y / z, radius * f / z  # normalised device units
         fig = plt.figure(figsize=(size[0] / 100, size[1] / 100), dpi=100)
         ax = fig.add_axes((0, 0, 1, 1))
         aspect = size[0] / size[1]
@@ -229,6 +240,13 @@ def _matplotlib_panels(frames, cols, cam: Camera, size) -> list[np.ndarray]:
             ax.add_patch(
                 plt.Circle((sx[i] - 0.35 * sr[i], sy[i] + 0.35 * sr[i]), sr[i] * 0.25, color=hl, lw=0)
             )
+        for pm in meshes[k] if meshes else []:  # half-transparent triangles over the discs
+            from matplotlib.collections import PolyCollection
+
+            v = pm.placed() - cam.position
+            vz = np.maximum(v @ d, 0.5)
+            tri = np.stack([f * (v @ right) / vz, f * (v @ upv) / vz], axis=1)[pm.faces]
+            ax.add_collection(PolyCollection(tri, facecolors=(*MESH_RGB, 0.12), edgecolors="none"))
         canvas = FigureCanvasAgg(fig)
         canvas.draw()
         out.append(np.asarray(canvas.buffer_rgba())[..., :3].copy())
@@ -236,20 +254,24 @@ def _matplotlib_panels(frames, cols, cam: Camera, size) -> list[np.ndarray]:
     return out
 
 
-def render_panels(frames, cols, cam: Camera, size=(480, 360), quality: str = "final") -> list[np.ndarray]:
+def render_panels(
+    frames, cols, cam: Camera, size=(480, 360), quality: str = "final", meshes=None
+) -> list[np.ndarray]:
     """Images (H, W, 3) uint8 of atoms at ``frames`` [(N, 3)] coloured ``cols`` [(N, 3) uint8],
-    seen by ``cam``. OVITO where it works, else matplotlib (see :data:`last_backend`)."""
+    seen by ``cam``; ``meshes``: per frame, the :class:`~previs.view.meshes.PlacedMesh` list to
+    draw half-transparent over the atoms. OVITO where it works, else matplotlib (see
+    :data:`last_backend`)."""
     if quality not in ("final", "preview"):
         raise PrevisError(f"quality must be 'final' or 'preview', got {quality!r}")
     if os.environ.get("PREVIS_RENDERER") != "matplotlib":
         try:
-            return _ovito_panels(frames, cols, cam, size, quality)
+            return _ovito_panels(frames, cols, cam, size, quality, meshes)
         except ImportError as e:
             reason = f"OVITO is not importable ({e})"
         except Exception as e:  # OVITO present but cannot render here (no Vulkan/OpenGL, ...)
             reason = f"OVITO could not render ({type(e).__name__}: {e})"
         print(f"previs: {reason}; drawing with matplotlib instead")
-    return _matplotlib_panels(frames, cols, cam, size)
+    return _matplotlib_panels(frames, cols, cam, size, meshes)
 
 
 # -- figures -------------------------------------------------------------------------------------
@@ -267,6 +289,7 @@ def render_figure(
     camera: dict | None = None,
     marks: Sequence[int] = (),
     follow: bool = False,
+    mesh: bool = False,
 ) -> dict:
     """A grid of panels: one row per source, one column per round, written to ``out`` (PNG, PDF...).
 
@@ -275,7 +298,10 @@ def render_figure(
     Each row has its own fixed camera (``same_camera``: one for every row, for variants of one
     scene); ``marks``: atoms drawn black, to show turning (a ring rolling); ``camera``: keywords
     for :class:`Camera` (``elevation``, ``turn``, ``fov_deg``, ``margin``); ``follow``: frame each
-    panel on its own atoms (a model that sinks or flies off stays in the picture).
+    panel on its own atoms (a model that sinks or flies off stays in the picture); ``mesh``: draw
+    the source meshes of mesh components and robot links half-transparent over their atoms
+    (:class:`~previs.view.meshes.MeshOverlay`), the atoms at half radius inside them (a row whose
+    scene has no mesh is an error).
     Returns ``{"seconds", "backend", "panels"}``.
     """
     import matplotlib
@@ -292,7 +318,15 @@ def render_figure(
     if len({len(r) for r in per_row}) != 1:
         raise PrevisError("every row needs the same number of rounds")
     rows = []
+    overlays = []
     for src, rr in zip(sources, per_row):
+        if mesh:
+            from .view.meshes import MeshOverlay
+
+            overlay = MeshOverlay.of(src.scene, src.names, src.at([0])[0].positions)
+            if overlay is None:
+                raise PrevisError(f"--mesh: {src.label} has no mesh component or robot link to draw")
+            overlays.append(overlay)
         states = src.at(rr)
         rows.append((src, states))
     views = []  # (up, the frames of the row)
@@ -308,7 +342,8 @@ def render_figure(
     scale = colour_scale(colour_by, [s for _, states in rows for s in states])
     top = scale[1] if scale else None
     images = []
-    for (src, states), cam in zip(rows, cams):
+    for r, ((src, states), cam) in enumerate(zip(rows, cams)):
+        placed = [overlays[r].at(s.positions) for s in states] if mesh else None
         p0 = src.at([0])[0].positions if colour_by == "height" else None
         cols = [_colours(src, s.positions, s.velocities, colour_by, p0, cam.up, top) for s in states]
         for c in cols:
@@ -316,11 +351,12 @@ def render_figure(
         if follow:  # each panel framed on its own atoms, the line of sight kept
             kw = camera or {}
             images.append(
-                [render_panels([s.positions], [c], Camera([s.positions], cam.up, **kw), size, quality)[0]
-                 for s, c in zip(states, cols)]
+                [render_panels([s.positions], [c], Camera([s.positions], cam.up, **kw), size, quality,
+                               [placed[i]] if placed else None)[0]
+                 for i, (s, c) in enumerate(zip(states, cols))]
             )  # fmt: skip
         else:
-            images.append(render_panels([s.positions for s in states], cols, cam, size, quality))
+            images.append(render_panels([s.positions for s in states], cols, cam, size, quality, placed))
     nr, nc = len(rows), len(per_row[0])
     w, h = size[0] / 100, size[1] / 100
     label_w = 0.35 if nr > 1 or row_labels else 0.0

@@ -28,6 +28,7 @@ import io
 import threading
 import time
 from collections.abc import Mapping
+from typing import Any
 from urllib.parse import quote
 
 import numpy as np
@@ -36,6 +37,7 @@ import viser
 from ..simulation import Simulation
 from . import colours, guard
 from .camera import camera_for, extent, pick_atom, up_for
+from .meshes import MeshOverlay
 from .runner import Runner
 
 __all__ = ["SPHERE_LIMIT", "AtomsNode", "LiveView", "TrajectoryView"]
@@ -50,6 +52,9 @@ SPHERE_LIMIT = 10_000
 
 # "Show bonds" draws at most this many (the first ones): a line per bond per frame.
 MAX_BONDS_DRAWN = 50_000
+MESH_COLOUR, MESH_OPACITY = (150, 170, 200), 0.35  # the source meshes over the atoms
+MESH_ATOM_SCALE = 0.5  # with the meshes shown, atoms are drawn at half their radius: the mesh
+# runs through the outer atoms' centres' shell, inside full-size spheres, which would hide it
 
 COLOUR_MODES = ("component", "speed", "bond strain")
 
@@ -249,8 +254,11 @@ class _ViewBase:
         title: str,
         follow: bool = True,
         follow_atoms: np.ndarray | None = None,
+        meshes: MeshOverlay | None = None,
     ) -> None:
         self.groups = np.asarray(groups, np.int64)
+        self.meshes = meshes  # the parts' source meshes, drawn half-transparent when asked
+        self._mesh_nodes: dict[str, Any] = {}
         self.bonds = np.asarray(bonds, np.int64).reshape(-1, 2)
         self.desired = np.asarray(desired, float)
         self.fps = float(fps)
@@ -288,6 +296,15 @@ class _ViewBase:
                 hint="the camera moves with the model and backs away as it spreads",
             )
             self.gui_bonds = self.server.gui.add_checkbox("Show bonds", initial_value=False)
+            self.gui_meshes = (
+                self.server.gui.add_checkbox(
+                    "Show meshes",
+                    initial_value=False,
+                    hint="the source meshes (mesh components, robot links) over their atoms",
+                )
+                if meshes is not None
+                else None
+            )
             self.server.gui.add_markdown(
                 f"{self.atoms.n} atoms drawn as **{self.atoms.mode}**"
                 + (
@@ -314,6 +331,13 @@ class _ViewBase:
         def _(_e) -> None:
             self._colour_seq += 1
             self._dirty.set()
+
+        if self.gui_meshes is not None:
+
+            @self.gui_meshes.on_update
+            def _(_e) -> None:
+                self._colour_seq += 1
+                self._dirty.set()
 
         self._thread = threading.Thread(target=self._frames, name="previs-view", daemon=True)
 
@@ -401,9 +425,11 @@ class _ViewBase:
         recolour = self._colour_mode != "component" or key[1] != getattr(self, "_last_colour_seq", -1)
         colors = self._colors(pos, vel) if recolour else None
         self._follow(pos)
+        model_pos = pos
         pos = pos - self.shift  # as drawn
         with self.server.atomic():
             self.atoms.update(pos, colors)
+            self._draw_meshes(model_pos)
             self._last_colour_seq = key[1]
             if self.gui_bonds.value and len(self.bonds):
                 b = self.bonds[:MAX_BONDS_DRAWN]
@@ -424,6 +450,41 @@ class _ViewBase:
                 self._last_status = now
                 self.gui_status.content = self._status()
         self._last_sent_seq = key
+
+    def _draw_meshes(self, pos: np.ndarray) -> None:
+        """The source meshes where their atoms are (:class:`MeshOverlay`), or none if unticked:
+        each mesh is sent once, then moved by its node's pose."""
+        if self.meshes is None or self.gui_meshes is None:
+            return
+        spheres = isinstance(self.atoms.handle, viser.BatchedMeshHandle)
+        if not self.gui_meshes.value:
+            if self._mesh_nodes and spheres:
+                self.atoms.handle.batched_scales = np.ones(self.atoms.n, np.float32)
+            for node in self._mesh_nodes.values():
+                node.remove()
+            self._mesh_nodes.clear()
+            return
+        from viser.transforms import SO3
+
+        if not self._mesh_nodes and spheres:
+            self.atoms.handle.batched_scales = np.full(self.atoms.n, MESH_ATOM_SCALE, np.float32)
+
+        for pm in self.meshes.at(pos):
+            node = self._mesh_nodes.get(pm.name)
+            if node is None:
+                node = self.server.scene.add_mesh_simple(
+                    f"/meshes/{pm.name}",
+                    pm.vertices.astype(np.float32),
+                    pm.faces.astype(np.uint32),
+                    color=MESH_COLOUR,
+                    opacity=MESH_OPACITY,
+                    side="double",
+                    cast_shadow=False,
+                    receive_shadow=False,
+                )
+                self._mesh_nodes[pm.name] = node
+            node.wxyz = SO3.from_matrix(pm.rotation).wxyz
+            node.position = pm.centre - self.shift
 
     def _frames(self) -> None:
         period = 1.0 / self.fps
@@ -500,6 +561,7 @@ class LiveView(_ViewBase):
         title: str = "previs",
         rounds: int | None = None,
         follow: bool = True,
+        meshes: MeshOverlay | None = None,
     ) -> None:
         w = sim.world
         m = w.model
@@ -518,6 +580,7 @@ class LiveView(_ViewBase):
             title=title,
             follow=follow,
             follow_atoms=moving if len(moving) else None,
+            meshes=meshes,
         )
         self.names = dict(names if names is not None else sim.names)
         self._hist: dict[str, list[float]] = {"round": [], "total": [], "kinetic": [], "momentum": []}
