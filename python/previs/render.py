@@ -342,8 +342,8 @@ def render_figure(
     scale = colour_scale(colour_by, [s for _, states in rows for s in states])
     top = scale[1] if scale else None
     images = []
-    for r, ((src, states), cam) in enumerate(zip(rows, cams)):
-        placed = [overlays[r].at(s.positions) for s in states] if mesh else None
+    for k, ((src, states), cam) in enumerate(zip(rows, cams)):
+        placed = [overlays[k].at(s.positions) for s in states] if mesh else None
         p0 = src.at([0])[0].positions if colour_by == "height" else None
         cols = [_colours(src, s.positions, s.velocities, colour_by, p0, cam.up, top) for s in states]
         for c in cols:

@@ -456,18 +456,18 @@ class _ViewBase:
         each mesh is sent once, then moved by its node's pose."""
         if self.meshes is None or self.gui_meshes is None:
             return
-        spheres = isinstance(self.atoms.handle, viser.BatchedMeshHandle)
+        atoms = self.atoms.handle
         if not self.gui_meshes.value:
-            if self._mesh_nodes and spheres:
-                self.atoms.handle.batched_scales = np.ones(self.atoms.n, np.float32)
+            if self._mesh_nodes and isinstance(atoms, viser.BatchedMeshHandle):
+                atoms.batched_scales = np.ones(self.atoms.n, np.float32)
             for node in self._mesh_nodes.values():
                 node.remove()
             self._mesh_nodes.clear()
             return
         from viser.transforms import SO3
 
-        if not self._mesh_nodes and spheres:
-            self.atoms.handle.batched_scales = np.full(self.atoms.n, MESH_ATOM_SCALE, np.float32)
+        if not self._mesh_nodes and isinstance(atoms, viser.BatchedMeshHandle):
+            atoms.batched_scales = np.full(self.atoms.n, MESH_ATOM_SCALE, np.float32)
 
         for pm in self.meshes.at(pos):
             node = self._mesh_nodes.get(pm.name)
