@@ -79,6 +79,9 @@ def test_plot_from_a_trajectory(tmp_path):
 
 
 @pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+# imageio-ffmpeg's frame reader leaves its ffmpeg pipes to the garbage collector (a ResourceWarning
+# raised as an unraisable exception); the video under test is previs's, the reader is the check's
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_video(tmp_path, suffix):
     import imageio.v3 as iio
     import imageio_ffmpeg
