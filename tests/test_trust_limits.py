@@ -27,7 +27,7 @@ def scene(body: str) -> str:
         ('shape = "block"\nn = 100\nspacing = 0.001\n', r"500,000,000,000 bonds would need about"),
         ('shape = "block"\nn = 3\nspacing = 0\n', r"spacing must be > 0"),
         ('shape = "block"\nn = 3\nspacing = -1.5\n', r"spacing must be > 0"),
-        ('shape = "ball"\nat = [1e308, 0, 0]\n', r"previs takes coordinates within \+-1e\+09"),
+        ('shape = "ball"\nat = [1e308, 0, 0]\n', r"previs takes coordinates within \+-1e\+12"),
     ],
 )
 def test_a_bomb_of_a_scene_is_refused_before_allocating(body, message):
@@ -52,7 +52,7 @@ def test_deep_nesting_is_one_sentence():
         (dict(collide=[(0, 2**70)]), r"collide entry 0 must be <="),
         (dict(self_collide={0: 2**70}), r"self_collide 0: .* must be <="),
         (dict(bonds=[[0, 2**70]]), r"bonds must hold integer"),
-        (dict(positions=[[1e308, 0, 0], [0, 0, 0]]), r"positions of atom 0 is .*within \+-1e\+09"),
+        (dict(positions=[[1e308, 0, 0], [0, 0, 0]]), r"positions of atom 0 is .*within \+-1e\+12"),
     ],
 )
 def test_hostile_model_arguments_raise_a_previs_error(kw, message):

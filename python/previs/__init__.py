@@ -36,4 +36,4 @@ __all__ = [
     "HookError",
     "ControllerError",
 ]
-__version__ = "0.1.0"
+__version__ = "0.5.0"

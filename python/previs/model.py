@@ -124,7 +124,10 @@ def _ints(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
     if a.dtype == object:
         raise ModelError(f"{name} must hold integer atom or component indices (below 2**63)")
     if a.size == 0:
-        a = a.reshape([0 if s is None else s for s in shape])
+        try:
+            a = a.reshape([0 if s is None else s for s in shape])
+        except ValueError:  # empty, where entries are needed (groups=[] for three atoms)
+            _check_shape(name, a, shape)
     if a.dtype == bool or not (np.issubdtype(a.dtype, np.integer) or a.size == 0):
         if (
             np.issubdtype(a.dtype, np.floating)
