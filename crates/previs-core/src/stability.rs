@@ -16,6 +16,7 @@
 use crate::error::ModelError;
 use crate::forces::{dot, sub, Vec3};
 use crate::model::Model;
+use rayon::prelude::*;
 
 /// The stability of a model's bond graph.
 #[derive(Debug, Clone, PartialEq)]
@@ -96,17 +97,20 @@ impl Model {
         let mut y = vec![[0.0; 3]; n];
         let mut lambda = 0.0;
         for _ in 0..500 {
-            for i in 0..n {
+            // Each y[i] from x alone, in the same order whichever thread computes it: the same
+            // bits on any number of threads (rayon's global pool; a model's check runs once).
+            let xs = &x;
+            y.par_iter_mut().enumerate().for_each(|(i, yi)| {
                 let mut acc = [0.0; 3];
                 for (k, r2) in self.rows.iter(i) {
                     let (j, _) = jacobian(p[i], p[k], r2);
-                    let dx = sub(x[i], x[k]);
+                    let dx = sub(xs[i], xs[k]);
                     for a in 0..3 {
                         acc[a] += dot(j[a], dx);
                     }
                 }
-                y[i] = acc;
-            }
+                *yi = acc;
+            });
             let xx: f64 = x.iter().map(|v| dot(*v, *v)).sum();
             let xy: f64 = x.iter().zip(&y).map(|(a, b)| dot(*a, *b)).sum();
             let yy: f64 = y.iter().map(|v| dot(*v, *v)).sum();
