@@ -20,10 +20,11 @@ PACKAGE = Path(__file__).resolve().parent.parent / "python" / "previs"
 LAYERS: list[tuple[str, ...]] = [
     ("errors", "_core", "trust", "units"),  # trust: the rule for a scene's code; units: pint
     ("model", "geometry"),  # geometry: meshes and primitives filled with atoms
-    ("simulation", "trajectory", "measure", "workloads", "matter"),  # matter: fluids' fills
+    # matter: fluids' fills; bonds: bond rules and value checks; shapes: where a component's atoms are
+    ("simulation", "trajectory", "measure", "workloads", "matter", "bonds", "shapes"),
     ("scene",),
     ("control", "fluids", "urdf"),  # controllers and sensors; robots, fluids built as scenes
-    ("scenefile",),  # reads [[controller]] through control.scenetable
+    ("scenefile", "filekeys"),  # reads [[controller]] through control.scenetable; filekeys: its keys
     ("cli", "cli_run", "cli_view", "cli_geometry", "cli_sweep", "sweep", "view", "render"),
 ]
 TOP = len(LAYERS)  # previs/__init__.py

@@ -32,16 +32,49 @@ from __future__ import annotations
 
 import copy
 import math
-import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from . import geometry as G
+from .bonds import (  # re-exported: scene's users name the rules through it
+    _NAME,
+    BOND_RULES,
+    BondRule,
+    _int,
+    _Key,
+    _key_of,
+    _num,
+    _rules,
+    _vec3,
+    all_pairs,
+    chain,
+    chain_pairs,
+    clusters,
+    none,
+    pairs,
+    pairs_within,
+    stored,
+    within,
+)
 from .errors import ModelError, SceneError
-from .model import MAX_BONDS, Model, World, available_memory, check_atoms
+from .model import Model, World
+from .shapes import (  # re-exported: scene's users name shapes through it
+    _OPTIONAL,
+    CONTAINER_SHAPES,
+    FLUID_SHAPES,
+    GEOMETRY_SHAPES,
+    SHAPES,
+    _rotation,
+    _shape_positions,
+    _unit,
+    default_bonds,
+    fill_summary,
+    geometry_fill,
+    source_mesh,
+)
 from .simulation import Simulation
 
 __all__ = [
@@ -68,6 +101,10 @@ __all__ = [
     "capsule",
     "atoms",
     "GEOMETRY_SHAPES",
+    "FLUID_SHAPES",
+    "CONTAINER_SHAPES",
+    "geometry_fill",
+    "source_mesh",
     "default_bonds",
     "fill_summary",
     "string",
@@ -79,576 +116,6 @@ __all__ = [
     "block",
     "points",
 ]
-
-BOND_RULES = ("none", "all", "chain", "within", "pairs", "stored", "clusters")
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
-
-
-class _Key(str):
-    """A label such as "component 'a': n" that knows the key it names, for ``SceneError.key``."""
-
-    key: str
-
-    def __new__(cls, where: str, key: str, label: str = "") -> _Key:
-        out = super().__new__(cls, f"{where}: {label or key}")
-        out.key = key
-        return out
-
-
-def _key_of(what: str) -> str | None:
-    return what.key if isinstance(what, _Key) else None
-
-
-def _vec(what: str, value: Any, length: int = 3) -> tuple[float, ...]:
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise SceneError(f"{what} must be {length} numbers, got {value!r}", key=_key_of(what)) from None
-    if a.shape != (length,) or not np.isfinite(a).all():
-        raise SceneError(f"{what} must be {length} finite numbers, got {value!r}", key=_key_of(what))
-    return tuple(float(x) for x in a)
-
-
-def _vec3(what: str, value: Any) -> tuple[float, float, float]:
-    x, y, z = _vec(what, value)
-    return x, y, z
-
-
-def _num(what: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise SceneError(f"{what} must be a number, got {value!r}", key=_key_of(what))
-    if not math.isfinite(float(value)):
-        raise SceneError(f"{what} must be finite, got {value!r}", key=_key_of(what))
-    return float(value)
-
-
-def _int(what: str, value: Any, least: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise SceneError(f"{what} must be an integer, got {value!r}", key=_key_of(what))
-    if int(value) < least:
-        raise SceneError(f"{what} must be >= {least}, got {value}", key=_key_of(what))
-    return int(value)
-
-
-# --------------------------------------------------------------------------------------------
-# Bond rules
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class BondRule:
-    """Which atoms of a component are bound, and at what desired distance.
-
-    ``rule``: one of :data:`BOND_RULES`. ``k``: index reach of ``chain``; ``cyclic``: ``chain``
-    wraps around (index distance ``min(|i-k|, n-|i-k|)``). ``distance``: the open bound of
-    ``within`` (``0 < d < distance`` at round 0). ``pairs``: ``(B, 2)`` local indices of ``pairs``.
-    ``desired``: ``None`` (initial distances), one number, or ``(B,)`` numbers for ``pairs``.
-    ``stored``: the bonds saved with an ``atoms`` part (its file's bonds and desired distances).
-    ``clusters``: every pair within each run of ``k`` consecutive atoms (grains: pairs, triples).
-    """
-
-    rule: str = "none"
-    k: int = 1
-    cyclic: bool = False
-    distance: float = 2.0
-    pairs: tuple[tuple[int, int], ...] = ()
-    desired: float | tuple[float, ...] | None = None
-
-    def __post_init__(self) -> None:
-        if self.rule not in BOND_RULES:
-            raise SceneError(f"bond rule {self.rule!r} is not one of {', '.join(BOND_RULES)}")
-
-    def local_pairs(self, pos: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray | None]:
-        """``(B, 2)`` int64 local pairs ``i < k`` and ``(B,)`` desired distances (``None`` = initial)."""
-        n = len(pos)
-        if self.rule == "stored":
-            raise SceneError(f"{where}: the 'stored' rule belongs to an 'atoms' part (its file's bonds)")
-        if self.rule == "none":
-            p = np.zeros((0, 2), np.int64)
-        elif self.rule == "all":
-            check_bonds(where, n * (n - 1) // 2)
-            i, k = np.triu_indices(n, 1)
-            p = np.stack([i, k], 1)
-        elif self.rule == "chain":
-            if self.k < 1:
-                raise SceneError(f"{where}: chain reach k must be >= 1, got {self.k}", key="bonds")
-            check_bonds(where, n * min(self.k, max(n - 1, 0)))
-            p = chain_pairs(n, self.k, self.cyclic)
-        elif self.rule == "clusters":
-            if self.k < 1:
-                raise SceneError(f"{where}: clusters size k must be >= 1, got {self.k}")
-            if n % self.k:
-                raise SceneError(f"{where}: {n} atoms do not make clusters of {self.k}")
-            i, k = np.triu_indices(self.k, 1)
-            base = np.arange(0, n, self.k)[:, None]
-            p = np.stack([(base + i).ravel(), (base + k).ravel()], 1)
-        elif self.rule == "within":
-            if not self.distance > 0:
-                raise SceneError(f"{where}: within distance must be > 0, got {self.distance}", key="bonds")
-            p = pairs_within(pos, self.distance, where)
-        else:
-            try:
-                p = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
-            except (TypeError, ValueError, OverflowError):
-                raise SceneError(f"{where}: pairs must be [i, k] pairs of atom indices below 2**63") from None
-            bad = (p < 0) | (p >= n)
-            if bad.any():
-                row = int(np.argmax(bad.any(axis=1)))
-                raise SceneError(
-                    f"{where}: pair {row} {p[row].tolist()} names atom {int(p[bad][0])}, "
-                    f"but the component has {n} atoms (0..{n - 1})",
-                    key="bonds",
-                )
-            same = p[:, 0] == p[:, 1]
-            if same.any():
-                raise SceneError(
-                    f"{where}: pair {int(np.argmax(same))} binds atom {int(p[same][0, 0])} to itself",
-                    key="bonds",
-                )
-        p = p.astype(np.int64).reshape(-1, 2)
-        if self.desired is None:
-            return p, None
-        r = np.asarray(self.desired, dtype=float)
-        if r.ndim == 0:
-            return p, np.full(len(p), float(r))
-        if self.rule != "pairs" or r.shape != (len(p),):
-            raise SceneError(
-                f"{where}: desired must be one number, or one per pair of a 'pairs' rule "
-                f"({len(p)}), got {len(r)} numbers",
-                key="bonds",
-            )
-        return p, r
-
-
-def _lex(p: np.ndarray) -> np.ndarray:
-    """Pairs ``(B, 2)`` with i < k, unique, in lexicographic order (as ``np.triu_indices``)."""
-    if len(p) == 0:
-        return np.zeros((0, 2), np.int64)
-    p = np.sort(p, axis=1).astype(np.int64)
-    n = int(p.max()) + 1
-    key = np.sort(p[:, 0] * n + p[:, 1])
-    key = key[np.r_[True, key[1:] != key[:-1]]]
-    return np.stack([key // n, key % n], 1)
-
-
-def chain_pairs(n: int, k: int, cyclic: bool = False) -> np.ndarray:
-    """``(B, 2)`` pairs ``i < j`` at most ``k`` apart in index (``cyclic``: around a ring of n)."""
-    idx = np.arange(n, dtype=np.int64)
-    parts = []
-    for d in range(1, min(k, n - 1) + 1):
-        if cyclic:
-            parts.append(np.stack([idx, (idx + d) % n], 1))
-        else:
-            parts.append(np.stack([idx[: n - d], idx[d:]], 1))
-    return _lex(np.vstack(parts)) if parts else np.zeros((0, 2), np.int64)
-
-
-_HALF = [
-    (dx, dy, dz) for dz in (-1, 0, 1) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dz, dy, dx) >= (0, 0, 0)
-]
-
-
-def check_bonds(where: str, b: int) -> None:
-    """Refuse ``b`` bonds (24 bytes each, a few times over while built) past the memory available."""
-    mem = available_memory()
-    if b > MAX_BONDS or (mem is not None and b * 96 > mem):
-        raise SceneError(
-            f"{where}: {b:,} bonds would need about {b * 96 / 1e9:.3g} GB of memory; previs takes at most "
-            f"{MAX_BONDS:,} bonds" + (f" and {mem / 1e9:.3g} GB are available" if mem is not None else "")
-        )
-
-
-def pairs_within(pos: np.ndarray, distance: float, where: str = "within") -> np.ndarray:
-    """``(B, 2)`` pairs ``i < k`` with ``0 < |c_k - c_i| < distance``, in lexicographic order.
-
-    A cell list (cells of side ``distance``), so large lattices build in O(N) memory and time; the
-    same distance formula as a brute-force check, so both give the same pairs."""
-    pos = np.asarray(pos, float)
-    n = len(pos)
-    if n < 2:
-        return np.zeros((0, 2), np.int64)
-    c = np.floor((pos - pos.min(axis=0)) / distance).astype(np.int64) + 1
-    dims = c.max(axis=0) + 2
-    key = (c[:, 2] * dims[1] + c[:, 1]) * dims[0] + c[:, 0]
-    order = np.argsort(key, kind="stable")
-    cells, starts, counts = np.unique(key[order], return_index=True, return_counts=True)
-    candidates = 0
-    for dx, dy, dz in _HALF:  # the candidate pairs, counted before any is made
-        nk = cells + (dz * dims[1] + dy) * dims[0] + dx
-        j = np.minimum(np.searchsorted(cells, nk), len(cells) - 1)
-        ok = cells[j] == nk
-        candidates += int((counts[ok] * counts[j[ok]]).sum())
-    check_bonds(where, candidates // 2)
-    out = []
-    for dx, dy, dz in _HALF:
-        nk = cells + (dz * dims[1] + dy) * dims[0] + dx
-        j = np.minimum(np.searchsorted(cells, nk), len(cells) - 1)
-        ok = cells[j] == nk
-        a, b = np.nonzero(ok)[0], j[ok]
-        tot = counts[a] * counts[b]
-        if tot.sum() == 0:
-            continue
-        rep = np.repeat(np.arange(len(a)), tot)
-        within_cell = np.arange(int(tot.sum())) - np.repeat(np.cumsum(tot) - tot, tot)
-        cb = counts[b][rep]
-        i = order[starts[a][rep] + within_cell // cb]
-        k = order[starts[b][rep] + within_cell % cb]
-        if (dx, dy, dz) == (0, 0, 0):
-            keep = i < k
-            i, k = i[keep], k[keep]
-        i, k = np.minimum(i, k), np.maximum(i, k)
-        d = np.linalg.norm(pos[k] - pos[i], axis=1)
-        sel = (d > 0) & (d < distance)
-        out.append(np.stack([i[sel], k[sel]], 1))
-    return _lex(np.vstack(out)) if out else np.zeros((0, 2), np.int64)
-
-
-def none() -> BondRule:
-    """No bonds."""
-    return BondRule("none")
-
-
-def all_pairs(desired: float | None = None) -> BondRule:
-    """Every atom bound to every other atom of the component (a rod)."""
-    return BondRule("all", desired=desired)
-
-
-def chain(k: int = 1, *, cyclic: bool = False, desired: float | None = None) -> BondRule:
-    """Atoms up to ``k`` apart in index (``cyclic``: around a ring)."""
-    return BondRule("chain", k=int(k), cyclic=bool(cyclic), desired=desired)
-
-
-def within(distance: float = 2.0, *, desired: float | None = None) -> BondRule:
-    """Atoms ``0 < d < distance`` apart at round 0 (the paper's planes: ``distance = 2``)."""
-    return BondRule("within", distance=float(distance), desired=desired)
-
-
-def clusters(k: int, *, desired: float | None = None) -> BondRule:
-    """Every pair within each run of ``k`` consecutive atoms: the bonds of grains of ``k`` atoms."""
-    return BondRule("clusters", k=k, desired=desired)
-
-
-def stored() -> BondRule:
-    """The bonds saved with an ``atoms`` part, with their desired distances (its default)."""
-    return BondRule("stored")
-
-
-def pairs(pairs: Any, desired: Any = None) -> BondRule:
-    """An explicit list of local index pairs ``(B, 2)``; ``desired``: one number or ``(B,)``."""
-    p = tuple((int(a), int(b)) for a, b in np.asarray(pairs, dtype=np.int64).reshape(-1, 2).tolist())
-    if desired is not None and np.ndim(desired) > 0:
-        desired = tuple(float(x) for x in np.asarray(desired, dtype=float).ravel())
-    elif desired is not None:
-        desired = float(desired)
-    return BondRule("pairs", pairs=p, desired=desired)
-
-
-def _rules(bonds: Any) -> tuple[BondRule, ...]:
-    """``bonds`` as given by a user: a rule, a rule name, or a list of rules."""
-    if bonds is None:
-        return ()
-    if isinstance(bonds, BondRule):
-        return (bonds,)
-    if isinstance(bonds, str):
-        makers = {"none": none, "all": all_pairs, "chain": chain, "within": within, "stored": stored}
-        if bonds not in makers:
-            raise SceneError(f"bond rule {bonds!r} is not one of {', '.join(makers)} (or a BondRule)")
-        return (makers[bonds](),)
-    if isinstance(bonds, Iterable):
-        out: list[BondRule] = []
-        for b in bonds:
-            out.extend(_rules(b))
-        return tuple(out)
-    raise SceneError(f"bonds must be a rule name, a BondRule or a list of them, got {bonds!r}")
-
-
-# --------------------------------------------------------------------------------------------
-# Components
-# --------------------------------------------------------------------------------------------
-
-# The parameters each shape takes, with their defaults (None = required). Kept here so that the
-# scene file format and its docs speak the same keys as the builders.
-_REGION: dict[str, Any] = {
-    "region": "box",
-    "size": None,
-    "radius": None,
-    "length": None,
-    "file": None,
-    "scale": 1.0,
-    "center": (0.0, 0.0, 0.0),
-}
-SHAPES: dict[str, dict[str, Any]] = {
-    "string": {"n": None, "start": (0.0, 0.0, 0.0), "step": (0.0, 0.25, 0.25)},
-    "plane": {
-        "n": None,
-        "spacing": 1.0,
-        "center": (0.0, 0.0, 0.0),
-        "u": (1.0, 0.0, 0.0),
-        "v": (0.0, 1.0, 0.0),
-        "up": None,
-        "tilt": 0.0,
-        "rise": 0.0,
-    },
-    "ring": {
-        "n": None,
-        "radius": None,
-        "center": (0.0, 0.0, 0.0),
-        "u": (1.0, 0.0, 0.0),
-        "v": (0.0, 1.0, 0.0),
-        "phase": 0.0,
-    },
-    "ball": {"at": (0.0, 0.0, 0.0)},
-    "block": {"n": None, "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
-    "points": {"positions": None},
-    # Geometry (previs.geometry): filled "solid" (lattice points inside) or as a "shell".
-    "mesh": {"file": None, "scale": 1.0, "fill": "solid", "spacing": 1.0, "center": None},
-    "box": {"size": None, "fill": "solid", "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
-    "sphere": {"radius": None, "fill": "solid", "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
-    "cylinder": {"radius": None, "length": None, "fill": "solid", "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
-    "capsule": {"radius": None, "length": None, "fill": "solid", "spacing": 1.0, "center": (0.0, 0.0, 0.0)},
-    "atoms": {"file": None},  # a part saved by previs.geometry.save_part (previs atomize)
-    # Fluids and grains (previs.fluids): a region filled at a denseness or a count.
-    "fluid": {**_REGION, "count": None, "denseness": None, "jitter": 0.1, "seed": 0},
-    "grains": {**_REGION, "grain": "single", "count": None, "denseness": None, "jitter": 0.0, "seed": 0},
-    # Containers of held atoms (previs.fluids).
-    "open_box": {"size": None, "center": (0.0, 0.0, 0.0), "spacing": 1.0},
-    "cup": {"radius": None, "height": None, "center": (0.0, 0.0, 0.0), "spacing": 1.0},
-    "funnel": {"radius": None, "outlet": None, "height": None, "center": (0.0, 0.0, 0.0), "spacing": 1.0},
-}
-FLUID_SHAPES = ("fluid", "grains")
-CONTAINER_SHAPES = ("open_box", "cup", "funnel")
-GEOMETRY_SHAPES = ("mesh", "box", "sphere", "cylinder", "capsule")
-_REGION_OPTIONAL = ("size", "radius", "length", "file", "count", "denseness")
-_OPTIONAL = {
-    "plane": ("up",),
-    "mesh": ("center",),
-    "fluid": _REGION_OPTIONAL,
-    "grains": _REGION_OPTIONAL,
-}  # parameters whose None is a value, not "required"
-
-_DEFAULT_BONDS = {
-    "string": "chain",
-    "plane": "within",
-    "ring": "chain",
-    "ball": "none",
-    "block": "within",
-    "points": "none",
-    "atoms": "stored",
-}
-
-
-def default_bonds(shape: str, params: Mapping[str, Any]) -> Any:
-    """A shape's default bond rule. Geometry fills bind each atom to its 26 nearest lattice
-    neighbours at any spacing (``within(1.75 spacing)``: face, edge and corner neighbours are 1,
-    1.41 and 1.73 spacings away); the others are in ``_DEFAULT_BONDS``."""
-    if shape in GEOMETRY_SHAPES:
-        return within(1.75 * float(params.get("spacing") or SHAPES[shape]["spacing"]))
-    if shape == "grains":
-        from .matter import GRAINS
-
-        k = GRAINS.get(str(params.get("grain", "single")), 1)
-        return clusters(k) if k > 1 else none()
-    if shape in FLUID_SHAPES or shape in CONTAINER_SHAPES:
-        return none()
-    return _DEFAULT_BONDS[shape]
-
-
-def _unit(what: str, v: Sequence[float]) -> np.ndarray:
-    a = np.asarray(v, float)
-    n = float(np.linalg.norm(a))
-    if n == 0:
-        raise SceneError(f"{what} must not be the zero vector", key=_key_of(what))
-    return a / n
-
-
-def _shape_positions(shape: str, p: Mapping[str, Any], where: str) -> np.ndarray:
-    """``(n, 3)`` float64 positions of a shape from its parameters."""
-    if shape == "string":
-        n = _int(_Key(where, "n"), p["n"], 1)
-        check_atoms(where, n, SceneError)  # before allocating
-        start = np.array(_vec(_Key(where, "start"), p["start"]))
-        step = np.array(_vec(_Key(where, "step"), p["step"]))
-        return start + np.arange(n)[:, None] * step
-    if shape == "plane":
-        nn = p["n"]
-        if isinstance(nn, (int, np.integer)) and not isinstance(nn, bool):
-            nu = nv = _int(_Key(where, "n"), nn, 1)
-        else:
-            nu, nv = _pair_int(where, nn)
-        check_atoms(where, nu * nv, SceneError)
-        su, sv = _pair_num(_Key(where, "spacing"), p["spacing"])
-        if su <= 0 or sv <= 0:
-            raise SceneError(f"{where}: spacing must be > 0, got {p['spacing']!r}", key="spacing")
-        u = _unit(_Key(where, "u"), _vec(_Key(where, "u"), p["u"]))
-        v = _unit(_Key(where, "v"), _vec(_Key(where, "v"), p["v"]))
-        if abs(float(u @ v)) > 1e-12:
-            raise SceneError(f"{where}: u and v must be perpendicular, got u.v = {float(u @ v):.3g}", key="u")
-        up = (
-            np.cross(u, v)
-            if p.get("up") is None
-            else _unit(_Key(where, "up"), _vec(_Key(where, "up"), p["up"]))
-        )
-        tilt, rise = _num(_Key(where, "tilt"), p["tilt"]), _num(_Key(where, "rise"), p["rise"])
-        if tilt and rise:
-            raise SceneError(f"{where}: give tilt (degrees) or rise (per step along u), not both", key="tilt")
-        if tilt:
-            rise = su * math.tan(math.radians(tilt))
-        center = np.array(_vec(_Key(where, "center"), p["center"]))
-        iu = np.arange(nu) - (nu - 1) / 2
-        iv = np.arange(nv) - (nv - 1) / 2
-        a, b = np.meshgrid(iu, iv)  # index = nu * j + i: u fastest, the paper's 25 y + x
-        step_u = su * u + rise * up
-        return center + a.ravel()[:, None] * step_u + b.ravel()[:, None] * (sv * v)
-    if shape == "ring":
-        n = _int(_Key(where, "n"), p["n"], 1)
-        check_atoms(where, n, SceneError)
-        r = _num(_Key(where, "radius"), p["radius"])
-        u = _unit(_Key(where, "u"), _vec(_Key(where, "u"), p["u"]))
-        v = _unit(_Key(where, "v"), _vec(_Key(where, "v"), p["v"]))
-        center = np.array(_vec(_Key(where, "center"), p["center"]))
-        th = math.radians(_num(_Key(where, "phase"), p["phase"])) + np.arange(n) * (2 * math.pi / n)
-        return center + r * (np.cos(th)[:, None] * u + np.sin(th)[:, None] * v)
-    if shape == "ball":
-        return np.array([_vec(_Key(where, "at"), p["at"])])
-    if shape == "block":
-        nn = p["n"]
-        if isinstance(nn, (int, np.integer)) and not isinstance(nn, bool):
-            nn = (nn, nn, nn)
-        try:
-            nx, ny, nz = (_int(_Key(where, "n"), x, 1) for x in nn)
-        except (TypeError, ValueError):
-            raise SceneError(
-                f"{where}: n must be an integer or 3 integers, got {p['n']!r}", key="n"
-            ) from None
-        check_atoms(where, nx * ny * nz, SceneError)
-        sp = p["spacing"]
-        s = np.array(
-            _vec(_Key(where, "spacing"), sp) if np.ndim(sp) else (_num(_Key(where, "spacing"), sp),) * 3
-        )
-        if (s <= 0).any():  # 0 would put every atom at one point; a negative spacing only mirrors
-            raise SceneError(f"{where}: spacing must be > 0, got {sp!r}", key="spacing")
-        center = np.array(_vec(_Key(where, "center"), p["center"]))
-        z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
-        grid = np.stack([x.ravel(), y.ravel(), z.ravel()], 1).astype(float)  # x fastest
-        return center + (grid - (np.array([nx, ny, nz]) - 1) / 2) * s
-    if shape == "points":
-        try:
-            a = np.asarray(p["positions"], dtype=float)
-        except (TypeError, ValueError):
-            raise SceneError(f"{where}: positions must be a list of [x, y, z]", key="positions") from None
-        if a.ndim != 2 or a.shape[1] != 3 or len(a) == 0:
-            raise SceneError(
-                f"{where}: positions must be a non-empty list of [x, y, z], got shape {a.shape}",
-                key="positions",
-            )
-        if not np.isfinite(a).all():
-            raise SceneError(f"{where}: positions must be finite", key="positions")
-        return np.ascontiguousarray(a)
-    if shape in GEOMETRY_SHAPES or shape == "atoms":
-        return geometry_fill(shape, p, where).positions
-    if shape in FLUID_SHAPES or shape in CONTAINER_SHAPES:
-        from . import matter as fluids  # the fills of previs.fluids's shapes
-
-        region = {
-            k: p[k] for k in ("size", "radius", "length", "file", "scale", "center") if p.get(k) is not None
-        }
-        if shape == "fluid":
-            return fluids.fluid_positions(str(p["region"]), region, count=p["count"],
-                                          denseness=p["denseness"], jitter=p["jitter"],
-                                          seed=int(p["seed"]), where=where)  # fmt: skip
-        if shape == "grains":
-            return fluids.grain_positions(str(p["region"]), region, str(p["grain"]),
-                                          count=p["count"], denseness=p["denseness"], jitter=p["jitter"],
-                                          seed=int(p["seed"]), where=where)  # fmt: skip
-        return fluids.container_positions(shape, p, where)
-    raise SceneError(f"{where}: unknown shape {shape!r} (shapes: {', '.join(SHAPES)})")
-
-
-def geometry_fill(shape: str, p: Mapping[str, Any], where: str) -> G.Fill:
-    """The atomized geometry of a ``mesh``, primitive or ``atoms`` component, placed at its
-    ``center`` (a mesh without one keeps its own coordinates, times ``scale``)."""
-    if shape == "atoms":
-        pos, _, _, info = G.cached_part(str(p["file"]), where)
-        num = {k: float(info.get(k, math.nan)) for k in ("spacing", "volume", "atoms_volume")}
-        return G.Fill(pos, str(info.get("fill", "solid")), num["spacing"], num["volume"], num["atoms_volume"])
-    if shape == "mesh":
-        f = G.cached_mesh_fill(str(p["file"]), p["scale"], p["spacing"], p["fill"], where)
-    else:
-        f = G.fill_primitive(shape, dict(p), p["spacing"], p["fill"], where=where)
-    center = p.get("center")
-    if center is None:
-        return f
-    c = np.array(_vec(f"{where}: center", center))
-    if shape == "mesh":  # the mesh's bounding-box centre goes to ``center``
-        lo, hi = f.positions.min(0), f.positions.max(0)
-        c = c - (lo + hi) / 2
-    return G.Fill(f.positions + c, f.fill, f.spacing, f.volume, f.atoms_volume)
-
-
-def source_mesh(c: Component) -> Any:
-    """A geometry component's source shape as a trimesh mesh where its atoms are (its file's mesh
-    scaled, centred, turned and moved as the atoms were; a primitive's mesh), or None."""
-    if c.shape not in GEOMETRY_SHAPES:
-        return None
-    p = c.params
-    if c.shape == "mesh":
-        m = G.load_mesh(str(p["file"]), c.where)
-        m.apply_scale(G._scale(p["scale"], c.where))
-    else:
-        size = G._primitive_size(c.shape, dict(p), c.where)
-        m = G.primitive_mesh(c.shape, size)
-    raw = geometry_fill(
-        c.shape, {**p, "center": None} if c.shape == "mesh" else {**p, "center": (0, 0, 0)}, c.where
-    )
-    placed = geometry_fill(c.shape, p, c.where)
-    m.apply_translation(placed.positions[0] - raw.positions[0])  # the fill's own shift (center)
-    if c.rotate is not None:
-        cen = placed.positions.mean(axis=0)
-        R = np.eye(4)
-        R[:3, :3] = _rotation(*c.rotate)
-        m.apply_translation(-cen)
-        m.apply_transform(R)
-        m.apply_translation(cen)
-    m.apply_translation(np.asarray(c.offset, float))
-    return m
-
-
-def fill_summary(c: Component) -> str:
-    """One line on a geometry component's fill: fill, spacing, the atoms' volume against the
-    shape's (``""`` for the other shapes)."""
-    if c.shape not in GEOMETRY_SHAPES and c.shape != "atoms":
-        return ""
-    f = geometry_fill(c.shape, c.params, c.where)
-    out = f"{f.fill}, spacing {f.spacing:g}"
-    if f.fill == "solid" and f.volume > 0:
-        out += f"; atoms' volume {f.atoms_volume:.4g} vs the shape's {f.volume:.4g} ({f.volume_error:+.1%})"
-    elif f.fill == "shell":
-        out += "; a shell: no volume"
-    return out
-
-
-def _pair_int(where: str, v: Any) -> tuple[int, int]:
-    try:
-        a, b = v
-    except (TypeError, ValueError):
-        raise SceneError(f"{where}: n must be an integer or 2 integers, got {v!r}", key="n") from None
-    return _int(_Key(where, "n"), a, 1), _int(_Key(where, "n"), b, 1)
-
-
-def _pair_num(what: str, v: Any) -> tuple[float, float]:
-    if np.ndim(v) == 0:
-        s = _num(what, v)
-        return s, s
-    a = _vec(what, v, 2)
-    return a[0], a[1]
-
-
-def _rotation(axis: Sequence[float], degrees: float) -> np.ndarray:
-    """(3, 3) rotation by ``degrees`` about ``axis`` (right hand)."""
-    k = _unit("rotate axis", axis)
-    t = math.radians(degrees)
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(t) * K + (1 - math.cos(t)) * (K @ K)
 
 
 @dataclass
