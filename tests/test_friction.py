@@ -13,28 +13,7 @@ from hypothesis import strategies as st
 import previs
 from previs.errors import ModelError
 from tests import reference as ref
-from tests.test_reference import assert_state_close, random_models
-
-
-def engine(m: ref.RefModel, threads: int | None = None, friction=None) -> previs.World:
-    rules = m.friction if friction is None else friction
-    model = previs.Model(
-        m.pos,
-        tau=m.tau,
-        velocities=m.vel,
-        bonds=m.bonds,
-        desired=m.desired,
-        groups=m.groups,
-        n_groups=m.n_groups,
-        collide=m.collide,
-        self_collide=m.self_collide,
-        damping=m.damping,
-        gravity=m.gravity,
-        held=m.held,
-        check_stability=False,
-        friction=[(a, b, mu) for (a, b), mu in rules.items()],
-    )
-    return previs.World(model, threads=threads)
+from tests.test_reference import assert_state_close, engine, random_models
 
 
 @st.composite

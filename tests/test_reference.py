@@ -14,7 +14,10 @@ from tests import reference as ref
 REL = 1e-12
 
 
-def engine(m: ref.RefModel, threads: int | None = None, check_stability: bool = False) -> previs.World:
+def engine(m: ref.RefModel, threads: int | None = None, check_stability: bool = False,
+           friction: dict | None = None) -> previs.World:  # fmt: skip
+    """The engine's world of a reference model; ``friction`` ({(g, h): mu}) in place of its own."""
+    rules = m.friction if friction is None else friction
     model = previs.Model(
         m.pos,
         tau=m.tau,
@@ -29,6 +32,7 @@ def engine(m: ref.RefModel, threads: int | None = None, check_stability: bool = 
         gravity=m.gravity,
         held=m.held,
         check_stability=check_stability,
+        friction=[(a, b, mu) for (a, b), mu in rules.items()],
     )
     return previs.World(model, threads=threads)
 

@@ -136,21 +136,17 @@ fn model_err(py: Python<'_>, e: ModelError) -> PyErr {
             ]);
             "friction"
         }
-        E::FrictionWithoutCollision { row, a: ga, b: gb } => {
+        E::FrictionWithoutCollision { row, a: ga, b: gb } | E::FrictionTwice { row, a: ga, b: gb } => {
             a.extend([
                 attr(py, "row", *row),
                 attr(py, "component", *ga),
                 attr(py, "other_component", *gb),
             ]);
-            "friction_without_collision"
-        }
-        E::FrictionTwice { row, a: ga, b: gb } => {
-            a.extend([
-                attr(py, "row", *row),
-                attr(py, "component", *ga),
-                attr(py, "other_component", *gb),
-            ]);
-            "friction_twice"
+            if matches!(e, E::FrictionTwice { .. }) {
+                "friction_twice"
+            } else {
+                "friction_without_collision"
+            }
         }
         E::Group {
             what,
