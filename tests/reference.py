@@ -5,7 +5,7 @@ written from the paper's equations and nothing else of previs. Obviously right, 
     v(n+1) = v(n) + j(n)             (held atoms: v(n+1) = v(n))
     c(n+1) = c(n) + tau v(n+1)
 
-With friction (docs/grasping.md), ``extra`` gains, for every pair (i, k) in contact whose
+With friction (docs/grasping.md), v(n+1) gains, for every pair (i, k) in contact whose
 components have mu > 0: -min(mu N, h w) u_t / w, N = (4/s^2 - 1) s, u = v_i - v_k, u_t its part
 across n = d/s, w = |u_t|, h = 1/(z_i + z_k) (k held: 1/(z_i + 1)), z = contacts with mu > 0.
 """

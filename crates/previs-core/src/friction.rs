@@ -32,41 +32,38 @@
 //! adds no stiffness: tau is chosen for the bonds and collisions as before.
 //!
 //! Each free atom sums its friction impulses in the order of its collision list (ascending
-//! partner index), one running sum, and adds it to the caller's impulse of the round:
-//! `j = gravity + (caller's + friction) - m v + bonds + collisions`. A round with friction is
-//! then: count `z` (one pass over the lists, keeping each atom's partners in contact), the
-//! friction sums (each pair's impulse computed once, at its lower index or by the free end of a
-//! pair with a held atom, then each atom's sum in list order, taking the exact negation of its
-//! lower partners' entries: the same bits as computing them itself), the unchanged round. Held
-//! atoms get no friction but impart it. The passes run over the blocks of [`CHUNK`] atoms like
-//! the round, each writing only its own block's entries, so the results do not depend on the
-//! threads; the buffers grow to the contacts once.
+//! partner index), one running sum `f`, computing every pair's impulse at its own end (the same
+//! operands as the partner's, negated: the exact negation of the partner's), and the round's
+//! velocity becomes `v(n+1) = (v + j) + f`, `c(n+1) = c + tau v(n+1)`, with `j` the impulse of the
+//! round without friction (`gravity + caller's - m v + bonds + collisions`). A round with friction
+//! is the round, which also marks, per free atom, which of its list's first 64 partners it
+//! touches (a bit a partner, set where the collision sum tests the distance anyway), then one
+//! pass over the atoms with contacts (`world::friction`): where every colliding pair has friction
+//! and every list fits the marks, an atom's contacts are its marks and `z` their number;
+//! otherwise `Friction::contacts` first lists them. No pass walks the whole list again, so the
+//! cost beyond the round is in the contacts. Held atoms get no friction but impart it. The passes
+//! run over the blocks of [`CHUNK`] atoms like the round, each writing only its own block's
+//! entries, so the results do not depend on the threads; the buffers grow to the contacts once.
 
-use crate::cpu::Build;
 use crate::forces::{length2, sub, Vec3, CONTACT2};
 use crate::model::Model;
 use crate::neighbours::{BlockList, CHUNK};
 use crate::spans::{by_spans, Disjoint};
 
-/// The buffers of the two passes: contacts with friction per atom and, per block, who they are;
-/// the caller's impulse plus friction per atom (what the round then reads as the caller's
-/// impulse).
+/// The buffers of the friction passes: each atom's number of contacts with friction and, per
+/// block, who they are.
 #[derive(Debug, Default)]
 pub(crate) struct Friction {
     z: Vec<u32>,
     touch: Vec<Touching>,
-    slot: Vec<Vec3>,
 }
 
 /// One block's atoms' partners in contact with friction this round, in list order: atom `o`'s
-/// are `partner[start[o]..start[o + 1]]` (so the second pass reads only those).
+/// are `partner[start[o]..start[o + 1]]`.
 #[derive(Debug, Default)]
 struct Touching {
     start: Vec<u32>,
     partner: Vec<u32>,
-    /// The friction impulse on the atom from each partner `k > i` or held (the others' are the
-    /// exact negations of those their partner holds).
-    impulse: Vec<Vec3>,
 }
 
 /// Atom `o` of block `c`'s collision partners (ascending); empty without a list.
@@ -78,118 +75,71 @@ fn list_of(blocks: &[BlockList], c: usize, o: usize) -> &[u32] {
     }
 }
 
-/// The partners of `i` (from `list`) that touch it through pairs with friction, into `out`;
-/// their number.
+/// Does the pair of `i` and `k` have friction?
 #[inline(always)]
-fn contacts(m: &Model, pos: &[Vec3], i: usize, list: &[u32], out: &mut Vec<u32>) -> u32 {
-    let ci = pos[i];
+fn rubs(m: &Model, i: usize, k: usize) -> bool {
+    m.n_groups == 1 || m.mu[m.group[i] as usize * m.n_groups + m.group[k] as usize] > 0.0
+}
+
+/// The partners of `i` (from `list`) that touch it through pairs with friction, into `out`, from
+/// the round's `marks` of its first 64 entries, or by testing the distances of a longer list
+/// (the same test as the round's, so the same pairs); their number.
+#[inline(always)]
+fn contacts_of(m: &Model, pos: &[Vec3], i: usize, list: &[u32], marks: u64, out: &mut Vec<u32>) -> u32 {
     let before = out.len();
-    // Every partner is written and the length grows only past those in contact: no branch on
-    // the contact test, which the CPU's predictor cannot learn.
-    out.reserve(list.len());
-    let room = &mut out.spare_capacity_mut()[..list.len()];
-    let mut n = 0;
-    if m.n_groups == 1 {
-        // One component: `mu > 0` for every listed pair.
-        for &k in list {
-            room[n].write(k);
-            n += (length2(sub(pos[k as usize], ci)) < CONTACT2) as usize;
+    if list.len() <= 64 {
+        let mut b = marks;
+        while b != 0 {
+            let k = list[b.trailing_zeros() as usize];
+            if rubs(m, i, k as usize) {
+                out.push(k);
+            }
+            b &= b - 1;
         }
     } else {
-        let row = &m.mu[m.group[i] as usize * m.n_groups..];
+        let ci = pos[i];
         for &k in list {
-            let s2 = length2(sub(pos[k as usize], ci));
-            room[n].write(k);
-            n += ((s2 < CONTACT2) & (row[m.group[k as usize] as usize] > 0.0)) as usize;
+            if length2(sub(pos[k as usize], ci)) < CONTACT2 && rubs(m, i, k as usize) {
+                out.push(k);
+            }
         }
     }
-    // SAFETY: the first `n` entries of the spare capacity were written above.
-    unsafe { out.set_len(before + n) };
-    n as u32
-}
-
-/// Does atom `i` compute its pair with `k` itself (the pair's lower index, or `k` held)? Otherwise
-/// it takes the negation of `k`'s.
-#[inline(always)]
-fn computes(m: &Model, i: usize, k: usize) -> bool {
-    k > i || m.held[k]
-}
-
-/// The friction impulse on free atom `i` from each of its partners `touching` (in contact with
-/// friction) that it computes itself, into `out` (one entry a partner).
-#[inline(always)]
-fn pair_impulses(
-    m: &Model,
-    pos: &[Vec3],
-    vel: &[Vec3],
-    z: &[u32],
-    i: usize,
-    touching: &[u32],
-    out: &mut [Vec3],
-) {
-    let (ci, vi, zi) = (pos[i], vel[i], z[i]);
-    let row = &m.mu[m.group[i] as usize * m.n_groups..];
-    for (&k, o) in touching.iter().zip(out) {
-        let k = k as usize;
-        if computes(m, i, k) {
-            let d = sub(pos[k], ci);
-            let zz = zi + if m.held[k] { 1 } else { z[k] };
-            *o = pair_impulse(d, length2(d), sub(vi, vel[k]), row[m.group[k] as usize], zz);
-        }
-    }
-}
-
-/// The friction impulse on free atom `i` (offset `o` of block `c`) from its partners in contact,
-/// summed in list order: its own entries, and for a lower free partner `k` the negation of `k`'s
-/// entry for `i` (the same bits the law gives at `i`'s end).
-#[inline(always)]
-fn friction_sum(m: &Model, touch: &[Touching], i: usize, c: usize, o: usize) -> Vec3 {
-    let t = &touch[c];
-    let (a, b) = (t.start[o] as usize, t.start[o + 1] as usize);
-    let mut j = [0.0; 3];
-    for (&k, &own) in t.partner[a..b].iter().zip(&t.impulse[a..b]) {
-        let k = k as usize;
-        let jt = if computes(m, i, k) {
-            own
-        } else {
-            let (tk, ok) = (&touch[k / CHUNK], k % CHUNK);
-            let (ka, kb) = (tk.start[ok] as usize, tk.start[ok + 1] as usize);
-            // `k` touches `i` exactly when `i` touches `k` (the same `s2`, the same `mu`).
-            let p = tk.partner[ka..kb]
-                .binary_search(&(i as u32))
-                .expect("a pair in contact both ways");
-            tk.impulse[ka + p].map(|x| -x)
-        };
-        j = [j[0] + jt[0], j[1] + jt[1], j[2] + jt[2]];
-    }
-    j
+    (out.len() - before) as u32
 }
 
 /// The friction impulse on `i` of a pair in contact: `d = c_k - c_i`, `s2 = |d|^2 < 4`,
-/// `u = v_i - v_k`, `zz` = `z_i + z_k` (or `z_i + 1` against a held `k`). The law's terms with
-/// fewer divisions: `u_t = u - ((u . d) / s2) d`, and `min(mu N, w / zz) / w` as
-/// `min(mu N / w, 1 / zz)` (sliding, sticking). Every operation is odd in `(d, u)` or even, so the
+/// `u = v_i - v_k`, `zz` = `z_i + z_k` (or `z_i + 1` against a held `k`). The law's terms scaled
+/// by `s2` so that one square root and one division remain: with `U = s2 u - (u . d) d`
+/// (`= s2 u_t`), `r = sqrt(s2 |U|^2)` (`= s2 s w`) and `N = (4 - s2) / s`,
+/// `min(mu N, w / zz) / w` times `u_t` is `min(a, r) / (r zz s2)` times `U`, `a = mu (4 - s2) zz s2`
+/// (sliding where `a < r`, sticking otherwise). Every operation is odd in `(d, u)` or even, so the
 /// pair's other end gets the exact negation.
 #[inline(always)]
 pub fn pair_impulse(d: Vec3, s2: f64, u: Vec3, mu: f64, zz: u32) -> Vec3 {
-    let inv = 1.0 / s2;
-    let q = (u[0] * d[0] + u[1] * d[1] + u[2] * d[2]) * inv;
-    let ut = [u[0] - q * d[0], u[1] - q * d[1], u[2] - q * d[2]];
+    let dot = u[0] * d[0] + u[1] * d[1] + u[2] * d[2];
+    let ut = [
+        u[0] * s2 - dot * d[0],
+        u[1] * s2 - dot * d[1],
+        u[2] * s2 - dot * d[2],
+    ];
     let w2 = ut[0] * ut[0] + ut[1] * ut[1] + ut[2] * ut[2];
     if w2 == 0.0 {
         return [0.0; 3];
     }
-    let cap = mu * ((CONTACT2 * inv - 1.0) * s2.sqrt());
+    let r = (s2 * w2).sqrt();
+    let zs = zz as f64 * s2;
+    let a = (mu * (CONTACT2 - s2)) * zs;
     // No branch: whether a contact sticks is as good as random to the CPU's predictor.
-    let f = (cap / w2.sqrt()).min(1.0 / zz as f64);
+    let f = a.min(r) / (r * zs);
     [-f * ut[0], -f * ut[1], -f * ut[2]]
 }
 
-/// Pass 1 over block `c`: `z` of each of its atoms (0 for held atoms) and who they touch.
-#[inline(always)]
-fn count_block<const BUILD: u8>(
+/// The contacts of block `c`: `z` of each of its atoms (1 for held atoms: the law's `z_i + 1`
+/// against one) and who they touch.
+fn contacts_block(
     m: &Model,
     pos: &[Vec3],
+    marks: &[u64],
     blocks: &[BlockList],
     c: usize,
     z: &mut [u32],
@@ -201,125 +151,51 @@ fn count_block<const BUILD: u8>(
     for (o, zo) in z.iter_mut().enumerate() {
         let i = c * CHUNK + o;
         *zo = if m.held[i] {
-            0
+            1
         } else {
-            contacts(m, pos, i, list_of(blocks, c, o), &mut t.partner)
+            contacts_of(m, pos, i, list_of(blocks, c, o), marks[i], &mut t.partner)
         };
         t.start.push(t.partner.len() as u32);
     }
 }
 
-/// Pass 2 over block `c`: the pair impulses its atoms compute.
-#[inline(always)]
-fn pairs_block<const BUILD: u8>(
-    m: &Model,
-    pos: &[Vec3],
-    vel: &[Vec3],
-    z: &[u32],
-    c: usize,
-    t: &mut Touching,
-) {
-    t.impulse.resize(t.partner.len(), [0.0; 3]);
-    for o in 0..t.start.len() - 1 {
-        let (a, b) = (t.start[o] as usize, t.start[o + 1] as usize);
-        pair_impulses(
-            m,
-            pos,
-            vel,
-            z,
-            c * CHUNK + o,
-            &t.partner[a..b],
-            &mut t.impulse[a..b],
-        );
-    }
-}
-
-/// Pass 3 over block `c`: the caller's impulse plus friction of each of its atoms.
-#[inline(always)]
-fn sum_block(m: &Model, extra: Option<&[Vec3]>, touch: &[Touching], c: usize, slot: &mut [Vec3]) {
-    let t = &touch[c];
-    for (o, so) in slot.iter_mut().enumerate() {
-        let i = c * CHUNK + o;
-        let e = extra.map_or([0.0; 3], |e| e[i]);
-        *so = if t.start[o] == t.start[o + 1] {
-            e
-        } else {
-            let f = friction_sum(m, touch, i, c, o);
-            [e[0] + f[0], e[1] + f[1], e[2] + f[2]]
-        };
-    }
-}
-
-// The passes with pair terms in the round's three builds: the same operations (the fused multiply-adds of
-// `length2` among them, a single instruction with FMA, not a library call), so the same bits.
-cpu_builds!(
-    fn count_in(
-        m: &Model,
-        pos: &[Vec3],
-        blocks: &[BlockList],
-        c: usize,
-        z: &mut [u32],
-        t: &mut Touching,
-    ) -> () = count_block::<0, 1, 2>
-);
-cpu_builds!(
-    fn pairs_in(m: &Model, pos: &[Vec3], vel: &[Vec3], z: &[u32], c: usize, t: &mut Touching) -> () =
-        pairs_block::<0, 1, 2>
-);
-
 impl Friction {
-    /// Round `n`'s caller's impulse plus friction for every atom (held atoms: the caller's
-    /// impulse alone), from the state `pos`, `vel` and the collision lists `blocks`, on `pool` if
-    /// given, in the round's `build`. The buffers grow on the first
-    /// call only.
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn impulses(
+    /// After a round has written the contact `marks` (one entry per atom) of the state `pos`:
+    /// every atom's contacts with friction and `z`, from the collision lists `blocks`, on `pool`
+    /// if given. The buffers grow to the model on first use.
+    pub(crate) fn contacts(
         &mut self,
         m: &Model,
         pos: &[Vec3],
-        vel: &[Vec3],
-        extra: Option<&[Vec3]>,
+        marks: &[u64],
         blocks: &[BlockList],
         pool: Option<&rayon::ThreadPool>,
-        build: Build,
-    ) -> &[Vec3] {
+    ) {
         let n = pos.len();
         if self.z.len() != n {
             self.z = vec![0; n];
-            self.slot = vec![[0.0; 3]; n];
             self.touch = (0..n.div_ceil(CHUNK)).map(|_| Touching::default()).collect();
         }
         let touch = Disjoint::new(&mut self.touch);
         over_blocks(pool, &mut self.z, |c, z| {
             // SAFETY: each block's entry is handed to the one task that has the block.
             let t = unsafe { &mut touch.range(c, c + 1)[0] };
-            count_in(build, m, pos, blocks, c, z, t)
+            contacts_block(m, pos, marks, blocks, c, z, t)
         });
-        let z: &[u32] = &self.z;
-        over_each(pool, &mut self.touch, |c, t| {
-            pairs_in(build, m, pos, vel, z, c, t)
-        });
-        let touch: &[Touching] = &self.touch;
-        over_blocks(pool, &mut self.slot, |c, slot| {
-            sum_block(m, extra, touch, c, slot)
-        });
-        &self.slot
     }
-}
 
-/// `f(index, entry)` over the entries of `a`, on `pool` if given (by spans).
-fn over_each<T: Send, F>(pool: Option<&rayon::ThreadPool>, a: &mut [T], f: F)
-where
-    F: Fn(usize, &mut T) + Sync,
-{
-    match pool {
-        None => a.iter_mut().enumerate().for_each(|(c, x)| f(c, x)),
-        Some(p) => {
-            let (n, a) = (a.len(), Disjoint::new(a));
-            // SAFETY: `by_spans` hands out each index once.
-            let one = |c: usize| unsafe { f(c, &mut a.range(c, c + 1)[0]) };
-            by_spans(p, n, 1, |c, _| one(c), |_, _| ());
-        }
+    /// `z` of atom `i` (after [`Friction::contacts`]): 1 if held.
+    #[inline(always)]
+    pub(crate) fn z(&self, i: usize) -> u32 {
+        self.z[i]
+    }
+
+    /// The partners in contact with friction of atom `o` of block `c`, in list order (after
+    /// [`Friction::contacts`]).
+    #[inline(always)]
+    pub(crate) fn partners(&self, c: usize, o: usize) -> &[u32] {
+        let t = &self.touch[c];
+        &t.partner[t.start[o] as usize..t.start[o + 1] as usize]
     }
 }
 

@@ -79,6 +79,8 @@ pub struct Model {
     pub(crate) mu: Vec<f64>,
     /// Does any pair of components have friction (`mu > 0`)?
     pub(crate) any_friction: bool,
+    /// Does every pair of components that may collide have friction?
+    pub(crate) every_collision_rubs: bool,
 }
 
 /// The value `v(i)` of every atom `i` that is not held, if they all have the same bits (`None` if
@@ -222,6 +224,11 @@ impl Model {
             .collect();
         let collides = group.iter().map(|&g| group_collides[g as usize]).collect();
         let mu = check_friction(&spec.friction, n_groups, &allow, &self_gap, check_group)?;
+        let every_collision_rubs = (0..n_groups * n_groups).all(|ab| {
+            let (a, b) = (ab / n_groups, ab % n_groups);
+            let collide = if a == b { self_gap[a] > 0 } else { allow[ab] };
+            !collide || mu[ab] > 0.0
+        });
 
         let model = Model {
             tau: spec.tau,
@@ -244,6 +251,7 @@ impl Model {
             gravity,
             held,
             any_friction: mu.iter().any(|&x| x > 0.0),
+            every_collision_rubs,
             mu,
         };
         model.check_coincident()?;

@@ -71,6 +71,25 @@ fn friction_gives_the_same_bits_in_every_build_thread_count_and_skin() {
     }
 }
 
+/// Friction on some pairs only, or lists longer than the round's 64 contact marks (a skin of 4),
+/// takes the listed contacts' path: the same bits as the marks' path, in every build.
+#[test]
+fn listed_contacts_give_the_marks_bits() {
+    for rules in [vec![(0, 1, 0.4), (0, 0, 1.5), (1, 1, 0.05)], vec![(0, 1, 0.4)]] {
+        let m = Model::new(&spec(rules.clone())).unwrap();
+        let want = run(&m, 1, false, false, false, 1.0);
+        for (simd, wide) in [(true, true), (true, false), (false, false)] {
+            for (threads, skin) in [(1, 4.0), (2, 4.0), (8, 0.5)] {
+                let got = run(&m, threads, simd, wide, false, skin);
+                assert!(
+                    got == want,
+                    "{rules:?} simd {simd} wide {wide} threads {threads} skin {skin}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn zero_friction_is_the_papers_model_bit_for_bit() {
     let zero = Model::new(&spec(vec![(0, 1, 0.0), (1, 1, 0.0)])).unwrap();

@@ -560,7 +560,7 @@ impl PyWorld {
         self.inner.set_profiling(on);
     }
     /// dict of the phase counters since `set_profiling(True)`: seconds for search, bonds,
-    /// collisions, integration; rounds, rebuilds and terms evaluated.
+    /// collisions, integration, friction; rounds, rebuilds and terms evaluated.
     fn profile<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let p = self.inner.profile();
         let d = PyDict::new(py);
@@ -569,6 +569,7 @@ impl PyWorld {
         d.set_item("bonds_s", p.bonds_s)?;
         d.set_item("collisions_s", p.collisions_s)?;
         d.set_item("integration_s", p.integration_s)?;
+        d.set_item("friction_s", p.friction_s)?;
         d.set_item("rebuilds", p.rebuilds)?;
         d.set_item("bond_terms", p.bond_terms)?;
         d.set_item("list_terms", p.list_terms)?;

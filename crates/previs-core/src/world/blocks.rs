@@ -31,6 +31,20 @@ pub(super) struct RoundIn<'a> {
     /// Per block, the runs of atoms to compute, if held atoms at rest may be skipped (both
     /// buffers already hold their state: a held atom keeps its velocity, so at rest it stays).
     pub(super) moving: Option<&'a [Vec<(u32, u32)>]>,
+    /// With friction: where each free atom the round computes writes which of its list's first
+    /// 64 entries it touches (`crate::friction`); each block writes only its own atoms' entries.
+    pub(super) marks: Option<&'a Disjoint<'a, u64>>,
+}
+
+impl RoundIn<'_> {
+    /// Record the contact marks of atoms `i .. i + marks.len()` (with friction only).
+    #[inline(always)]
+    pub(super) fn mark(&self, i: usize, marks: &[u64]) {
+        if let Some(m) = self.marks {
+            // SAFETY: each block's task writes the marks of its own atoms only.
+            unsafe { m.range(i, i + marks.len()) }.copy_from_slice(marks);
+        }
+    }
 }
 
 /// Per block of [`CHUNK`] atoms, the runs of offsets of the atoms that are not held at rest.

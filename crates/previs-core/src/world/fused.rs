@@ -25,9 +25,10 @@ pub(super) fn bonds_impulse<const SIMD: bool>(m: &Model, pos: &[Vec3], i: usize)
     bond_sum(pos[i], pos, bp, br, n)
 }
 
-/// One atom of a round, all phases fused: its new position and velocity.
+/// One atom of a round, all phases fused: its new position and velocity (with `MARK`, its
+/// contact marks into `inp.marks`).
 #[inline(always)]
-pub(super) fn atom_step<const SIMD: bool>(
+pub(super) fn atom_step<const SIMD: bool, const MARK: bool>(
     inp: &RoundIn<'_>,
     c: usize,
     o: usize,
@@ -47,8 +48,13 @@ pub(super) fn atom_step<const SIMD: bool>(
         };
         let mut j = add(base_impulse(inp, i), b);
         let list = list_of(inp.blocks, c, o);
+        let mut marks = 0;
         if !list.is_empty() {
-            j = add(j, collision_sum(ci, inp.pos, list).0);
+            let (s, _, mk) = collision_sum::<MARK>(ci, inp.pos, list);
+            (j, marks) = (add(j, s), mk);
+        }
+        if MARK {
+            inp.mark(i, &[marks]);
         }
         Some(j)
     };
@@ -57,9 +63,9 @@ pub(super) fn atom_step<const SIMD: bool>(
 
 /// One block of a round, all phases fused. The AVX2 build takes the atoms four at a time, one per
 /// lane ([`row_step_avx2`]), where a whole row of four is to be computed and none of it is held;
-/// every other atom goes alone.
+/// every other atom goes alone. With `MARK` (friction) the atoms' contact marks are recorded.
 #[inline(always)]
-pub(super) fn block_body<const SIMD: bool, const WIDE: bool>(
+pub(super) fn block_body<const SIMD: bool, const WIDE: bool, const MARK: bool>(
     inp: &RoundIn<'_>,
     c: usize,
     pn: &mut [Vec3],
@@ -75,11 +81,13 @@ pub(super) fn block_body<const SIMD: bool, const WIDE: bool>(
             if SIMD && whole_row(inp.m, o, hi, c * CHUNK + o) {
                 // SAFETY: `SIMD` is only instantiated in the AVX2 and AVX-512 builds
                 // (`cpu_builds!`); atoms `o .. o + 4` are in this block (`o + 4 <= hi`).
-                unsafe { row_step_avx2::<WIDE>(inp, c, o, &mut pn[o..o + 4], &mut vn[o..o + 4], &mut out) };
+                unsafe {
+                    row_step_avx2::<WIDE, MARK>(inp, c, o, &mut pn[o..o + 4], &mut vn[o..o + 4], &mut out)
+                };
                 o += 4;
                 continue;
             }
-            let (p, v) = atom_step::<SIMD>(inp, c, o, &mut out);
+            let (p, v) = atom_step::<SIMD, MARK>(inp, c, o, &mut out);
             pn[o] = p;
             vn[o] = v;
             o += 1;
@@ -90,10 +98,14 @@ pub(super) fn block_body<const SIMD: bool, const WIDE: bool>(
 
 // The fused round in its three builds. With AVX-512 F/VL the same 256-bit code has 32 vector
 // registers instead of 16, so the row kernel's twelve partial sums, its centres and its
-// temporaries need no spills to the stack.
+// temporaries need no spills to the stack. The marking builds are the friction rounds'.
 cpu_builds!(
     pub(super) fn fused_block(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut =
-        block_body::<[false, false], [true, false], [true, true]>
+        block_body::<[false, false, false], [true, false, false], [true, true, false]>
+);
+cpu_builds!(
+    pub(super) fn fused_block_marking(inp: &RoundIn<'_>, c: usize, pn: &mut [Vec3], vn: &mut [Vec3]) -> BlockOut =
+        block_body::<[false, false, true], [true, false, true], [true, true, true]>
 );
 
 /// Are atoms `i .. i + 4` a row the SIMD builds take four at a time: inside `0..len` of the block

@@ -33,11 +33,13 @@ use crate::forces::Vec3;
 use crate::friction::Friction;
 use crate::model::Model;
 use crate::neighbours::{FarSince, Neighbours, CHUNK, DEFAULT_SKIN};
+use crate::spans::Disjoint;
 use crate::threads::PoolChoice;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 mod blocks;
+mod friction;
 mod fused;
 mod profile;
 #[cfg(target_arch = "x86_64")]
@@ -48,7 +50,7 @@ mod tests;
 
 pub use blocks::RUNAWAY_COORDINATE;
 use blocks::{displacements, moving_runs, run_blocks, sound, Displacement, RoundIn};
-use fused::fused_block;
+use fused::{fused_block, fused_block_marking};
 use profile::profiled_round;
 pub use profile::Profile;
 
@@ -106,8 +108,10 @@ pub struct World {
     /// atoms at rest, whose state both buffers already hold. `None` after the state was set from
     /// outside, until one round has written every atom.
     moving: Option<Vec<Vec<(u32, u32)>>>,
-    /// The friction passes' buffers (grown in the first round with friction).
+    /// The friction passes' buffers and the round's contact marks for them (grown in the first
+    /// round with friction).
     friction: Friction,
+    marks: Vec<u64>,
 }
 
 /// The thread count chosen when none is given: models of under two blocks run on one thread (the
@@ -166,6 +170,7 @@ impl World {
             jbuf: vec![],
             moving: None,
             friction: Friction::default(),
+            marks: vec![],
             model,
         }
     }
@@ -452,18 +457,19 @@ impl World {
         if let Some(t0) = t0 {
             self.profile.search_s += t0.elapsed().as_secs_f64();
         }
-        // With friction, the caller's impulse plus friction (crate::friction) takes its place.
-        let mut extra = self.has_extra.then_some(&self.extra[..]);
-        if self.model.any_friction && self.neigh.any() {
-            let (m, blocks, build) = (&self.model, &self.neigh.blocks, self.build);
-            let f = &mut self.friction;
-            extra = Some(f.impulses(m, &self.pos, &self.vel, extra, blocks, pool.as_deref(), build));
+        // With friction, the round marks the contacts and `friction::add_friction` follows it.
+        let rubbing = self.model.any_friction && self.neigh.any();
+        let n = self.pos.len();
+        if rubbing && self.marks.len() != n {
+            // A held atom's marks stay one bit: `z = 1` in the law's `z_i + 1` against it.
+            self.marks = self.model.held.iter().map(|&h| h as u64).collect();
         }
+        let marks = rubbing.then(|| Disjoint::new(&mut self.marks));
         let inp = RoundIn {
             m: &self.model,
             pos: &self.pos,
             vel: &self.vel,
-            extra,
+            extra: self.has_extra.then_some(&self.extra[..]),
             blocks: if self.neigh.any() { &self.neigh.blocks } else { &[] },
             tracked: &self.neigh.tracked,
             disp_from: match (self.neigh.any(), exact) {
@@ -472,8 +478,9 @@ impl World {
                 (true, false) => &self.pos,
             },
             moving: self.moving.as_deref(),
+            marks: marks.as_ref(),
         };
-        let out = if self.profiling {
+        let mut out = if self.profiling {
             profiled_round(
                 &inp,
                 self.build,
@@ -489,9 +496,21 @@ impl World {
                 pool.as_deref(),
                 &mut self.pos_next,
                 &mut self.vel_next,
-                |c, pn, vn| fused_block(build, &inp, c, pn, vn),
+                |c, pn, vn| match rubbing {
+                    false => fused_block(build, &inp, c, pn, vn),
+                    true => fused_block_marking(build, &inp, c, pn, vn),
+                },
             )
         };
+        if rubbing {
+            let t = self.profiling.then(Instant::now);
+            let (pn, vn) = (&mut self.pos_next, &mut self.vel_next);
+            let more = friction::add_friction(&mut self.friction, &inp, pool.as_deref(), self.build, pn, vn);
+            out = blocks::merge(out, more);
+            if let Some(t) = t {
+                self.profile.friction_s += t.elapsed().as_secs_f64();
+            }
+        }
         if out.bad {
             return Err(self.runaway());
         }

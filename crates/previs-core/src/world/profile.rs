@@ -28,6 +28,9 @@ pub struct Profile {
     pub collisions_s: f64,
     /// Seconds for `v += j; c += tau v`, the soundness and displacement checks.
     pub integration_s: f64,
+    /// Seconds for friction after the round (contacts, sums, the new state of the atoms with
+    /// contacts).
+    pub friction_s: f64,
     /// Neighbour-list rebuilds.
     pub rebuilds: u64,
     /// Bond terms evaluated (each bond from each unheld end).
@@ -89,7 +92,12 @@ pub(super) fn collisions_pass<const SIMD: bool, const WIDE: bool>(
             // SAFETY: as in `block_body`.
             unsafe {
                 let at = axes(&inp.pos[i..i + 4]);
-                let ([x, y, z], touching) = row_collisions::<true, WIDE>(inp, c, o, at, axes(&jb[o..o + 4]));
+                let jr = axes(&jb[o..o + 4]);
+                let ([x, y, z], touching) = if inp.marks.is_some() {
+                    row_collisions::<true, WIDE, true>(inp, c, o, at, jr)
+                } else {
+                    row_collisions::<true, WIDE, false>(inp, c, o, at, jr)
+                };
                 store_rows(&mut jb[o..o + 4], x, y, z);
                 out.contact_terms += touching;
             }
@@ -100,11 +108,16 @@ pub(super) fn collisions_pass<const SIMD: bool, const WIDE: bool>(
             continue;
         }
         let list = list_of(inp.blocks, c, o);
-        if !m.held[i] && !list.is_empty() {
-            let (s, touching) = collision_sum(inp.pos[i], inp.pos, list);
-            jb[o] = add(jb[o], s);
-            out.list_terms += list.len() as u64;
-            out.contact_terms += touching;
+        if !m.held[i] {
+            let mut marks = 0;
+            if !list.is_empty() {
+                let (s, touching, mk) = collision_sum::<true>(inp.pos[i], inp.pos, list);
+                jb[o] = add(jb[o], s);
+                out.list_terms += list.len() as u64;
+                out.contact_terms += touching;
+                marks = mk;
+            }
+            inp.mark(i, &[marks]);
         }
         o += 1;
     }

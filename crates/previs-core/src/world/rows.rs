@@ -16,14 +16,14 @@ use super::scalar::list_of;
 /// the same bits. Bond `s` of each atom goes into partial sum `s % 4` of its lane; an atom with
 /// fewer bonds than its row has slots adds exact zeros (`f` forced to `+0` past its count, and a
 /// partial sum that starts at `+0` is never `-0`, so adding `+-0` leaves it unchanged). The
-/// collision lists are walked side by side ([`row_collisions`]). Writes the four new positions and
-/// velocities into `pn`, `vn`.
+/// collision lists are walked side by side ([`row_collisions`]; with `MARK` recording the
+/// contacts for friction). Writes the four new positions and velocities into `pn`, `vn`.
 ///
 /// Not compiled on its own: always inlined into the AVX2 and the AVX-512 builds of the block
 /// (`fused_block`), whose instruction sets its intrinsics then use.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub(super) unsafe fn row_step_avx2<const WIDE: bool>(
+pub(super) unsafe fn row_step_avx2<const WIDE: bool, const MARK: bool>(
     inp: &RoundIn<'_>,
     c: usize,
     o: usize,
@@ -34,7 +34,7 @@ pub(super) unsafe fn row_step_avx2<const WIDE: bool>(
     let i = c * CHUNK + o;
     let (at, vel) = (axes(&inp.pos[i..i + 4]), axes(&inp.vel[i..i + 4]));
     let j = row_impulse::<WIDE>(inp, i, at, vel);
-    let (j, _) = row_collisions::<false, WIDE>(inp, c, o, at, j);
+    let (j, _) = row_collisions::<false, WIDE, MARK>(inp, c, o, at, j);
     row_integrate(inp, i, at, vel, j, pn, vn, out);
 }
 
@@ -172,10 +172,11 @@ pub(super) unsafe fn row_impulse<const WIDE: bool>(inp: &RoundIn<'_>, i: usize, 
 /// `j` plus the collision sums of the row of four atoms `o .. o + 4` of block `c` (those that have
 /// a list), by axis: each lane runs through its atom's list in order (one running sum per atom,
 /// as `collision_sum`), the lanes whose list has ended adding exact zeros. With `COUNT`, also how
-/// many listed pairs were in contact.
+/// many listed pairs were in contact; with `MARK`, each atom's contact marks into `inp.marks`
+/// (as `collision_sum`'s).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub(super) unsafe fn row_collisions<const COUNT: bool, const WIDE: bool>(
+pub(super) unsafe fn row_collisions<const COUNT: bool, const WIDE: bool, const MARK: bool>(
     inp: &RoundIn<'_>,
     c: usize,
     o: usize,
@@ -209,6 +210,8 @@ pub(super) unsafe fn row_collisions<const COUNT: bool, const WIDE: bool>(
         let lens_v = _mm256_set_epi64x(lens[3] as i64, lens[2] as i64, lens[1] as i64, lens[0] as i64);
         let four = _mm256_set1_pd(CONTACT2);
         let (mut sx, mut sy, mut sz) = (zero, zero, zero);
+        // With `MARK`: bit `t` of each lane, shifted out (to zero) past entry 63.
+        let (mut marks, mut bit) = (_mm256_setzero_si256(), _mm256_set1_epi64x(1));
         for t in 0..longest {
             // SAFETY: a block's lists are followed by as many entries as its longest list holds
             // (`BlockList`), and `t < longest`; every entry is a row of `pos`.
@@ -223,6 +226,9 @@ pub(super) unsafe fn row_collisions<const COUNT: bool, const WIDE: bool>(
                 if COUNT {
                     touching += touch.count_ones() as u64;
                 }
+                if MARK {
+                    marks = _mm256_mask_or_epi64(marks, touch, marks, bit);
+                }
                 _mm256_maskz_sub_pd(touch, one, _mm256_div_pd(four, s2))
             } else {
                 let live = _mm256_castsi256_pd(_mm256_cmpgt_epi64(lens_v, _mm256_set1_epi64x(t as i64)));
@@ -230,15 +236,28 @@ pub(super) unsafe fn row_collisions<const COUNT: bool, const WIDE: bool>(
                 if COUNT {
                     touching += _mm256_movemask_pd(touch).count_ones() as u64;
                 }
+                if MARK {
+                    marks = _mm256_or_si256(marks, _mm256_and_si256(_mm256_castpd_si256(touch), bit));
+                }
                 _mm256_and_pd(_mm256_sub_pd(one, _mm256_div_pd(four, s2)), touch)
             };
             [sx, sy, sz] = add_terms([sx, sy, sz], ([dx, dy, dz], f));
+            if MARK {
+                bit = _mm256_slli_epi64::<1>(bit);
+            }
+        }
+        if MARK {
+            let mut m = [0u64; 4];
+            _mm256_storeu_si256(m.as_mut_ptr() as *mut __m256i, marks);
+            inp.mark(c * CHUNK + o, &m);
         }
         // Only the atoms with a list add their sum (`atom_step` adds none otherwise).
         let has = _mm256_castsi256_pd(_mm256_cmpgt_epi64(lens_v, _mm256_setzero_si256()));
         jx = _mm256_blendv_pd(jx, _mm256_add_pd(jx, sx), has);
         jy = _mm256_blendv_pd(jy, _mm256_add_pd(jy, sy), has);
         jz = _mm256_blendv_pd(jz, _mm256_add_pd(jz, sz), has);
+    } else if MARK {
+        inp.mark(c * CHUNK + o, &[0; 4]);
     }
     ([jx, jy, jz], touching)
 }

@@ -95,21 +95,26 @@ pub(super) fn bond_sum(ci: Vec3, pos: &[Vec3], partners: &[u32], r2: &[f64], cou
 /// Sum of the collision forces `d min(0, 1 - 4 / |d|^2)` on atom `i` over its listed partners,
 /// one running sum in the list's (ascending) order. A listed pair at `|d| >= 2` adds exactly zero,
 /// so the sum equals the sum over the pairs in contact, in index order, whatever else the list
-/// holds: results do not depend on the skin or on when the list was built. Returns the sum and
-/// how many pairs were in contact.
+/// holds: results do not depend on the skin or on when the list was built. Returns the sum, how
+/// many pairs were in contact and, with `MARK`, which of the list's first 64 entries were (bit
+/// `t` for entry `t`: what the friction pass reads, `crate::friction`).
 #[inline(always)]
-pub(super) fn collision_sum(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64) {
+pub(super) fn collision_sum<const MARK: bool>(ci: Vec3, pos: &[Vec3], partners: &[u32]) -> (Vec3, u64, u64) {
     let mut j = [0.0; 3];
     let mut touching = 0u64;
-    for &k in partners {
+    let mut marks = 0u64;
+    for (t, &k) in partners.iter().enumerate() {
         let d = delta(pos, k, ci);
         let s2 = length2(d);
-        let t = s2 < CONTACT2;
-        let f = if t { 1.0 - CONTACT2 / s2 } else { 0.0 };
+        let c = s2 < CONTACT2;
+        let f = if c { 1.0 - CONTACT2 / s2 } else { 0.0 };
         j = add_term(j, f, d);
-        touching += t as u64;
+        touching += c as u64;
+        if MARK && t < 64 {
+            marks |= (c as u64) << t;
+        }
     }
-    (j, touching)
+    (j, touching, marks)
 }
 
 /// Atom `i`'s bonds: its lane of the model's bond rows from its first entry, and their number.
