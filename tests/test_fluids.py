@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +13,7 @@ from previs import SceneError, scenefile
 from previs import fluids as F
 from previs import scene as S
 
+ROBOT_ON_GRAINS = Path(__file__).resolve().parent.parent / "scenes" / "fluids" / "robot-on-grains.toml"
 G, TAU = 0.002, 0.02  # gravity per round and the step: an acceleration of G / TAU = 0.1 radii/time^2
 
 
@@ -123,6 +126,89 @@ def test_granularity_follows_pairs_and_triples():
     angles = {g: [repose_angle(g, s) for s in range(3)] for g in ("single", "pair", "triple")}
     means = [float(np.mean(a)) for a in angles.values()]
     assert means[0] < means[1] < means[2] and means[2] - means[0] > 4, angles
+
+
+def tops(p: np.ndarray, lo: np.ndarray, cells: tuple[int, int], size: float = 2.0) -> np.ndarray:
+    """(nx, ny) the height of the highest of the atoms ``p`` in each ``size`` x ``size`` column of a
+    grid from ``lo`` (x, y); nan where a column holds none."""
+    ij = np.floor((p[:, :2] - lo) / size).astype(int)
+    ok = (ij >= 0).all(axis=1) & (ij < cells).all(axis=1)
+    top = np.full(cells, -np.inf)
+    np.maximum.at(top, (ij[ok, 0], ij[ok, 1]), p[ok, 2])
+    return np.where(np.isinf(top), np.nan, top)
+
+
+def cross_section(p: np.ndarray, path: np.ndarray, x: tuple[float, float] = (20, 50), half: int = 14):
+    """The ground across the robot's ``path`` (its chassis' x-y, one point a sample): ``(d, height)``
+    for 1-wide lanes at signed distance ``d`` from the path (left positive), each the median over
+    2-long stretches with their feet at ``x`` of the highest atom in the stretch and lane."""
+    a, seg = path[:-1], np.diff(path, axis=0)
+    keep = np.hypot(*seg.T) > 1e-9
+    a, seg = a[keep], seg[keep]
+    rel = p[:, None, :2] - a[None]
+    t = np.clip((rel * seg).sum(-1) / (seg * seg).sum(-1), 0, 1)
+    foot = a + t[..., None] * seg
+    k = np.hypot(*(p[:, None, :2] - foot).transpose(2, 0, 1)).argmin(axis=1)
+    i = np.arange(len(p))
+    d = np.sign(seg[k, 0] * rel[i, k, 1] - seg[k, 1] * rel[i, k, 0]) * np.hypot(*(p[:, :2] - foot[i, k]).T)
+    along = foot[i, k, 0]
+    ok = (along > x[0]) & (along < x[1]) & (np.abs(d) < half)
+    stretch_lane = np.c_[(along[ok] - x[0]) / 2, d[ok] + half, p[ok, 2]]  # 2-long stretches, 1-wide lanes
+    top = tops(stretch_lane, np.zeros(2), (int(x[1] - x[0]) // 2, 2 * half), size=1.0)
+    return np.arange(-half, half) + 0.5, np.nanmedian(top, axis=0)
+
+
+def robot_on_grains(seed: int | None = None, settle: int = 500) -> dict[str, float]:
+    """Run ``scenes/fluids/robot-on-grains.toml`` (its sand re-dealt by ``seed``) until the robot
+    arrives, then ``settle`` rounds more. Every 50 rounds from round 1500 (the sand has landed) the
+    *sinkage* of each wheel: the bed's level (the median height of the highest grain atom in the
+    2 x 2 columns more than 12 from the chassis and 4 from the walls) minus the wheel's lowest atom
+    (atom centres: a wheel resting on the top grains reads -1.4 to -2). At the end the *rut*: in the
+    cross-section of the ground along the path (x 20-50), the lanes beside the path (more than 10
+    from it) minus the lanes the wheels ran in (4.5 to 7.5 from it, either side)."""
+    sc = scenefile.load(ROBOT_ON_GRAINS)
+    if seed is not None:
+        sand = sc["sand"]
+        sc.replace(dataclasses.replace(sand, params={**sand.params, "seed": seed}))
+    sim = sc.simulation()
+    steer = next(h.fn.target for h in sim.hooks if h.name == "steer")
+    sand_atoms, chassis = sim.atoms("sand"), sim.atoms("chassis")
+    wheels = [sim.atoms("wheel_l"), sim.atoms("wheel_r")]
+    lo, cells = np.array([3.0, 3.0]), (32, 14)  # the box's inside, 4 from its walls
+    centres = lo + 2 * (np.stack(np.meshgrid(*map(np.arange, cells), indexing="ij"), -1) + 0.5)
+    path, sink, lowest = [], [], np.inf
+    while sim.world.round < sc.rounds and steer.arrived is None:
+        sim.run(50)
+        p = sim.world.positions
+        com = p[chassis].mean(axis=0)
+        path.append(com[:2])
+        if sim.world.round >= 1500:
+            far = np.hypot(*(centres - com[:2]).transpose(2, 0, 1)) > 12
+            bed = np.nanmedian(tops(p[sand_atoms], lo, cells)[far])
+            sink += [bed - p[w, 2].min() for w in wheels]
+            lowest = min(lowest, *(p[w, 2].min() for w in wheels))
+    sim.run(settle)
+    d, height = cross_section(sim.world.positions[sand_atoms], np.array(path))
+    rut = np.median(height[np.abs(d) > 10]) - np.median(height[(np.abs(d) > 4.5) & (np.abs(d) < 7.5)])
+    return {
+        "arrived": np.nan if steer.arrived is None else float(steer.arrived),
+        "closest": float(steer.closest),
+        "sinkage": float(np.median(sink)),
+        "sinkage_90": float(np.percentile(sink, 90)),
+        "lowest": float(lowest),
+        "rut": float(rut),
+    }
+
+
+def test_robot_drives_across_grains_that_cave_in_under_it():
+    """The paper's robot "moving on an elastic surface ... when the landscape caves in underneath
+    the robot", on sand: it crosses 46 radii of grains to its goal, its wheels press into the bed
+    (at their deepest tenth below the bed's top atoms) and leave ruts, while the sand carries it
+    (its wheels never reach the box's floor, whose atoms they would touch at height 2)."""
+    m = robot_on_grains()
+    assert m["arrived"] < 6000 and m["closest"] < 5.0, m  # within the controller's reach of the goal
+    assert m["sinkage_90"] > 0.5 and m["rut"] > 0.8, m
+    assert m["lowest"] > 3.0, m
 
 
 def test_grains_are_bonded_pairs_and_triples_in_random_orientations():
