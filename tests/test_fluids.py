@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -158,14 +159,15 @@ def cross_section(p: np.ndarray, path: np.ndarray, x: tuple[float, float] = (20,
     return np.arange(-half, half) + 0.5, np.nanmedian(top, axis=0)
 
 
-def robot_on_grains(seed: int | None = None, settle: int = 500) -> dict[str, float]:
+def robot_on_grains(seed: int | None = None, settle: int = 500) -> dict[str, Any]:
     """Run ``scenes/fluids/robot-on-grains.toml`` (its sand re-dealt by ``seed``) until the robot
     arrives, then ``settle`` rounds more. Every 50 rounds from round 1500 (the sand has landed) the
     *sinkage* of each wheel: the bed's level (the median height of the highest grain atom in the
     2 x 2 columns more than 12 from the chassis and 4 from the walls) minus the wheel's lowest atom
     (atom centres: a wheel resting on the top grains reads -1.4 to -2). At the end the *rut*: in the
     cross-section of the ground along the path (x 20-50), the lanes beside the path (more than 10
-    from it) minus the lanes the wheels ran in (4.5 to 7.5 from it, either side)."""
+    from it) minus the lanes the wheels ran in (4.5 to 7.5 from it, either side); ``section``: that
+    cross-section, ``(d, height)``."""
     sc = scenefile.load(ROBOT_ON_GRAINS)
     if seed is not None:
         sand = sc["sand"]
@@ -197,6 +199,7 @@ def robot_on_grains(seed: int | None = None, settle: int = 500) -> dict[str, flo
         "sinkage_90": float(np.percentile(sink, 90)),
         "lowest": float(lowest),
         "rut": float(rut),
+        "section": (d, height),
     }
 
 
