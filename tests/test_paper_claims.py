@@ -136,7 +136,7 @@ def test_ripples_reach_far_atoms_later_than_near_ones():
     r = M.ripple(P, t, s, np.array(hits), threshold=0.02)
     assert r["reached"] == 1.0  # the ripples cross the whole surface
     assert r["far"] > r["near"] + 60  # median arrival 190 within 4 of an impact, 300 beyond 12
-    assert r["correlation"] > 0.4  # 0.63: later the further out
+    assert r["correlation"] > 0.4  # 0.62: later the further out
 
 
 def test_surface_caves_in_under_resting_balls_and_tilts():
@@ -154,11 +154,11 @@ def test_balls_slide_and_fall_off_the_surface():
         inside = np.array([M.footprint(p, s, b)["inside"] for p in P])
         assert inside[at(t, 1000)] > 3  # on the surface for the bounces and caving in
         off = np.nonzero(inside < 0)[0]
-        # off the edge at 4070 and 3980; when is chaotic: 11 drops of ball a shifted by 1e-12 .. 0.02
-        # left at 3280 .. 6160 (docs/paper.md), so the bound is loose
+        # off the edge at 3570 and 3220; when is chaotic: 11 drops of ball a shifted by 1e-12 .. 0.02
+        # left at 3320 .. 4570 (docs/paper.md), so the bound is loose
         assert len(off) and t[off[0]] <= 6400
         slid = np.linalg.norm(P[off[0], b[0], :2] - P[at(t, 1000), b[0], :2])
-        assert slid > 5  # 18 and 6.9: it slid there over the tilting surface
+        assert slid > 5  # 18 and 6.3: it slid there over the tilting surface
 
 
 # ---- Figure 3: a ring dropped on a tilted surface -----------------------------------------------
@@ -202,15 +202,15 @@ def test_inelastic_ring_bounces_then_rolls_without_slip():
 
 def test_inelastic_ring_turns_the_rolling_way_in_most_shifted_drops():
     ratio = shifted_drops("ring-inelastic", 6000)
-    assert np.sum(ratio > 0.2) >= 7  # 9 of 12 (over 40 drops: 87 %); sliding without friction gives 0
-    assert np.nanmedian(ratio) > 0.3  # 0.55 (over 40: 0.60)
+    assert np.sum(ratio > 0.2) >= 7  # 9 of 12 (over 40 drops: 85 %); sliding without friction gives 0
+    assert np.nanmedian(ratio) > 0.3  # 0.63 (over 40: 0.57)
 
 
 def test_elastic_ring_rolls_and_deforms_and_recovers():
     t, P, n = traj("ring-elastic", 4500)
     ring, s = n["ring"], n["surface"]
     r = ring_roll(t, P, n)
-    assert 0.3 < r["ratio"] < 1.3, RECHOOSE  # 0.59 from 1980 to the edge at 4000: rolls, with slip
+    assert 0.3 < r["ratio"] < 1.3, RECHOOSE  # 0.58 from 1980 to the edge at 4000: rolls, with slip
     assert r["monotone"] > 0.8  # 0.95
     rd = M.roundness(P, ring)
     i0, _ = first_contact(P, ring, s)
@@ -218,14 +218,14 @@ def test_elastic_ring_rolls_and_deforms_and_recovers():
     k = int(np.argmax(rd))
     assert rd[k] > 0.01  # 0.029 at the first impact (the inelastic ring: 0.0006)
     assert rd[k : k + 30].min() < 0.3 * rd[k]  # 0.08 of it within 300 rounds: it springs back
-    assert np.median(rd[t > 500]) < 0.4 * rd[k]  # 0.27: and stays near round
+    assert np.median(rd[t > 500]) < 0.4 * rd[k]  # 0.25: and stays near round
     assert rd.max() < 0.05  # preserves its elasticity: never collapses
 
 
 def test_elastic_ring_turns_the_rolling_way_in_most_shifted_drops():
     ratio = shifted_drops("ring-elastic", 6000)
-    assert np.sum(ratio > 0.2) >= 6  # 9 of 12 (over 24 drops: 79 %)
-    assert np.nanmedian(ratio) > 0.3  # 0.47 (over 24: 0.51)
+    assert np.sum(ratio > 0.2) >= 6  # 9 of 12 (over 24 drops: 88 %)
+    assert np.nanmedian(ratio) > 0.3  # 0.47 (over 24: 0.53)
 
 
 def test_soft_surface_caves_in_and_the_ring_falls_sideways():
