@@ -159,16 +159,21 @@ def cross_section(p: np.ndarray, path: np.ndarray, x: tuple[float, float] = (20,
     return np.arange(-half, half) + 0.5, np.nanmedian(top, axis=0)
 
 
-def robot_on_grains(seed: int | None = None, settle: int = 500) -> dict[str, Any]:
-    """Run ``scenes/fluids/robot-on-grains.toml`` (its sand re-dealt by ``seed``) until the robot
-    arrives, then ``settle`` rounds more. Every 50 rounds from round 1500 (the sand has landed) the
-    *sinkage* of each wheel: the bed's level (the median height of the highest grain atom in the
-    2 x 2 columns more than 12 from the chassis and 4 from the walls) minus the wheel's lowest atom
-    (atom centres: a wheel resting on the top grains reads -1.4 to -2). At the end the *rut*: in the
-    cross-section of the ground along the path (x 20-50), the lanes beside the path (more than 10
-    from it) minus the lanes the wheels ran in (4.5 to 7.5 from it, either side); ``section``: that
-    cross-section, ``(d, height)``."""
-    sc = scenefile.load(ROBOT_ON_GRAINS)
+def robot_on_grains(seed: int | None = None, settle: int = 500, edits: tuple = ()) -> dict[str, Any]:
+    """Run ``scenes/fluids/robot-on-grains.toml`` (its sand re-dealt by ``seed``; ``edits``: pairs
+    ``(old, new)`` replaced in its text first) until the robot arrives, then ``settle`` rounds
+    more. Every 50 rounds from round 1500 (the sand has landed) the *sinkage* of each wheel: the
+    bed's level (the median height of the highest grain atom in the 2 x 2 columns more than 12 from
+    the chassis and 4 from the walls) minus the wheel's lowest atom (atom centres: a wheel resting
+    on the top grains reads -1.4 to -2). At the end the *rut*: in the cross-section of the ground
+    along the path (x 20-50), the lanes beside the path (more than 10 from it) minus the lanes the
+    wheels ran in (4.5 to 7.5 from it, either side); ``section``: that cross-section,
+    ``(d, height)``; ``bed``: the bed's level at round 1500 and at the last sample."""
+    text = ROBOT_ON_GRAINS.read_text()
+    for old, new in edits:
+        assert old in text, old
+        text = text.replace(old, new)
+    sc = scenefile.loads(text, ROBOT_ON_GRAINS.name)
     if seed is not None:
         sand = sc["sand"]
         sc.replace(dataclasses.replace(sand, params={**sand.params, "seed": seed}))
@@ -178,7 +183,7 @@ def robot_on_grains(seed: int | None = None, settle: int = 500) -> dict[str, Any
     wheels = [sim.atoms("wheel_l"), sim.atoms("wheel_r")]
     lo, cells = np.array([3.0, 3.0]), (32, 14)  # the box's inside, 4 from its walls
     centres = lo + 2 * (np.stack(np.meshgrid(*map(np.arange, cells), indexing="ij"), -1) + 0.5)
-    path, sink, lowest = [], [], np.inf
+    path, sink, beds, lowest = [], [], [], np.inf
     while sim.world.round < sc.rounds and steer.arrived is None:
         sim.run(50)
         p = sim.world.positions
@@ -188,6 +193,7 @@ def robot_on_grains(seed: int | None = None, settle: int = 500) -> dict[str, Any
             far = np.hypot(*(centres - com[:2]).transpose(2, 0, 1)) > 12
             bed = np.nanmedian(tops(p[sand_atoms], lo, cells)[far])
             sink += [bed - p[w, 2].min() for w in wheels]
+            beds.append(float(bed))
             lowest = min(lowest, *(p[w, 2].min() for w in wheels))
     sim.run(settle)
     d, height = cross_section(sim.world.positions[sand_atoms], np.array(path))
@@ -200,6 +206,7 @@ def robot_on_grains(seed: int | None = None, settle: int = 500) -> dict[str, Any
         "lowest": float(lowest),
         "rut": float(rut),
         "section": (d, height),
+        "bed": (beds[0], beds[-1]),
     }
 
 

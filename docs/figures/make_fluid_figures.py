@@ -68,10 +68,19 @@ def robot() -> None:
         "sand seed | arrived (round) | closest to goal | sinkage: median, deepest tenth | lowest wheel | rut"
     )
     print(f"| {head} |\n|---|---|---|---|---|---|")
-    for seed in (None, 1, 2, 3, 4, 5, 6, 7):
-        m = robot_on_grains(seed)
-        cells = (m["arrived"], m["closest"], m["sinkage"], m["sinkage_90"], m["lowest"], m["rut"])
-        print("| {} | {:.0f} | {:.2f} | {:.2f}, {:.2f} | {:.2f} | {:.2f} |".format(seed or "shipped", *cells))
+    for edits in ((), (("damping = 0.002", "damping = 0.01"),)):
+        if edits:
+            print("\nsand damping 0.01:")
+        for seed in (None, 1, 2, 3, 4, 5, 6, 7)[: 4 if edits else 8]:
+            m = robot_on_grains(seed, edits=edits)
+            cells = (m["arrived"], m["closest"], m["sinkage"], m["sinkage_90"], m["lowest"], m["rut"])
+            print(
+                "| {} | {:.0f} | {:.2f} | {:.2f}, {:.2f} | {:.2f} | {:.2f} |".format(
+                    seed or "shipped", *cells
+                )
+            )
+            if seed is None:
+                print("  the bed's level at round 1500 and at its arrival: {:.2f}, {:.2f}".format(*m["bed"]))
     text = ROBOT_ON_GRAINS.read_text()
     variants = {
         "as shipped": [],
@@ -81,7 +90,7 @@ def robot() -> None:
         "motor gain 0.02, limit 0.004 (the floor's)": [(", gain = 0.1, limit = 0.008", "")],
         "motor gain 0.05, limit 0.004": [("gain = 0.1, limit = 0.008", "gain = 0.05")],
     }
-    print("\n| variant | arrived (round) | closest to goal | largest chassis tilt (deg) |")
+    print("\n| variant | arrived (round) | nearest the goal by then | largest chassis tilt (deg) |")
     print("|---|---|---|---|")
     for name, edits in variants.items():
         t = text
