@@ -216,9 +216,9 @@ def test_robot_drives_across_grains_that_cave_in_under_it():
     (at their deepest tenth below the bed's top atoms) and leave ruts, while the sand carries it
     (its wheels never reach the box's floor, whose atoms they would touch at height 2)."""
     m = robot_on_grains()
-    assert m["arrived"] < 6000 and m["closest"] < 5.0, m  # within the controller's reach of the goal
-    assert m["sinkage_90"] > 0.5 and m["rut"] > 0.8, m
-    assert m["lowest"] > 3.0, m
+    assert m["arrived"] < 6000 and m["closest"] < 5.0, m  # 3560, 0.44: in the controller's reach
+    assert m["sinkage_90"] > 0.5 and m["rut"] > 0.8, m  # 1.49 and 1.62 (docs/fluids.md: 8 beds)
+    assert m["lowest"] > 3.0, m  # 5.55
 
 
 def test_grains_are_bonded_pairs_and_triples_in_random_orientations():
