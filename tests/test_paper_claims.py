@@ -106,7 +106,7 @@ def test_two_threads_entangle_and_stay_together():
     i0, _ = first_contact(P, a, b)
     e = M.entanglement(P, t, a, b, after=t[i0])
     assert e["max_linking"] > 0.8  # 0.99: wound round each other (straight crossing strings: < 0.5)
-    assert e["touching"] > 0.4  # 0.70 of the frames after the first contact
+    assert e["touching"] > 0.4  # 0.71 of the frames after the first contact
     assert e["max_gap"] < 10  # 8.0: neither gets away (the rods are 28 apart by round 4000)
     tr, Pr, nr = traj("rod-rod", 2000)
     lk_rods = max(abs(M.linking(p[nr["a"]], p[nr["b"]])) for p in Pr[::10])
