@@ -64,11 +64,33 @@ pub(super) fn fill_block_body<const AVX2: bool, const WIDE: bool>(
                 } else {
                     append_list::<WIDE>(&mut list.partner, &cache.lists[o..o + l]);
                 }
+                // The other components it may collide with (a fluid's tank), then the whole list
+                // sorted.
+                let p = pos[i];
+                let mut more = false;
+                for &h in targets[gi].iter().filter(|&&h| h != gi) {
+                    if !grids[h].out_of_reach(p, rc) && !grids[h].nothing_near(p) {
+                        let before = list.partner.len();
+                        gather_near::<AVX2, WIDE, true>(
+                            &grids[h],
+                            p,
+                            rc2,
+                            &mut runs,
+                            &mut list.partner,
+                            u32::MAX,
+                            |_| true,
+                        );
+                        more |= list.partner.len() > before;
+                    }
+                }
+                if more {
+                    sort_list::<AVX2, WIDE>(&mut list.partner[from..]);
+                }
             } else {
                 let p = pos[i];
                 for &h in &targets[gi] {
                     let grid = &grids[h];
-                    if grid.out_of_reach(p, rc) {
+                    if grid.out_of_reach(p, rc) || grid.nothing_near(p) {
                         continue;
                     }
                     // `i` itself (in its own component's grid, at distance 0) is left out.

@@ -72,11 +72,12 @@ pub struct Neighbours {
     targets: Vec<Vec<usize>>,
     /// `(ceil(n_atoms / CHUNK),)`: the lists, block by block.
     pub(crate) blocks: Vec<BlockList>,
-    /// Per component, at the last build: were its atoms' lists found a cell at a time (its only
-    /// target is itself, every member may collide with every other, and the SIMD scan has its
+    /// Per component, at the last build: were its atoms' lists within it found a cell at a time
+    /// (it collides with itself, every member with every other, and the SIMD scan has its
     /// single-precision copies in whole-cutoff cells)? The candidates around a cell are then
     /// loaded once for up to four of its members in the same task of the fill, not once for
-    /// each. The lists are the same.
+    /// each; the other components it may collide with (a fluid's tank) are searched atom by atom
+    /// and the list sorted whole. The lists are the same.
     grouped: Vec<bool>,
     /// Find lists a cell at a time where it can ([`Neighbours::set_cell_scan`]).
     cell_scan: bool,
@@ -332,6 +333,10 @@ impl Neighbours {
                 self.frozen[h] = self.members[h]
                     .iter()
                     .all(|&i| m.held[i as usize] && vel[i as usize] == [0.0; 3]);
+                if self.frozen[h] {
+                    // Built once: worth a map of its empty neighbourhoods for the queries.
+                    self.grids[h].mark_empty_around();
+                }
             }
         }
         // The reference positions: 24 MB at a million atoms, copied on every thread.
@@ -349,7 +354,7 @@ impl Neighbours {
             self.grouped[g] = simd
                 && self.cell_scan
                 && self.used[g]
-                && self.targets[g] == [g]
+                && self.targets[g].contains(&g)
                 && m.self_gap[g] == 1
                 && grid.narrow_items().is_some()
                 && grid.whole_cells();

@@ -157,7 +157,7 @@ fn finding_lists_a_cell_at_a_time_changes_no_list() {
         nb.set_wide(wide);
         for _ in 0..2 {
             nb.rebuild(&m, &positions, &vel, (threads > 1).then_some(&pool), true);
-            assert_eq!(nb.grouped, [true, false, false, true], "which components");
+            assert_eq!(nb.grouped, [true, true, false, true], "which components");
             assert_eq!(lists(&nb), want, "{threads} threads, wide {wide}");
         }
     }

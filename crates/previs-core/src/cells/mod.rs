@@ -384,6 +384,9 @@ pub struct CellGrid {
     /// Scratch of a parallel build, `(parts * buckets,)`: each part's count of members by cell,
     /// then where its next member of each cell goes.
     part_counts: Vec<u32>,
+    /// Dense, where [`CellGrid::mark_empty_around`] made it (`(cells,)`, else empty): is there no
+    /// member in the cells a query from each cell reaches ([`CellGrid::nothing_near`])?
+    empty_around: Vec<bool>,
 }
 
 /// `floor(x)` as an integer, without a call into libm where the target lacks a rounding
@@ -424,6 +427,7 @@ impl CellGrid {
         narrow: bool,
         pool: Option<&rayon::ThreadPool>,
     ) {
+        self.empty_around.clear();
         debug_assert!(reach == 1 || reach == 2);
         // Below this many members a pass is not worth a parallel region.
         const PAR_MIN: usize = 1 << 14;
@@ -850,6 +854,8 @@ impl CellGrid {
         self.layout == Layout::Dense
     }
 }
+
+mod empty;
 
 #[cfg(test)]
 mod tests {
