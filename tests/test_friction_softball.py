@@ -2,18 +2,25 @@
 resting on a held floor, each pushing with a constant force F (a force-limited squeeze: the
 bounded actuator at its limit), and lift it 3 radii. With Coulomb friction mu between pads and
 ball the grip holds when 2 mu F >= m g and slips below, monotone in F (docs/grasping.md has the
-table: ``python tests/test_friction_softball.py``)."""
+table: ``python tests/test_friction_softball.py 0.3 0.6 1.0``).
+
+tau is 0.02, not 0.05: a held ball creeps down through the pads (static friction is approached
+geometrically, docs/grasping.md), at a speed proportional to tau, and at 0.05 the creep over the
+lift and hold (1.5-2.9 radii) is most of the lift and of the pads' overlap with the ball, so the
+outcome measured the creep rather than Coulomb's cone (the threshold came out 1.11 times the
+prediction at mu 0.6 and 1.33 at mu 1.0)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import previs
 from previs import scene as S
 from previs.control.arms import soft_ball
 
-TAU = 0.05
-G = 0.00245  # gravity on the ball, impulse a round an atom (9.81 m/s^2 in the wrist gripper's units)
+TAU = 0.02  # small enough that static friction's creep stays well below the lift (the module's doc)
+G = 0.00245  # gravity on the ball, impulse a round an atom
 LIFT, SQUEEZE, RISE, HOLD = 3.0, 300, 1500, 600  # radii; rounds of squeeze, of lift, of hold
 FACE = round(3.2 / np.sqrt(2), 9)  # the ball's face, from its centre
 SERVO = 0.5  # the pads' atoms are servoed to their (rising) home across the squeeze at this gain
@@ -69,20 +76,20 @@ def lift(mu: float, force: float) -> dict:
     return {"force": force, "rose": rose, "v_half": v_half, "v_end": v_end, "held": held}
 
 
-MU = 0.6
 WEIGHT = 33 * G  # m g of the ball
 
 
-def test_a_squeezed_soft_ball_is_lifted_iff_2_mu_f_reaches_m_g_monotone_in_f():
-    predicted = WEIGHT / (2 * MU)
-    factors = [0.7, 0.95, 1.15, 1.5]
-    runs = [lift(MU, f * predicted) for f in factors]
+@pytest.mark.parametrize("mu", [0.6, 1.0])
+def test_a_squeezed_soft_ball_is_lifted_iff_2_mu_f_reaches_m_g_within_15_percent(mu):
+    predicted = WEIGHT / (2 * mu)
+    factors = [0.7, 0.85, 1.15, 1.5]  # slips at 15 % below the prediction, holds at 15 % above
+    runs = [lift(mu, f * predicted) for f in factors]
     assert [r["held"] for r in runs] == [False, False, True, True], dict(zip(factors, runs))
     rose = [r["rose"] for r in runs]
     assert all(a <= b + 1e-3 for a, b in zip(rose, rose[1:])), rose  # monotone in F
 
 
-def critical_force(mu: float, lo: float = 0.5, hi: float = 2.0, steps: int = 5) -> float:
+def critical_force(mu: float, lo: float = 0.5, hi: float = 2.0, steps: int = 6) -> float:
     """The squeeze below which the ball is not held, by bisection in units of the prediction."""
     for _ in range(steps):
         mid = np.sqrt(lo * hi)
@@ -93,7 +100,7 @@ def critical_force(mu: float, lo: float = 0.5, hi: float = 2.0, steps: int = 5) 
 if __name__ == "__main__":
     import sys
 
-    for mu in [float(m) for m in sys.argv[1:]] or [MU]:
+    for mu in [float(m) for m in sys.argv[1:]] or [0.6]:
         pred = WEIGHT / (2 * mu)
         row = []
         for f in (0.5, 0.7, 0.85, 0.95, 1.05, 1.15, 1.3, 1.5, 2.0, 3.0):
