@@ -10,12 +10,14 @@ motors carry them, as a real arm's servos do); what they handle does.
   fingers close on a soft ball with at most ``squeeze`` each and stop at it; the grip is then
   made by bonds (:class:`~.grasp.GripEvents`), the ball lifted, turned a quarter turn by the wrist,
   carried and put down. The grip force of each finger is logged (:class:`~.contacts.ContactLog`).
+- :func:`friction_gripper_scene`: two pads on force-limited sliders pick up a soft ball or a
+  thread by Coulomb friction alone, no bonds: it holds when ``2 mu F >= m g``.
 - :func:`arm_scene`: a held base, a shoulder hinge, an upper arm, an elbow hinge, a forearm; the
   forearm's tip grips one end of a thread lying on the floor (bonds), the arm lifts it, swings it
   up over the base to the other side and lays it down there.
 
-Neither needs friction; with friction between the fingers and the ball, the bonding grip can go
-(see docs/grasping.md).
+The wrist gripper and the arm grip by bonds; the friction gripper by friction alone (see
+docs/grasping.md).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from ..units import Units
 from . import scenekeys
 from .scenetable import ControllerSpec
 
-__all__ = ["soft_ball", "wrist_gripper_scene", "arm_scene", "arm_scenes"]
+__all__ = ["soft_ball", "wrist_gripper_scene", "friction_gripper_scene", "arm_scene", "arm_scenes"]
 
 
 def soft_ball(
@@ -219,4 +221,108 @@ def arm_scenes() -> dict[str, S.Scene]:
     a.description = (
         "Robot 6: a two-link arm with hinge joints picks up a thread's end and lays it down on the far side."
     )
-    return {"wrist-gripper.toml": g, "two-link-arm.toml": a}
+    out = {"wrist-gripper.toml": g, "two-link-arm.toml": a}
+    for obj, name, robot, what in (
+        ("ball", "friction-gripper.toml", "7", "a soft ball"),
+        ("thread", "friction-gripper-thread.toml", "7b", "a thread"),
+    ):
+        f = friction_gripper_scene(obj)
+        f.description = (
+            f"Robot {robot}: two pads on force-limited sliders pick up {what} by Coulomb friction alone"
+            " (mu 0.6, grip force 1.5 times m g / 2 mu), lift it, hold it and put it down."
+        )
+        out[name] = f
+    return out
+
+
+FACE = round(3.2 / np.sqrt(2), 9)  # the soft ball's flat face from its centre, turned 45 degrees
+
+
+def friction_gripper_scene(
+    obj: str = "ball",
+    *,
+    squeeze: float | None = None,
+    mu: float = 0.6,
+    gravity: float = 0.00245,
+    tau: float = 0.02,
+) -> S.Scene:
+    """A two-finger gripper that picks up ``obj`` by friction alone: ``"ball"``, the 33-atom soft
+    ball on the floor (turned 45 degrees, so that each pad meets a flat face), lifted 3 radii;
+    ``"thread"``, a 6-atom thread lying on a beam one atom wide (the pads straddle the beam),
+    lifted 4 radii so that it hangs clear of the beam.
+
+    A held palm (the arm's end, on a ``law = "path"`` motor) carries two pads of 9 x 9 free atoms
+    0.5 radii apart on sliders across it. Each slider's motor pushes its pad toward the object with
+    at most ``squeeze`` (the grip force: impulse a round; default 1.5 times ``m g / (2 mu)``), its
+    target 4 radii beyond the object so that it pushes at its limit; the slider's own constraint
+    keeps the pad flat and carries it with the palm. The pads start touching the object (no
+    impact) and are damped (0.05: they settle on it instead of bouncing). Coulomb friction ``mu``
+    between pads and object; no bonds are made. The palm lifts over rounds 900-2900 (smooth: its
+    acceleration peaks at 9 % of g for the ball, 12 % for the thread), holds to 3500 and puts the
+    object down by 4300; the fingers open over 4400-4600. ``tau`` 0.02 keeps static friction's
+    creep small (docs/grasping.md); units 5 mm, 0.158 ms and 1 g make ``gravity`` 9.81 m/s^2."""
+    if obj not in ("ball", "thread"):
+        raise ValueError(f"obj must be 'ball' or 'thread', got {obj!r}")
+    atoms = 33 if obj == "ball" else 6
+    if squeeze is None:
+        squeeze = round(1.5 * atoms * gravity / (2 * mu), 4)
+    sc = S.Scene(tau=tau, rounds=4700, name=f"two-finger friction gripper lifting a {obj}")
+    sc.units = Units(length="5 mm", time="0.158 ms", mass="1 g", tau=tau)
+    g = (0, 0, -gravity)
+    if obj == "ball":
+        z, touch = 5.2, FACE + 2.0
+        sc.add(S.plane("floor", (16, 16), 1.0, (0.0, 0.0, 0.0), bonds="none", held=True))
+        sc.add(soft_ball("ball", (0.0, 0.0, z), gravity=g, damping=0.002, rotate=((0, 0, 1), 45.0)))
+        sc.collide("ball", "floor")
+    else:
+        z, touch = 2.0, 2.0
+        # a beam one atom wide under the thread: the pads straddle it as they close on the thread
+        sc.add(S.string("beam", 11, (-5.0, 0.0, 0.0), (1.0, 0.0, 0.0), bonds="none", held=True))
+        sc.add(S.plane("floor", (12, 12), 1.0, (0.0, 0.0, -6.0), bonds="none", held=True))
+        sc.add(S.string("thread", 6, (-4.0, 0.0, z), (1.6, 0.0, 0.0), bonds=S.chain(1), gravity=g,
+                        damping=0.002))  # fmt: skip
+        sc.collide("thread", "beam")
+        sc.collide("thread", "floor")
+    sc.add(S.block("palm", (3, 9, 1), (1.0, 1.8, 1.0), (0.0, 0.0, z + 4.0), bonds="none", held=True))
+    for side, y in (("finger_l", touch), ("finger_r", -touch)):
+        sc.add(S.block(side, (9, 1, 9), 0.5, (0.0, y, z), bonds="none", damping=0.05))
+        sc.collide(side, obj, friction=mu)
+    scenekeys.tables(sc)
+    close = [0, 100, 4400, 4600]
+    sc.extras["joint"] = [
+        {
+            "type": "slider",
+            "name": f"close_{side[-1]}",
+            "parent": "palm",
+            "child": side,
+            "rail": [1, 25],
+            "position": _keys(close, [0.0, -4.0 * s, -4.0 * s, 0.0]),
+            "max_force": squeeze,
+            "travel": [-4.5, 0.5] if s > 0 else [-0.5, 4.5],
+            "every": 1,
+        }
+        for side, s in (("finger_l", 1.0), ("finger_r", -1.0))
+    ]
+    up = [0.0, 0.0, 3.0 if obj == "ball" else 4.0]
+    sc.extras["motor"] = [
+        {
+            "name": "arm",
+            "atoms": "palm",
+            "law": "path",
+            "position": _keys(
+                [0, 900, 2900, 3500, 4300], [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], up, up, [0.0, 0.0, 0.0]]
+            ),  # fmt: skip
+            "every": 1,
+            "relative": True,
+        }
+    ]
+    sc.extras["controller"] = [
+        ControllerSpec(
+            "previs.control.contacts:ContactLog",
+            {"pairs": [["finger_l", obj], ["finger_r", obj]]},
+            None,
+            1,
+            "contacts",
+        )
+    ]
+    return sc
