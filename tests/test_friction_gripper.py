@@ -79,7 +79,7 @@ def test_the_shipped_friction_gripper_scenes_grip_by_friction_alone():
         assert model.friction(g["finger_l"], g[obj]) == model.friction(g["finger_r"], g[obj]) == MU
         assert not any(c.object.endswith("GripEvents") for c in scene.extras.get("controller", []))
         limits = [j["max_force"] for j in scene.extras["joint"]]
-        assert limits == [pytest.approx(1.5 * predicted(obj), rel=1e-3)] * 2  # the grip force
+        assert limits == [pytest.approx(1.5 * predicted(obj), rel=5e-3)] * 2  # the grip force (4 digits)
 
 
 if __name__ == "__main__":
