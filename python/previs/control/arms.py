@@ -1,9 +1,12 @@
-"""Robots with joints (``scenes/robotics``): a two-finger gripper with a wrist, a two-link arm.
+"""Robots with joints (``scenes/robotics``): a two-finger gripper with a wrist, a friction gripper,
+a two-link arm.
 
-Both are made of rigid blocks of atoms (every atom bonded to every other) joined by the hinges and
-sliders of :mod:`.joints`, driven by the bounded motors of :mod:`.motors`, as ``[[joint]]`` and
-``[[motor]]`` tables, so their scene files say everything. The robots feel no gravity (their
-motors carry them, as a real arm's servos do); what they handle does.
+The wrist gripper and the arm are made of rigid blocks of atoms (every atom bonded to every
+other) joined by the hinges and sliders of :mod:`.joints`, driven by the bounded motors of
+:mod:`.motors`, as ``[[joint]]`` and ``[[motor]]`` tables, so their scene files say everything;
+the friction gripper's palm is held and its pads are free atoms kept flat by their sliders. The
+robots feel no gravity (their motors carry them, as a real arm's servos do); what they handle
+does.
 
 - :func:`wrist_gripper_scene`: a carriage (a PD motor with force and torque limits) holds a palm
   by a vertical wrist hinge; two fingers slide on the palm (sliders with a force limit). The
@@ -25,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import scene as S
+from ..errors import ModelError
 from ..units import Units
 from . import scenekeys
 from .scenetable import ControllerSpec
@@ -262,7 +266,7 @@ def friction_gripper_scene(
     object down by 4300; the fingers open over 4400-4600. ``tau`` 0.02 keeps static friction's
     creep small (docs/grasping.md); units 5 mm, 0.158 ms and 1 g make ``gravity`` 9.81 m/s^2."""
     if obj not in ("ball", "thread"):
-        raise ValueError(f"obj must be 'ball' or 'thread', got {obj!r}")
+        raise ModelError(f"the friction gripper picks up 'ball' or 'thread', got {obj!r}")
     atoms = 33 if obj == "ball" else 6
     if squeeze is None:
         squeeze = round(1.5 * atoms * gravity / (2 * mu), 4)
