@@ -57,6 +57,7 @@ MESH_ATOM_SCALE = 0.5  # with the meshes shown, atoms are drawn at half their ra
 # runs through the outer atoms' centres' shell, inside full-size spheres, which would hide it
 
 COLOUR_MODES = ("component", "speed", "bond strain")
+FOLLOW_SAMPLE = 16_384  # the follow camera frames at most this many of the moving atoms
 
 
 def _icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
@@ -178,8 +179,56 @@ def colour_bar_html(mode: str, top: float | None = None) -> str:
     )
 
 
+# Points are sent as float16 offsets from an origin near the atoms (the node's own position
+# carries the origin and the follow shift): half the bytes of float32 for the server to send and
+# the page to take and upload. A float16 rounds to within 2^-11 of its value, so while every atom
+# is within POINTS_REACH (512 radii) of the origin each drawn coordinate is within 1/8 of a radius
+# of the atom's (a sixteenth of an atom's width, below a pixel wherever the view shows more than
+# about 150 atoms across). Where the atoms spread farther, the origin moves to their middle; where
+# they span more than twice that, the view sends float32 (within 2^-24 of the coordinate).
+POINTS_REACH = 512.0
+_F16_REACH_BITS = 0x6000  # the float16 bits of 512.0: |x| >= 512, inf and nan have bits at least these
+
+
+_CHUNK = 1 << 15  # rows per step of encode_points: the origin's tile and the step stay in cache
+
+
+def encode_points(
+    positions: np.ndarray, origin: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray | None:
+    """``positions - origin`` as (N, 3) float16, each coordinate within 1/8 of the exact offset;
+    None where some coordinate is :data:`POINTS_REACH` or more from ``origin`` (or not finite).
+    ``out``: an (N, 3) float16 array to write into (a fresh one if None)."""
+    p = np.ascontiguousarray(positions, float).reshape(-1)
+    if out is None:
+        out = np.empty(p.shape, np.float16)
+    flat = out.reshape(-1)
+    tile = np.tile(np.asarray(origin, float), min(_CHUNK, len(p) // 3))
+    step = len(tile)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for a in range(0, len(p), max(step, 1)):
+            b = min(a + step, len(p))
+            np.subtract(p[a:b], tile[: b - a], out=flat[a:b], casting="unsafe")
+    bits = np.bitwise_and(flat.view(np.uint16), 0x7FFF)  # |x| >= 512, inf and nan: 0x6000 and up
+    if len(bits) and int(bits.max()) >= _F16_REACH_BITS:
+        return None
+    return out.reshape(-1, 3)
+
+
+def _box_centre(positions: np.ndarray) -> np.ndarray:
+    p = np.asarray(positions, float)
+    if not len(p):
+        return np.zeros(3)
+    lo, hi = np.nanmin(p, axis=0), np.nanmax(p, axis=0)
+    c = (lo + hi) / 2
+    return np.where(np.isfinite(c), c, 0.0)
+
+
 class AtomsNode:
-    """The atoms in the scene: instanced spheres (``mode == "spheres"``) or points (``"points"``)."""
+    """The atoms in the scene: instanced spheres (``mode == "spheres"``) or points (``"points"``).
+
+    Spheres are sent as float32 positions. Points as float16 offsets from :attr:`origin` (see
+    :data:`POINTS_REACH`; :attr:`precision` says which is in use), the node placed at the origin."""
 
     def __init__(
         self,
@@ -191,7 +240,9 @@ class AtomsNode:
         n = len(positions)
         self.n = n
         self.mode = "spheres" if n <= sphere_limit else "points"
-        p = np.asarray(positions, np.float32)
+        self.origin = np.zeros(3)
+        self.precision = "float32"
+        self._shift = np.zeros(3)
         self.handle: viser.BatchedMeshHandle | viser.PointCloudHandle
         if self.mode == "spheres":
             colors = _to_linear(colors)
@@ -201,36 +252,83 @@ class AtomsNode:
                 v,
                 f,
                 batched_wxyzs=np.tile(np.array([1, 0, 0, 0], np.float32), (n, 1)),
-                batched_positions=p,
+                batched_positions=np.asarray(positions, np.float32),
                 batched_colors=colors,
                 lod="off",
                 cast_shadow=False,
                 receive_shadow=False,
             )
         else:
+            self.origin = _box_centre(positions)
+            pts = encode_points(positions, self.origin)
+            if pts is not None:
+                self.precision = "float16"
+            else:
+                pts = (np.asarray(positions, float) - self.origin).astype(np.float32)
+            self._at = _xyz(self.origin)
             self.handle = server.scene.add_point_cloud(
                 "/atoms",
-                p,
+                pts,
                 colors,
                 point_size=2.0,
                 point_shape="circle",
-                precision="float32",
+                precision=self.precision,  # type: ignore[arg-type]
                 point_shading="gradient",
+                position=self._at,
             )
 
-    def update(self, positions: np.ndarray | None = None, colors: np.ndarray | None = None) -> None:
+    def update(
+        self,
+        positions: np.ndarray | None = None,
+        colors: np.ndarray | None = None,
+        shift: np.ndarray | None = None,
+    ) -> None:
+        """Draw the atoms at ``positions - shift`` (model positions; ``shift``: the view's follow
+        shift, default none) and/or in ``colors`` ((N, 3) uint8 sRGB)."""
         h = self.handle
-        if positions is not None:
-            p = np.asarray(positions, np.float32)
-            if isinstance(h, viser.BatchedMeshHandle):
-                h.batched_positions = p
-            else:
-                h.points = p
-        if colors is not None:
-            if isinstance(h, viser.BatchedMeshHandle):
+        shift = self._shift if shift is None else np.asarray(shift, float)
+        if isinstance(h, viser.BatchedMeshHandle):
+            if positions is not None:
+                h.batched_positions = (np.asarray(positions, float) - shift).astype(np.float32)
+            if colors is not None:
                 h.batched_colors = _to_linear(colors)
-            else:
-                h.colors = colors
+            self._shift = shift
+            return
+        if positions is not None:
+            self._points(h, positions)
+        at = _xyz(self.origin - shift)
+        if at != self._at:
+            h.position = at
+            self._at = at
+        self._shift = shift
+        if colors is not None:
+            h.colors = colors
+
+    def _points(self, h: viser.PointCloudHandle, positions: np.ndarray) -> None:
+        pts = None
+        if self.precision == "float16":
+            pts = encode_points(positions, self.origin)
+            if pts is None:  # spread beyond the reach: the origin to their middle, then float32 if need be
+                self.origin = _box_centre(positions)
+                pts = encode_points(positions, self.origin)
+            if pts is None:
+                self.precision = "float32"
+                _assign(h, "precision", "float32")
+        if pts is None:
+            pts = (np.asarray(positions, float) - self.origin).astype(np.float32)
+        _assign(h, "points", pts)
+
+
+def _xyz(v: np.ndarray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _assign(handle: Any, name: str, value: Any) -> None:
+    """Set property ``name`` of a viser node and send it. For a fresh array that nobody writes
+    afterwards: viser's own setter compares it with the last one and copies it twice (15 ms a
+    frame for 10^6 float16 points), to guard against a caller who reuses one buffer."""
+    setattr(handle._impl.props, name, value)
+    handle._queue_update(name, value)
 
 
 class _ViewBase:
@@ -270,8 +368,10 @@ class _ViewBase:
         self._bond_node: viser.LineSegmentsHandle | None = None
         self._stop = threading.Event()
         self._dirty = threading.Event()
-        self.frames_sent = 0
-        self._last_sent_seq: tuple[int, int] | None = None
+        self.frames_sent = 0  # frames pushed (a new state, new colours, bonds shown or not)
+        self.states_sent = 0  # of those, the ones with a new state of the atoms (new positions)
+        self._sent_seq: int | None = None
+        self._sent_colour_seq = -1
         self._colour_mode = "component"
         self._colour_seq = 0
         self._last_status = 0.0
@@ -282,6 +382,12 @@ class _ViewBase:
         # model stays where the camera looks, whatever each viewer's orbit and zoom), and each
         # page's camera backs away where they spread beyond what it holds (Follow's rule).
         self._followed = None if follow_atoms is None or not len(follow_atoms) else np.asarray(follow_atoms)
+        # The framing is taken from at most FOLLOW_SAMPLE of them, evenly spread over their indices
+        # (the percentiles of 10^6 atoms cost 50-80 ms a frame; of 16,384, 1.5 ms).
+        n_followed = len(positions) if self._followed is None else len(self._followed)
+        if n_followed > FOLLOW_SAMPLE:
+            every = np.linspace(0, n_followed - 1, FOLLOW_SAMPLE).round().astype(np.int64)
+            self._followed = every if self._followed is None else self._followed[every]
         self._centre0, self._radius = extent(self._of_followed(p0))
         self.shift = np.zeros(3)  # drawn position = model position - shift
         self._fit = 2.4  # camera_for's distance over the radius it frames
@@ -325,6 +431,7 @@ class _ViewBase:
             self._colour_mode = self.gui_colour.value
             self._colour_seq += 1
             self._scale_t = 0.0  # the new mode's bar at once
+            self._colour_mode_changed()
             self._dirty.set()
 
         @self.gui_bonds.on_update
@@ -353,6 +460,9 @@ class _ViewBase:
         """Whether frames are streaming (then the status line is refreshed at 10 Hz, not per frame)."""
         return True
 
+    def _colour_mode_changed(self) -> None:
+        """Called when "Colour by" changes (the live view then asks for velocities, or stops)."""
+
     def _current(self) -> tuple[int, np.ndarray, np.ndarray | None]:
         """(sequence number, positions (N, 3), velocities (N, 3) or None) of the frame to show."""
         raise NotImplementedError
@@ -372,8 +482,11 @@ class _ViewBase:
         return f"http://{hp}/?websocket=" + quote(f"ws://{hp}/?token={self.token}", safe="")
 
     def _colors(self, pos: np.ndarray, vel: np.ndarray | None) -> np.ndarray | None:
+        """The colours of ``m = self._colour_mode``; None for speed without velocities (yet)."""
         m = self._colour_mode
-        if m == "speed" and vel is not None:
+        if m == "speed":
+            if vel is None:
+                return None
             top = colours.top_speed(vel)
             self._show_scale(colour_bar_html(m, top))
             return colours.by_speed(vel, top)
@@ -418,22 +531,37 @@ class _ViewBase:
                 client.camera.position = look + (cam - look) * (new / dist)
 
     def _push(self) -> None:
+        """Send what changed since the last push: the atoms' positions only for a state not yet
+        sent (so every positions update a page receives is a distinct state), colours only where
+        they change (the component colours once; speed and strain with each state)."""
         seq, pos, vel = self._current()
-        key = (seq, self._colour_seq)
-        if key == self._last_sent_seq:
+        new_state = seq != self._sent_seq
+        recolour = self._colour_seq != self._sent_colour_seq
+        recolour = recolour or (new_state and self._colour_mode != "component")
+        if not (new_state or recolour):
             return
-        recolour = self._colour_mode != "component" or key[1] != getattr(self, "_last_colour_seq", -1)
         colors = self._colors(pos, vel) if recolour else None
-        self._follow(pos)
-        model_pos = pos
-        pos = pos - self.shift  # as drawn
+        if recolour and colors is None:  # no velocities in this state yet: keep the last colours
+            recolour = False
+            if not new_state:
+                return
+        if new_state:
+            self._follow(pos)
+        drawn: np.ndarray | None = None  # positions as drawn, where something needs them here
+
+        def as_drawn() -> np.ndarray:
+            nonlocal drawn
+            if drawn is None:
+                drawn = pos - self.shift
+            return drawn
+
         with self.server.atomic():
-            self.atoms.update(pos, colors)
-            self._draw_meshes(model_pos)
-            self._last_colour_seq = key[1]
+            self.atoms.update(pos if new_state else None, colors, self.shift)
+            self._draw_meshes(pos)
             if self.gui_bonds.value and len(self.bonds):
                 b = self.bonds[:MAX_BONDS_DRAWN]
-                seg = np.stack([pos[b[:, 0]], pos[b[:, 1]]], axis=1).astype(np.float32)
+                d = as_drawn()
+                seg = np.stack([d[b[:, 0]], d[b[:, 1]]], axis=1).astype(np.float32)
                 if self._bond_node is None:
                     self._bond_node = self.server.scene.add_line_segments(
                         "/bonds", seg, colors=(90, 90, 90), thickness=1.5, thickness_units="screen"
@@ -444,12 +572,15 @@ class _ViewBase:
                 self._bond_node.remove()
                 self._bond_node = None
             self.frames_sent += 1
+            self.states_sent += int(new_state)
             self._tick()
             now = time.perf_counter()
             if now - self._last_status >= 0.1 or not self._is_moving():
                 self._last_status = now
                 self.gui_status.content = self._status()
-        self._last_sent_seq = key
+        self._sent_seq = seq
+        if recolour:
+            self._sent_colour_seq = self._colour_seq
 
     def _draw_meshes(self, pos: np.ndarray) -> None:
         """The source meshes where their atoms are (:class:`MeshOverlay`), or none if unticked:
@@ -487,21 +618,25 @@ class _ViewBase:
             node.position = pm.centre - self.shift
 
     def _frames(self) -> None:
+        """Push a frame whenever something is new (a state the simulation published, a control
+        changed), at most ``fps`` a second; at least every frame's period for the status line.
+        Pushing sends what is newest then: a state that came and went between two pushes is
+        skipped, never queued."""
         period = 1.0 / self.fps
-        nxt = time.perf_counter()
+        allowed = time.perf_counter()  # the earliest time of the next push
         while not self._stop.is_set():
+            self._dirty.wait(period)
+            self._dirty.clear()
+            wait = allowed - time.perf_counter()
+            if wait > 0 and self._stop.wait(wait):
+                break
+            now = time.perf_counter()
+            allowed = max(allowed + period, now - period)  # a late push may catch up by one period
             try:
                 self._push()
             except Exception:  # a page that went away mid-update: keep serving the others
                 if self._stop.is_set():
                     break
-            nxt += period
-            delay = nxt - time.perf_counter()
-            if delay <= 0:
-                nxt = time.perf_counter()
-                delay = 0.0
-            self._dirty.wait(delay)
-            self._dirty.clear()
 
     def start(self):
         self._thread.start()
@@ -565,7 +700,8 @@ class LiveView(_ViewBase):
     ) -> None:
         w = sim.world
         m = w.model
-        self.runner = Runner(sim, speed=speed, frame_hz=fps, playing=playing, rounds=rounds)
+        # Velocities are copied into the snapshots only while the page colours by speed.
+        self.runner = Runner(sim, speed=speed, frame_hz=fps, playing=playing, rounds=rounds, velocities=False)
         moving = np.nonzero(~np.asarray(m.held, bool))[0]
         super().__init__(
             positions=w.positions,
@@ -582,6 +718,7 @@ class LiveView(_ViewBase):
             follow_atoms=moving if len(moving) else None,
             meshes=meshes,
         )
+        self.runner.on_publish = self._dirty.set  # a new state wakes the frame thread
         self.names = dict(names if names is not None else sim.names)
         self._hist: dict[str, list[float]] = {"round": [], "total": [], "kinetic": [], "momentum": []}
         self._hist_seq = -1
@@ -681,6 +818,13 @@ class LiveView(_ViewBase):
 
     def _can_poke(self) -> bool:
         return True
+
+    def _colour_mode_changed(self) -> None:
+        want = self._colour_mode == "speed"
+        if want != self.runner.velocities:
+            self.runner.velocities = want
+            if want and self.runner.snapshot().velocities is None:
+                self.runner.refresh()
 
     def _follow_paused(self) -> bool:
         return self.runner._poke is not None

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,13 +28,15 @@ __all__ = ["Runner", "Snapshot", "Poke"]
 class Snapshot:
     """The state at one round, copied out of the world.
 
-    ``positions``, ``velocities``: (N, 3) float64; ``round``: int; ``energy``: the world's
-    :meth:`~previs.World.energy` dict plus its ``round`` (refreshed 5 times a second while
-    playing); ``momentum``: (3,) float64; ``rounds_per_s``: the recent round rate; ``seq``:
-    increases by one with every new snapshot."""
+    ``positions``: (N, 3) float64; ``velocities``: (N, 3) float64, or None where the runner was
+    told not to copy them (:attr:`Runner.velocities`); ``round``: int; ``energy``: the world's
+    :meth:`~previs.World.energy` dict plus its ``round`` (refreshed while playing at most 5 times
+    a second, and seldom enough that the sum takes at most a twentieth of the simulation thread);
+    ``momentum``: (3,) float64, the total momentum at ``energy["round"]``; ``rounds_per_s``: the
+    recent round rate; ``seq``: increases by one with every new snapshot."""
 
     positions: np.ndarray
-    velocities: np.ndarray
+    velocities: np.ndarray | None
     round: int
     energy: dict
     momentum: np.ndarray
@@ -90,6 +93,11 @@ class Runner:
     ``rounds``: where playing stops (the scene's ``rounds``; None: it runs on). There the runner
     pauses and :attr:`done` is true; :meth:`play` then runs on past it, and :meth:`reset` stops at
     it again.
+
+    ``velocities``: whether snapshots carry a copy of the velocities (the live view asks for them
+    only while it colours by speed: at 10^6 atoms the copy costs 20 ms a snapshot).
+    ``on_publish``: called (from the simulation thread, holding :attr:`lock`: it must only signal)
+    whenever a new snapshot is out, so that a reader need not poll.
     """
 
     MAX_SPEED = 10_000  # rounds per frame: an engine call stays well under a second at 10^4 atoms
@@ -104,8 +112,12 @@ class Runner:
         playing: bool = False,
         max_speed: bool = False,
         rounds: int | None = None,
+        velocities: bool = True,
+        on_publish: Callable[[], None] | None = None,
     ) -> None:
         self.sim = sim
+        self.velocities = bool(velocities)
+        self.on_publish = on_publish
         self.rounds = None if rounds is None else int(rounds)
         self._run_on = False
         self.world = sim.world
@@ -123,7 +135,9 @@ class Runner:
         self._rate = _Rate()
         self._last_pub = 0.0
         self._energy_t = 0.0
+        self._energy_every = 0.2  # seconds between energy sums while playing (see _take)
         self._energy: dict = {}
+        self._momentum = np.zeros(3)
         self.error: Exception | None = None
         self._snap = self._take(0.0)
         self._thread = threading.Thread(target=self._loop, name="previs-sim", daemon=True)
@@ -220,33 +234,46 @@ class Runner:
             self._thread.join(timeout)
 
     # -- the thread ------------------------------------------------------------------------
+    def refresh(self) -> None:
+        """Publish a new snapshot of the current round now (after :attr:`velocities` changed)."""
+        with self.lock:
+            self._publish()
+
     def _take(self, rate: float, force: bool = True) -> Snapshot:
         w = self.world
         seq = getattr(self, "_snap", None)
-        # The energy sum costs about as much as a round: while playing it is refreshed 5 times a
-        # second (the plot's rate), not with every frame; ``energy_round`` says which round it is of.
+        # The energy sum costs about as much as a round (210 ms at 1.26e6 atoms): while playing it
+        # is refreshed at most 5 times a second (the plot's rate) and at most a twentieth of the
+        # time, not with every frame; ``energy["round"]`` says which round it is of.
         now = time.perf_counter()
-        if force or seq is None or now - self._energy_t >= 0.2:
-            self._energy, self._energy_t = {**w.energy(), "round": w.round}, now
+        if force or seq is None or now - self._energy_t >= self._energy_every:
+            t0 = time.perf_counter()
+            self._energy = {**w.energy(), "round": w.round}
+            self._momentum = w.momentum()
+            self._energy_t = time.perf_counter()
+            self._energy_every = max(0.2, 20 * (self._energy_t - t0))
         return Snapshot(
             w.positions,
-            w.velocities,
+            w.velocities if self.velocities else None,
             w.round,
             self._energy,
-            w.momentum(),
+            self._momentum,
             rate,
             0 if seq is None else seq.seq + 1,
         )
 
     def _publish(self, force: bool = True) -> None:
-        # A snapshot costs copies and an energy sum: made at most twice per frame of the view
-        # while playing, and always after a single round, a reset or a pause.
+        # A snapshot costs a copy of the positions (14 ms at 1.26e6 atoms) and, now and then, an
+        # energy sum: made at most twice per frame of the view while playing, and always after a
+        # single round, a reset or a pause.
         now = time.perf_counter()
         if not force and now - self._last_pub < 0.5 / self.frame_hz:
             return
         self._last_pub = now
         rate = self._rate.add(now, self.world.round)
         self._snap = self._take(rate, force)
+        if self.on_publish is not None:
+            self.on_publish()
 
     def _advance(self, rounds: int, force: bool = False, frame: bool = False) -> None:
         with self.lock:
