@@ -3,12 +3,16 @@
 :class:`LiveView` shows a running :class:`~previs.simulation.Simulation` (through a
 :class:`~previs.view.runner.Runner` in its own thread); :class:`TrajectoryView` plays recorded
 frames with a timeline. Both push frames to the page from one thread of their own at up to
-``fps`` (30) frames per second, whatever the round rate.
+``fps`` (30) frames per second, whatever the round rate: the live view's frame thread wakes when
+the simulation publishes a state, and a frame carries what changed (positions only of a state not
+yet sent, colours only when they change). A page that falls behind gets the newest state, not a
+backlog: viser keeps only the newest update of a node's property until the page's socket takes it.
 
 How atoms are drawn: up to :data:`SPHERE_LIMIT` atoms as instanced unit spheres (shaded; a held
 drag on one pokes it), above it as points with a sphere-like gradient (one vertex per atom, far
 cheaper for the page; points cannot be dragged, so a click picks the atom under the pointer and a
-translation gizmo on it pulls it while dragged). :attr:`AtomsNode.mode` says which.
+translation gizmo on it pulls it while dragged). :attr:`AtomsNode.mode` says which. Points go
+as float16 offsets from an origin near the atoms (:data:`POINTS_REACH` says the precision).
 
 The view follows the model by default ("Follow the model"): the atoms are drawn shifted by how
 far the centre of the moving (not held) atoms has gone (:attr:`_ViewBase.shift`), so the model

@@ -281,6 +281,7 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m previs.view.bench")
     ap.add_argument("--seconds", type=float, default=6.0)
+    ap.add_argument("--warmup", type=float, default=3.0, help="seconds before the window opens")
     ap.add_argument("--out", default=None)
     ap.add_argument(
         "--scenes", default=str(Path(scenefile.__file__).resolve().parents[2] / "scenes" / "paper")
@@ -303,7 +304,8 @@ def main(argv=None) -> int:
         cases = [c for c in cases if not (c[0] == "gas-100000" and c[2])]
     rows = []
     for name, make, limit, speed in cases:
-        row = measure(make(), name, sphere_limit=limit, seconds=a.seconds, speed=speed, max_speed=a.max_speed)
+        row = measure(make(), name, sphere_limit=limit, seconds=a.seconds, speed=speed, max_speed=a.max_speed,
+                      warmup=a.warmup)  # fmt: skip
         print(json.dumps(row), flush=True)
         rows.append(row)
     if a.out:
