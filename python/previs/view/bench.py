@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import socket
 import subprocess
 import tempfile
@@ -146,8 +147,9 @@ def _port() -> int:
 
 
 class Page:
-    """One page of a headless Chromium (the tests' flags, :data:`~previs.view.testing.ARGS`),
-    driven over the DevTools protocol with its Page and Runtime domains only. (Playwright turns
+    """One page of a headless Chromium (the tests' flags, :data:`~previs.view.testing.ARGS`; as
+    root, without the right to raise its own priority, as a user's browser runs), driven over the
+    DevTools protocol with its Page and Runtime domains only. (Playwright turns
     on the Network domain, which copies every websocket frame out of the browser, base64-encoded:
     0.6 of a core at 10^5 atoms, a cost no user's browser has.)"""
 
@@ -157,6 +159,10 @@ class Page:
         self._profile = tempfile.TemporaryDirectory()
         args = [chromium_path(), *ARGS, f"--user-data-dir={self._profile.name}", "--remote-debugging-port=0",
                 f"--window-size={viewport[0]},{viewport[1]}", "about:blank"]  # fmt: skip
+        if os.geteuid() == 0 and shutil.which("setpriv"):
+            # As root Chromium raises its GPU process (the software WebGL) to nice -8, ahead of the
+            # engine; a user's browser cannot. Without CAP_SYS_NICE it stays at 0, as theirs does.
+            args = ["setpriv", "--bounding-set=-sys_nice", "--inh-caps=-sys_nice", "--", *args]
         self.proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         active = Path(self._profile.name) / "DevToolsActivePort"
         t0 = time.perf_counter()
