@@ -7,7 +7,7 @@ in turn, ``--turns`` times; the medians over all the runs of each.
 
 ``--base DIR``: a folder holding another build's ``previs`` package (for example the main
 branch's wheel installed with ``pip install --no-deps --target DIR``), put first on the
-children's ``PYTHONPATH``; without it the off/off comparison is left out.
+children's ``PYTHONPATH``, timed with friction off and on too; without it only this build runs.
 """
 
 from __future__ import annotations
@@ -29,15 +29,17 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--turns", type=int, default=3)
-    ap.add_argument("--peers-dir", default=None)
     args = ap.parse_args()
-    pdir = bench.peers_dir(args.peers_dir)
     configs = [
         ("this build, friction off", None, 0.0),
         (f"this build, friction {args.friction}", None, args.friction),
     ]
     if args.base:
-        configs.insert(0, ("base build, friction off", os.path.abspath(args.base), 0.0))
+        base = os.path.abspath(args.base)
+        configs[:0] = [
+            ("base build, friction off", base, 0.0),
+            (f"base build, friction {args.friction}", base, args.friction),
+        ]
     for name in args.workloads.split(","):
         times: dict[str, list[float]] = {c[0]: [] for c in configs}
         for _ in range(args.turns):
@@ -46,7 +48,7 @@ def main() -> None:
                 if base:
                     os.environ["PYTHONPATH"] = base + (os.pathsep + old if old else "")
                 try:
-                    r = bench.run_child(pdir, name, args.threads, args.reps, mu)
+                    r = bench.run_child(name, args.threads, args.reps, mu)
                 finally:
                     if base:
                         os.environ.pop("PYTHONPATH") if old is None else os.environ.__setitem__(

@@ -34,15 +34,22 @@ pub(super) struct RoundIn<'a> {
     /// With friction: where each free atom the round computes writes which of its list's first
     /// 64 entries it touches (`crate::friction`); each block writes only its own atoms' entries.
     pub(super) marks: Option<&'a Disjoint<'a, u64>>,
+    /// With friction: how many marks each free atom the round computes has (`z` where every
+    /// colliding pair has friction and the lists fit the marks).
+    pub(super) counts: Option<&'a Disjoint<'a, u8>>,
 }
 
 impl RoundIn<'_> {
-    /// Record the contact marks of atoms `i .. i + marks.len()` (with friction only).
+    /// Record the contact marks of atoms `i .. i + marks.len()` and their numbers (with friction
+    /// only).
     #[inline(always)]
-    pub(super) fn mark(&self, i: usize, marks: &[u64]) {
-        if let Some(m) = self.marks {
+    pub(super) fn mark(&self, i: usize, marks: &[u64], counts: &[u8]) {
+        if let (Some(m), Some(n)) = (self.marks, self.counts) {
             // SAFETY: each block's task writes the marks of its own atoms only.
-            unsafe { m.range(i, i + marks.len()) }.copy_from_slice(marks);
+            unsafe {
+                m.range(i, i + marks.len()).copy_from_slice(marks);
+                n.range(i, i + counts.len()).copy_from_slice(counts);
+            }
         }
     }
 }

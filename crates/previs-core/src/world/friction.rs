@@ -4,8 +4,8 @@
 //! displacement checks of `scalar::integrate` on its new state.
 //!
 //! Where every pair that may collide has friction and no list is longer than the marks (64),
-//! an atom's contacts are its marked list entries and `z` is the number of its marks, read
-//! where needed; otherwise [`Friction::contacts`] first lists them. The SIMD builds take the
+//! an atom's contacts are its marked list entries and `z` is the number of its marks (which the
+//! round counts as it marks); otherwise [`Friction::contacts`] first lists them. The SIMD builds take the
 //! atoms four at a time, one per lane, each lane through its own contacts (the lanes whose
 //! contacts have ended adding exact zeros), in exactly the operations and order of
 //! `crate::friction::pair_impulse` and the running sum: the same bits as the portable build.
@@ -24,9 +24,10 @@ use super::scalar::{add, list_of};
 /// Where an atom's contacts with friction come from.
 #[derive(Clone, Copy)]
 enum Source<'a> {
-    /// The round's marks (every colliding pair has friction, every list fits the marks); a held
-    /// atom's are one bit, set when the buffer is made (the round writes only free atoms').
-    Marks(&'a [u64]),
+    /// The round's marks and their numbers (every colliding pair has friction, every list fits
+    /// the marks); a held atom's number is 1, set when the buffer is made (the round writes only
+    /// free atoms').
+    Marks(&'a [u64], &'a [u8]),
     /// [`Friction::contacts`]' lists.
     Listed(&'a Friction),
 }
@@ -36,7 +37,7 @@ impl<'a> Source<'a> {
     #[inline(always)]
     fn z(self, k: usize) -> u32 {
         match self {
-            Source::Marks(mk) => mk[k].count_ones(),
+            Source::Marks(_, n) => n[k] as u32,
             Source::Listed(fr) => fr.z(k),
         }
     }
@@ -46,13 +47,15 @@ impl<'a> Source<'a> {
     #[inline(always)]
     fn partners(self, blocks: &'a [BlockList], c: usize, o: usize) -> Partners<'a> {
         match self {
-            Source::Marks(mk) => Partners {
+            Source::Marks(mk, n) => Partners {
                 marks: mk[c * CHUNK + o],
+                n: n[c * CHUNK + o] as usize,
                 list: list_of(blocks, c, o),
                 listed: false,
             },
             Source::Listed(fr) => Partners {
                 marks: 0,
+                n: 0,
                 list: fr.partners(c, o),
                 listed: true,
             },
@@ -65,6 +68,8 @@ impl<'a> Source<'a> {
 #[derive(Clone, Copy)]
 struct Partners<'a> {
     marks: u64,
+    /// How many marks (the round's count).
+    n: usize,
     list: &'a [u32],
     listed: bool,
 }
@@ -73,7 +78,7 @@ impl Partners<'_> {
     #[inline(always)]
     fn len(&self) -> usize {
         match self.listed {
-            false => self.marks.count_ones() as usize,
+            false => self.n,
             true => self.list.len(),
         }
     }
@@ -330,8 +335,14 @@ pub(super) fn add_friction(
             .iter()
             .all(|l| l.partner.len() - l.start.last().map_or(0, |&s| s as usize) <= 64)
     };
+    // SAFETY: as the marks.
+    let counts: &[u8] = unsafe {
+        inp.counts
+            .expect("a round with friction counts")
+            .range(0, usize::MAX)
+    };
     let src = if m.every_collision_rubs && fits() {
-        Source::Marks(marks)
+        Source::Marks(marks, counts)
     } else {
         fr.contacts(m, inp.pos, marks, inp.blocks, pool);
         Source::Listed(fr)

@@ -54,7 +54,7 @@ pub(super) fn atom_step<const SIMD: bool, const MARK: bool>(
             (j, marks) = (add(j, s), mk);
         }
         if MARK {
-            inp.mark(i, &[marks]);
+            inp.mark(i, &[marks], &[marks.count_ones() as u8]);
         }
         Some(j)
     };

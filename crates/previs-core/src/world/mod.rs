@@ -112,6 +112,7 @@ pub struct World {
     /// round with friction).
     friction: Friction,
     marks: Vec<u64>,
+    counts: Vec<u8>,
 }
 
 /// The thread count chosen when none is given: models of under two blocks run on one thread (the
@@ -171,6 +172,7 @@ impl World {
             moving: None,
             friction: Friction::default(),
             marks: vec![],
+            counts: vec![],
             model,
         }
     }
@@ -461,10 +463,12 @@ impl World {
         let rubbing = self.model.any_friction && self.neigh.any();
         let n = self.pos.len();
         if rubbing && self.marks.len() != n {
-            // A held atom's marks stay one bit: `z = 1` in the law's `z_i + 1` against it.
-            self.marks = self.model.held.iter().map(|&h| h as u64).collect();
+            // A held atom's count stays 1: `z_i + 1` is the law's sum against it.
+            self.marks = vec![0; n];
+            self.counts = self.model.held.iter().map(|&h| h as u8).collect();
         }
         let marks = rubbing.then(|| Disjoint::new(&mut self.marks));
+        let counts = rubbing.then(|| Disjoint::new(&mut self.counts));
         let inp = RoundIn {
             m: &self.model,
             pos: &self.pos,
@@ -479,6 +483,7 @@ impl World {
             },
             moving: self.moving.as_deref(),
             marks: marks.as_ref(),
+            counts: counts.as_ref(),
         };
         let mut out = if self.profiling {
             profiled_round(

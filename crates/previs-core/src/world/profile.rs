@@ -117,7 +117,7 @@ pub(super) fn collisions_pass<const SIMD: bool, const WIDE: bool>(
                 out.contact_terms += touching;
                 marks = mk;
             }
-            inp.mark(i, &[marks]);
+            inp.mark(i, &[marks], &[marks.count_ones() as u8]);
         }
         o += 1;
     }

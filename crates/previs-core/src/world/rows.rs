@@ -212,6 +212,8 @@ pub(super) unsafe fn row_collisions<const COUNT: bool, const WIDE: bool, const M
         let (mut sx, mut sy, mut sz) = (zero, zero, zero);
         // With `MARK`: bit `t` of each lane, shifted out (to zero) past entry 63.
         let (mut marks, mut bit) = (_mm256_setzero_si256(), _mm256_set1_epi64x(1));
+        // And how many: each lane's count of marks (a set lane of `bit & touch` is one of them).
+        let mut counts = _mm256_setzero_si256();
         for t in 0..longest {
             // SAFETY: a block's lists are followed by as many entries as its longest list holds
             // (`BlockList`), and `t < longest`; every entry is a row of `pos`.
@@ -228,6 +230,12 @@ pub(super) unsafe fn row_collisions<const COUNT: bool, const WIDE: bool, const M
                 }
                 if MARK {
                     marks = _mm256_mask_or_epi64(marks, touch, marks, bit);
+                    counts = _mm256_mask_add_epi64(
+                        counts,
+                        touch,
+                        counts,
+                        _mm256_srli_epi64::<63>(_mm256_sub_epi64(_mm256_setzero_si256(), bit)),
+                    );
                 }
                 _mm256_maskz_sub_pd(touch, one, _mm256_div_pd(four, s2))
             } else {
@@ -237,7 +245,13 @@ pub(super) unsafe fn row_collisions<const COUNT: bool, const WIDE: bool, const M
                     touching += _mm256_movemask_pd(touch).count_ones() as u64;
                 }
                 if MARK {
-                    marks = _mm256_or_si256(marks, _mm256_and_si256(_mm256_castpd_si256(touch), bit));
+                    let got = _mm256_and_si256(_mm256_castpd_si256(touch), bit);
+                    marks = _mm256_or_si256(marks, got);
+                    // `got` is 0 or a power of two: `0 - got` has its top bit set exactly when it is not 0.
+                    counts = _mm256_add_epi64(
+                        counts,
+                        _mm256_srli_epi64::<63>(_mm256_sub_epi64(_mm256_setzero_si256(), got)),
+                    );
                 }
                 _mm256_and_pd(_mm256_sub_pd(one, _mm256_div_pd(four, s2)), touch)
             };
@@ -247,9 +261,10 @@ pub(super) unsafe fn row_collisions<const COUNT: bool, const WIDE: bool, const M
             }
         }
         if MARK {
-            let mut m = [0u64; 4];
+            let (mut m, mut n) = ([0u64; 4], [0u64; 4]);
             _mm256_storeu_si256(m.as_mut_ptr() as *mut __m256i, marks);
-            inp.mark(c * CHUNK + o, &m);
+            _mm256_storeu_si256(n.as_mut_ptr() as *mut __m256i, counts);
+            inp.mark(c * CHUNK + o, &m, &n.map(|x| x as u8));
         }
         // Only the atoms with a list add their sum (`atom_step` adds none otherwise).
         let has = _mm256_castsi256_pd(_mm256_cmpgt_epi64(lens_v, _mm256_setzero_si256()));
@@ -257,7 +272,7 @@ pub(super) unsafe fn row_collisions<const COUNT: bool, const WIDE: bool, const M
         jy = _mm256_blendv_pd(jy, _mm256_add_pd(jy, sy), has);
         jz = _mm256_blendv_pd(jz, _mm256_add_pd(jz, sz), has);
     } else if MARK {
-        inp.mark(c * CHUNK + o, &[0; 4]);
+        inp.mark(c * CHUNK + o, &[0; 4], &[0; 4]);
     }
     ([jx, jy, jz], touching)
 }
