@@ -128,7 +128,7 @@ def wheeled_robot(floor: str = "held", **kw: Any) -> tuple[Model, dict[str, np.n
 
 
 def chassis_shape(hz: float = 16 * 2.0 / (2 * np.pi) + 2.0) -> np.ndarray:
-    """(28, 3) the chassis in the robot's own frame (x forward, y left, z up; axle at x = 0):
+    """(26, 3) the chassis in the robot's own frame (x forward, y left, z up; axle at x = 0):
     a 5 x 2 x 2 block between the wheels, with a skid (a leg down to a foot just above the floor)
     at each end, so that it cannot pitch over. ``hz``: the axle's height."""
     cx, cy, cz = np.meshgrid([-4.0, -2.0, 0.0, 2.0, 4.0], [-2.0, 2.0], [hz - 1, hz + 1], indexing="ij")
