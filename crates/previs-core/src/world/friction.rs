@@ -16,10 +16,10 @@ use crate::model::Model;
 use crate::neighbours::{BlockList, CHUNK};
 
 #[cfg(target_arch = "x86_64")]
-use super::avx2::{axes, length2_axes, load4, store_rows};
-use super::blocks::{norm2, run_blocks, sound, top_two, BlockOut, RoundIn};
+use super::avx2::{axes, length2_axes, load4};
+use super::blocks::{run_blocks, BlockOut, RoundIn};
 use super::fused::whole_row;
-use super::scalar::{add, list_of};
+use super::scalar::{add, checks, list_of};
 
 /// Where an atom's contacts with friction come from.
 #[derive(Clone, Copy)]
@@ -120,27 +120,14 @@ fn friction_sum(
     j
 }
 
-/// Atom `i`'s new state `(p, v)` from the round's `v` and friction `f`, with its checks.
+/// Atom `i`'s new state `(p, v)` from its velocity `v` (the round's plus friction), with the
+/// round's checks.
 #[inline(always)]
 fn settle(inp: &RoundIn<'_>, i: usize, v: Vec3, out: &mut BlockOut) -> (Vec3, Vec3) {
     let (m, pi) = (inp.m, inp.pos[i]);
     let p = [pi[0] + m.tau * v[0], pi[1] + m.tau * v[1], pi[2] + m.tau * v[2]];
-    check(inp, i, p, v, out);
+    checks(inp, i, p, v, out);
     (p, v)
-}
-
-/// `scalar::integrate`'s checks of atom `i`'s new state.
-#[inline(always)]
-fn check(inp: &RoundIn<'_>, i: usize, p: Vec3, v: Vec3, out: &mut BlockOut) {
-    out.bad |= !sound(p, v);
-    if inp.m.collides[i] && !inp.disp_from.is_empty() {
-        let d2 = norm2(sub(p, inp.disp_from[i]));
-        if inp.tracked[i] {
-            top_two(out, d2);
-        } else if d2 > out.far_disp2 {
-            out.far_disp2 = d2;
-        }
-    }
 }
 
 /// Friction on the atoms of block `c` (new states `pn`, `vn` from the round): rows of four in the
@@ -279,26 +266,12 @@ unsafe fn row_friction(
     _mm256_storeu_pd(f[0].as_mut_ptr(), jx);
     _mm256_storeu_pd(f[1].as_mut_ptr(), jy);
     _mm256_storeu_pd(f[2].as_mut_ptr(), jz);
-    let (vx, vy, vz) = (
-        _mm256_add_pd(axes(vn)[0], jx),
-        _mm256_add_pd(axes(vn)[1], jy),
-        _mm256_add_pd(axes(vn)[2], jz),
-    );
-    let tau = _mm256_set1_pd(m.tau);
-    let (px, py, pz) = (
-        _mm256_add_pd(cx, _mm256_mul_pd(tau, vx)),
-        _mm256_add_pd(cy, _mm256_mul_pd(tau, vy)),
-        _mm256_add_pd(cz, _mm256_mul_pd(tau, vz)),
-    );
-    let (mut p4, mut v4) = ([[0.0; 3]; 4], [[0.0; 3]; 4]);
-    store_rows(&mut p4, px, py, pz);
-    store_rows(&mut v4, vx, vy, vz);
-    // Only the atoms with contacts take the new state (another's velocity plus `+0` is the same
-    // but for the sign of a zero).
+    // Only the atoms with contacts take a new state (another's velocity plus `+0` is the same
+    // but for the sign of a zero), as in the portable build.
     for l in 0..4 {
         if lens[l] > 0 {
-            check(inp, i + l, p4[l], v4[l], out);
-            (pn[l], vn[l]) = (p4[l], v4[l]);
+            let v = add(vn[l], [f[0][l], f[1][l], f[2][l]]);
+            (pn[l], vn[l]) = settle(inp, i + l, v, out);
         }
     }
 }

@@ -147,8 +147,16 @@ pub(super) fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut 
         None => vi,
     };
     let p = [pi[0] + m.tau * v[0], pi[1] + m.tau * v[1], pi[2] + m.tau * v[2]];
+    checks(inp, i, p, v, out);
+    (p, v)
+}
+
+/// The checks of atom `i`'s new state `(p, v)`: soundness, and its displacement into the running
+/// top two (or the far atoms' bound).
+#[inline(always)]
+pub(super) fn checks(inp: &RoundIn<'_>, i: usize, p: Vec3, v: Vec3, out: &mut BlockOut) {
     out.bad |= !sound(p, v);
-    if m.collides[i] && !inp.disp_from.is_empty() {
+    if inp.m.collides[i] && !inp.disp_from.is_empty() {
         let d2 = norm2(sub(p, inp.disp_from[i]));
         if inp.tracked[i] {
             top_two(out, d2);
@@ -156,5 +164,4 @@ pub(super) fn integrate(inp: &RoundIn<'_>, i: usize, j: Option<Vec3>, out: &mut 
             out.far_disp2 = d2;
         }
     }
-    (p, v)
 }
